@@ -1,0 +1,262 @@
+"""The dynamics as compiled C: CasADi generates ``f``, a small driver integrates it.
+
+Speed is the reason (the issue's target is >= 100x real time at 1 kHz; the NumPy
+reference costs ~0.6 ms per evaluation). The C code is generated from the *same*
+:func:`thor_dynamics.model.derivative` through :mod:`thor_dynamics.symbolic`, compiled once
+with the machine's C compiler, and cached by a hash of everything it depends on (model
+sources, parameters, options, CasADi version), so a parameter change rebuilds it.
+
+The driver integrates with classic RK4 at a fixed step, the command and the extra-physics
+wrench held over each step, and renormalises the quaternion after each step.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .model import NU, NX, ModelOptions
+from .params import VehicleParams
+from .symbolic import build_dynamics, build_rigid, build_wrench
+
+_SOURCES = ("model.py", "section.py", "ops.py", "symbolic.py", "compiled.py", "data/naca0012_sheldahl_klimas.csv")
+_HERE = Path(__file__).resolve().parent
+
+_DRIVER = r"""
+/* ---- THOR driver: fixed-step RK4 over the generated functions (hand-written) ---- */
+#define THOR_NX 15
+#define THOR_NU 6
+static casadi_int thor_iw[THOR_SZ_IW + 1];
+static casadi_real thor_w[THOR_SZ_W + 1];
+
+static int thor_eval(const double *x, const double *u, const double *e, const double *wind,
+                     double *xd, double *sf) {
+  const casadi_real *arg[THOR_SZ_ARG];
+  casadi_real *res[THOR_SZ_RES];
+  arg[0] = x; arg[1] = u; arg[2] = e; arg[3] = wind;
+  res[0] = xd; res[1] = sf;
+  return thor_f(arg, res, thor_iw, thor_w, 0);
+}
+
+static int thor_eval_wrench(const double *x, const double *u, const double *wind, double *w6) {
+  const casadi_real *arg[THOR_SZ_ARG];
+  casadi_real *res[THOR_SZ_RES];
+  arg[0] = x; arg[1] = u; arg[2] = wind;
+  res[0] = w6;
+  return thor_wrench(arg, res, thor_iw, thor_w, 0);
+}
+
+static int thor_eval_rigid(const double *x, const double *u, const double *w6, double *xd, double *sf) {
+  const casadi_real *arg[THOR_SZ_ARG];
+  casadi_real *res[THOR_SZ_RES];
+  arg[0] = x; arg[1] = u; arg[2] = w6;
+  res[0] = xd; res[1] = sf;
+  return thor_rigid(arg, res, thor_iw, thor_w, 0);
+}
+
+/* One stage derivative. mode 0: the full model at every RK4 stage. modes 1, 2: the rigid body
+   with the given wrench (mode 1: evaluated once per step; mode 2: at the start and the midpoint). */
+static void thor_stage(int mode, const double *x, const double *u, const double *e, const double *wind,
+                       const double *w6, double *xd, double *sf) {
+  if (mode == 0) thor_eval(x, u, e, wind, xd, sf);
+  else thor_eval_rigid(x, u, w6, xd, sf);
+}
+
+/* n steps from x0. u_seq: n x NU (stride u_stride doubles, 0 = hold one command),
+   e_seq: n x 6 extra wrench (stride e_stride). x_out: n x NX states after each step,
+   sf_out: n x 3 specific force at the start of each step. Returns 0, or 1 + the index of
+   the first step that produced a non-finite state. */
+int thor_rollout(int mode, const double *x0, const double *u_seq, int u_stride, const double *e_seq,
+                 int e_stride, const double *wind, double dt, int n, double *x_out, double *sf_out) {
+  double x[THOR_NX], xt[THOR_NX], k1[THOR_NX], k2[THOR_NX], k3[THOR_NX], k4[THOR_NX], sf[3], sfd[3];
+  double w6[6], wmid[6], wend[6];
+  int i, j;
+  memcpy(x, x0, sizeof(x));
+  for (i = 0; i < n; ++i) {
+    const double *u = u_seq + (long)i * u_stride;
+    const double *e = e_seq + (long)i * e_stride;
+    if (mode >= 1) {
+      thor_eval_wrench(x, u, wind, w6);
+      for (j = 0; j < 6; ++j) w6[j] += e[j];
+    }
+    thor_stage(mode, x, u, e, wind, w6, k1, sf);
+    for (j = 0; j < THOR_NX; ++j) xt[j] = x[j] + 0.5 * dt * k1[j];
+    if (mode == 2) {
+      /* wrench re-evaluated at the midpoint; linear in time over the step */
+      thor_eval_wrench(xt, u, wind, wmid);
+      for (j = 0; j < 6; ++j) { wmid[j] += e[j]; wend[j] = 2.0 * wmid[j] - w6[j]; }
+    }
+    thor_stage(mode, xt, u, e, wind, mode == 2 ? wmid : w6, k2, sfd);
+    for (j = 0; j < THOR_NX; ++j) xt[j] = x[j] + 0.5 * dt * k2[j];
+    thor_stage(mode, xt, u, e, wind, mode == 2 ? wmid : w6, k3, sfd);
+    for (j = 0; j < THOR_NX; ++j) xt[j] = x[j] + dt * k3[j];
+    thor_stage(mode, xt, u, e, wind, mode == 2 ? wend : w6, k4, sfd);
+    for (j = 0; j < THOR_NX; ++j) x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
+    {
+      double qn = sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9]);
+      for (j = 6; j < 10; ++j) x[j] /= qn;
+    }
+    for (j = 0; j < THOR_NX; ++j) {
+      if (!isfinite(x[j])) return 1 + i;
+      x_out[(long)i * THOR_NX + j] = x[j];
+    }
+    for (j = 0; j < 3; ++j) sf_out[(long)i * 3 + j] = sf[j];
+  }
+  return 0;
+}
+
+/* b vehicles, each n steps (the batch benchmark and parallel fits). Arrays are
+   vehicle-major: x0 b x NX, u_seq b x n x NU, e_seq b x n x 6, x_out b x n x NX, sf_out b x n x 3. */
+int thor_rollout_batch(int mode, int b, const double *x0, const double *u_seq, const double *e_seq,
+                       const double *wind, double dt, int n, double *x_out, double *sf_out) {
+  int k, rc, worst = 0;
+  for (k = 0; k < b; ++k) {
+    rc = thor_rollout(mode, x0 + (long)k * THOR_NX, u_seq + (long)k * n * THOR_NU, THOR_NU,
+                      e_seq + (long)k * n * 6, 6, wind, dt, n, x_out + (long)k * n * THOR_NX,
+                      sf_out + (long)k * n * 3);
+    if (rc && !worst) worst = rc;
+  }
+  return worst;
+}
+"""
+
+
+class CompileError(RuntimeError):
+    """The C compiler is missing or failed."""
+
+
+def cache_dir() -> Path:
+    d = os.environ.get("THOR_CACHE_DIR")
+    return Path(d) if d else Path.home() / ".cache" / "thor_dynamics"
+
+
+def model_key(p: VehicleParams, opts: ModelOptions) -> str:
+    h = hashlib.sha256()
+    h.update(ca.__version__.encode())
+    for name in _SOURCES:
+        h.update((_HERE / name).read_bytes())
+    h.update(p.digest().encode())
+    h.update(repr(opts).encode())
+    return h.hexdigest()[:20]
+
+
+def _build(p: VehicleParams, opts: ModelOptions, target: Path) -> None:
+    cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+    if cc is None:
+        raise CompileError("no C compiler found (install gcc, or use backend='numpy')")
+    funcs = [build_dynamics(p, opts, name="thor_f"), build_wrench(p, opts), build_rigid(p, opts)]
+    with tempfile.TemporaryDirectory(prefix="thor_cg_") as tmp:
+        cg = ca.CodeGenerator("thor_model.c", {"with_header": False, "casadi_int": "long long int"})
+        for f in funcs:
+            cg.add(f)
+        cg.generate(tmp + os.sep)
+        gen = (Path(tmp) / "thor_model.c").read_text()
+        size = {k: max(getattr(f, "sz_" + k)() for f in funcs) for k in ("arg", "res", "iw", "w")}
+        sizes = (f"#define THOR_SZ_ARG {size['arg']}\n#define THOR_SZ_RES {size['res']}\n"
+                 f"#define THOR_SZ_IW {size['iw']}\n#define THOR_SZ_W {size['w']}\n#include <string.h>\n#include <math.h>\n")
+        src = Path(tmp) / "thor_sim.c"
+        src.write_text(gen + "\n" + sizes + _DRIVER)
+        out = Path(tmp) / "thor_sim.so"
+        proc = subprocess.run([cc, "-O3", "-fPIC", "-shared", "-o", str(out), str(src), "-lm"],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise CompileError(f"{cc} failed:\n{proc.stderr[-2000:]}")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        part = target.with_suffix(f".{os.getpid()}.part")
+        shutil.copyfile(out, part)
+        os.replace(part, target)
+
+
+@dataclass
+class CompiledModel:
+    """ctypes handle on the compiled dynamics of one parameter set and option set."""
+
+    params: VehicleParams
+    options: ModelOptions
+    path: Path
+
+    def __post_init__(self) -> None:
+        lib = ctypes.CDLL(str(self.path))
+        self._rollout = lib.thor_rollout
+        self._rollout.restype = ctypes.c_int
+        vp, ci, cd = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+        self._rollout.argtypes = [ci, vp, vp, ci, vp, ci, vp, cd, ci, vp, vp]
+        self._batch = lib.thor_rollout_batch
+        self._batch.restype = ctypes.c_int
+        self._batch.argtypes = [ci, ci, vp, vp, vp, vp, cd, ci, vp, vp]
+
+    def rollout(self, x0: np.ndarray, u: np.ndarray, dt: float, n: int | None = None,
+                extra: np.ndarray | None = None, wind: np.ndarray | None = None,
+                out: tuple[np.ndarray, np.ndarray] | None = None, integrator: str = "rk4"
+                ) -> tuple[np.ndarray, np.ndarray, int]:
+        """Integrate ``n`` steps. ``u``: (NU,) held, or (n, NU). Returns (states (n, NX), sf (n, 3), rc).
+
+        ``integrator``: ``"rk4"`` evaluates the whole model at every stage; ``"rk4-mid"``
+        evaluates the propulsion/aerodynamic wrench at the start and the midpoint of the
+        step (linear in time over the step); ``"rk4-hold"`` once (held over the step). The
+        rigid body, gravity and contact are always integrated with RK4.
+        """
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        u = np.ascontiguousarray(u, dtype=float)
+        if u.ndim == 1:
+            n = 1 if n is None else n
+            u_stride = 0
+        else:
+            n = u.shape[0] if n is None else n
+            u_stride = NU
+        if extra is None:
+            extra = _ZERO6
+            e_stride = 0
+        else:
+            extra = np.ascontiguousarray(extra, dtype=float)
+            e_stride = 0 if extra.ndim == 1 else 6
+        wind = _ZERO3 if wind is None else np.ascontiguousarray(wind, dtype=float)
+        if out is None:
+            xs = np.empty((n, NX))
+            sf = np.empty((n, 3))
+        else:
+            xs, sf = out
+        rc = self._rollout(INTEGRATORS[integrator], x0.ctypes.data, u.ctypes.data, u_stride, extra.ctypes.data, e_stride,
+                           wind.ctypes.data, dt, n, xs.ctypes.data, sf.ctypes.data)
+        return xs, sf, rc
+
+    def rollout_batch(self, x0: np.ndarray, u: np.ndarray, dt: float, extra: np.ndarray | None = None,
+                      wind: np.ndarray | None = None, integrator: str = "rk4") -> tuple[np.ndarray, np.ndarray, int]:
+        """``x0`` (b, NX), ``u`` (b, n, NU) -> states (b, n, NX), sf (b, n, 3), rc."""
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        u = np.ascontiguousarray(u, dtype=float)
+        b, n, _ = u.shape
+        extra = np.zeros((b, n, 6)) if extra is None else np.ascontiguousarray(extra, dtype=float)
+        wind = _ZERO3 if wind is None else np.ascontiguousarray(wind, dtype=float)
+        xs = np.empty((b, n, NX))
+        sf = np.empty((b, n, 3))
+        rc = self._batch(INTEGRATORS[integrator], b, x0.ctypes.data, u.ctypes.data, extra.ctypes.data, wind.ctypes.data, dt, n,
+                         xs.ctypes.data, sf.ctypes.data)
+        return xs, sf, rc
+
+
+INTEGRATORS = {"rk4": 0, "rk4-hold": 1, "rk4-mid": 2}
+_ZERO6 = np.zeros(6)
+_ZERO3 = np.zeros(3)
+_LOADED: dict[str, CompiledModel] = {}
+
+
+def compiled_model(p: VehicleParams, opts: ModelOptions = ModelOptions()) -> CompiledModel:
+    """The compiled model for ``(p, opts)``, built on first use and cached on disk."""
+    key = model_key(p, opts)
+    if key in _LOADED:
+        return _LOADED[key]
+    target = cache_dir() / f"thor_{key}.so"
+    if not target.exists():
+        _build(p, opts, target)
+    cm = CompiledModel(p, opts, target)
+    _LOADED[key] = cm
+    return cm

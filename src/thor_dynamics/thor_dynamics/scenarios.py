@@ -1,0 +1,220 @@
+"""Headless scenarios reproducing the paper's experiments, recorded in the INTERFACES.md format.
+
+No ROS graph is needed: the simulator core, the sensor models and the yaw-rate PI of
+Eq. (22) (``thor_control.yaw_rate``) run in one loop, and the recording is written with
+``thor_msgs_py.recording``. The controller sees only the simulated sensors (the gyro),
+never the true state.
+
+Scenarios (``--scenario``):
+
+* ``hover`` — spin up on the skids to the table's omega_z target and lift off into the
+  ground-effect equilibrium (Sec. 2.4.2).
+* ``drag_test`` — omega_z target steps 28 -> 33 rad/s (the drag test, Fig. 10).
+* ``lift_test`` — omega_z steps near the ground, hand-launched at 0.5 m (Fig. 11).
+* ``flap_collective`` — omega_z steps, then both flaps used as collective (Fig. 13).
+* ``open_loop`` — constant throttle from the ground, no controller (omega_z settles where
+  the drive torque equals the drag torque of Eq. 21).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from scipy.optimize import brentq
+
+from thor_control.yaw_rate import YawRateGains, YawRatePI
+from thor_msgs_py import names
+from thor_msgs_py.recording import RecordingWriter
+from thor_msgs_py.samples import ActuatorSample, ModeSample
+
+from .model import ModelOptions, derivative_numpy, initial_state
+from .params import VehicleParams
+from .sensors import SampleClock, SensorSuite
+from .simulator import SimConfig, Simulator
+
+
+@dataclass(frozen=True)
+class Setpoints:
+    """What a scenario asks for at one instant."""
+
+    omega_z_rad_s: float | None = None
+    #: Open-loop throttle (both motors) instead of the omega_z PI.
+    throttle: float | None = None
+    flap_collective_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    duration_s: float
+    schedule: Callable[[float, VehicleParams], Setpoints]
+    hand_launch_height_m: float | None = None
+
+
+def _steps(t: float, values: list[float], period_s: float) -> float:
+    return values[min(int(t // period_s), len(values) - 1)]
+
+
+def _hover(t: float, p: VehicleParams) -> Setpoints:
+    return Setpoints(omega_z_rad_s=p.control.omega_z_target_rad_s)
+
+
+def _drag_test(t: float, p: VehicleParams) -> Setpoints:
+    return Setpoints(omega_z_rad_s=_steps(t, [28.0, 29.0, 30.0, 31.0, 32.0, 33.0, 30.0], 6.0))
+
+
+def _lift_test(t: float, p: VehicleParams) -> Setpoints:
+    return Setpoints(omega_z_rad_s=_steps(t, [30.0, 31.0, 29.0, 32.0, 30.5, 33.0, 29.5, 31.0], 5.0))
+
+
+def _flap_collective(t: float, p: VehicleParams) -> Setpoints:
+    if t < 25.0:
+        return Setpoints(omega_z_rad_s=_steps(t, [30.0, 31.0, 32.0, 31.0, 30.0], 5.0))
+    flap = _steps(t - 25.0, [0.0, 0.15, -0.15, 0.3, -0.3, 0.1, -0.1, 0.0], 6.25)
+    return Setpoints(omega_z_rad_s=p.control.omega_z_target_rad_s, flap_collective_rad=flap)
+
+
+def _open_loop(t: float, p: VehicleParams) -> Setpoints:
+    return Setpoints(throttle=0.45)
+
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario("hover", "spin up on the skids and hover at the omega_z target", 20.0, _hover),
+        Scenario("drag_test", "omega_z steps 28 -> 33 rad/s (Fig. 10)", 42.0, _drag_test),
+        Scenario("lift_test", "omega_z steps near the ground (Fig. 11)", 40.0, _lift_test, hand_launch_height_m=0.5),
+        Scenario("flap_collective", "flaps as collective after omega_z steps (Fig. 13)", 75.0, _flap_collective),
+        Scenario("open_loop", "constant throttle 0.45 from the ground, no controller", 15.0, _open_loop),
+    )
+}
+
+
+def trim_throttle(p: VehicleParams, omega_z_rad_s: float, height_m: float, opts: ModelOptions = ModelOptions()) -> float:
+    """Throttle (both motors) at which omega_z is steady at ``height_m`` (no vertical motion)."""
+    x = initial_state(p, position=(0.0, 0.0, height_m), omega_z_rad_s=omega_z_rad_s)
+    th = p.actuators.hover_wing_angle_rad
+
+    def wdot(u: float) -> float:
+        return float(derivative_numpy(x, np.array([u, u, 0.0, 0.0, th, th]), p, opts)[0][12])
+
+    if wdot(1.0) < 0:
+        return 1.0
+    if wdot(0.0) > 0:
+        return 0.0
+    return float(brentq(wdot, 0.0, 1.0, xtol=1e-6))
+
+
+@dataclass
+class RunSummary:
+    scenario: str
+    vehicle: str
+    seed: int
+    duration_s: float
+    messages: dict[str, int]
+    wall_time_s: float
+    final_state: list[float]
+    max_height_m: float
+    mean_omega_z_last_5s: float
+    command_report: dict = field(default_factory=dict)
+    error: str | None = None
+    out: str = ""
+
+
+def run_scenario(p: VehicleParams, scenario: str | Scenario, seed: int, out: str | Path,
+                 duration_s: float | None = None, options: ModelOptions = ModelOptions(),
+                 sim_config: SimConfig = SimConfig(), extra_physics: tuple = (), control_rate_hz: float = 250.0,
+                 sensor_noise: bool = True, ground_truth_rate_hz: float = 250.0) -> RunSummary:
+    """Run ``scenario`` and record it to ``out``; returns a summary (``error`` set if it stopped early).
+
+    The recording is closed in every case, so whatever was recorded before an error stays
+    readable.
+    """
+    sc = SCENARIOS[scenario] if isinstance(scenario, str) else scenario
+    duration = sc.duration_s if duration_s is None else float(duration_s)
+    if not duration > 0:
+        raise ValueError(f"duration must be > 0 s, got {duration}")
+    rng = np.random.default_rng(seed)
+    dt = sim_config.dt_s
+    steps_per_tick = max(1, int(round(1.0 / (control_rate_hz * dt))))
+    x0 = initial_state(p)
+    pi = YawRatePI(YawRateGains(p.control.yaw_rate_kp, p.control.yaw_rate_ki))
+    if sc.hand_launch_height_m is not None:
+        w0 = sc.schedule(0.0, p).omega_z_rad_s or p.control.omega_z_target_rad_s
+        x0 = initial_state(p, position=(0.0, 0.0, sc.hand_launch_height_m), omega_z_rad_s=w0)
+        pi.reset(trim_throttle(p, w0, sc.hand_launch_height_m, options))
+    sim = Simulator(p, options, sim_config, extra_physics, x0=x0)
+    sensors = SensorSuite(p, rng, noise=sensor_noise)
+    clocks = {
+        "imu": SampleClock(p.sensors.imu_rate_hz, dt),
+        "mag": SampleClock(p.sensors.mag_rate_hz, dt),
+        "mocap": SampleClock(p.sensors.mocap_rate_hz, dt),
+        "gt": SampleClock(ground_truth_rate_hz, dt),
+    }
+    th_hover = p.actuators.hover_wing_angle_rad
+    n_ticks = int(math.ceil(duration / (steps_per_tick * dt)))
+    wall0 = time.perf_counter()
+    error = None
+    max_h = float(x0[2])
+    omega_hist: list[tuple[float, float]] = []
+    writer = RecordingWriter(out)
+    try:
+        writer.write(names.TOPIC_MODE, ModeSample(0, "HOVER"))
+        last_gyro_z = float(sim.x[12])  # before the first IMU sample: the launch rate
+        for _tick in range(n_ticks):
+            t = sim.t
+            sp = sc.schedule(t, p)
+            if sp.throttle is not None:
+                thr = sp.throttle
+            else:
+                thr = pi.update(last_gyro_z, float(sp.omega_z_rad_s), steps_per_tick * dt)
+            cmd = np.array([thr, thr, sp.flap_collective_rad, sp.flap_collective_rad, th_hover, th_hover])
+            writer.write(names.TOPIC_ACTUATORS, ActuatorSample(sim.stamp_ns, cmd))
+            i0 = sim.step_index
+            x_before = sim.x
+            xs, sfs = sim.step(cmd, steps_per_tick)
+            # sensors sample on the physics grid at the start of each step, where the
+            # specific force of that step's first stage is exact
+            for k in range(steps_per_tick):
+                idx = i0 + k
+                stamp = int(round(idx * dt * 1e9))
+                x = x_before if k == 0 else xs[k - 1]
+                sf_next = sfs[k]
+                if clocks["imu"].due(idx):
+                    s = sensors.imu(stamp, x, sf_next)
+                    last_gyro_z = s.gyro_rad_s[2]
+                    writer.write(names.TOPIC_IMU, s)
+                if clocks["mag"].due(idx):
+                    writer.write(names.TOPIC_MAG, sensors.mag(stamp, x))
+                if clocks["mocap"].due(idx):
+                    writer.write(names.TOPIC_MOCAP_POSE, sensors.mocap(stamp, x))
+                if clocks["gt"].due(idx):
+                    writer.write(names.TOPIC_GROUND_TRUTH, sensors.ground_truth(stamp, x))
+            max_h = max(max_h, float(np.max(xs[:, 2])))
+            omega_hist.append((sim.t, float(sim.x[12])))
+    except Exception as exc:  # noqa: BLE001 - reported in the summary; the recording is kept
+        error = f"{type(exc).__name__}: {exc}"
+    finally:
+        writer.close()
+    tail = [w for (tt, w) in omega_hist if tt >= sim.t - 5.0]
+    return RunSummary(
+        scenario=sc.name, vehicle=p.name, seed=seed, duration_s=sim.t,
+        messages=_counts(writer), wall_time_s=time.perf_counter() - wall0,
+        final_state=[float(v) for v in sim.x], max_height_m=max_h,
+        mean_omega_z_last_5s=float(np.mean(tail)) if tail else float("nan"),
+        command_report=sim.guard.report(), error=error, out=str(out),
+    )
+
+
+def _counts(writer: RecordingWriter) -> dict[str, int]:
+    counts = getattr(writer, "topic_counts", None)
+    if callable(counts):
+        return dict(counts())
+    if isinstance(counts, dict):
+        return dict(counts)
+    return {"total": int(writer.message_count)}

@@ -1,0 +1,29 @@
+"""ament_python package thor_msgs_py; also pip-installable (the Makefile installs it editable)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "thor_msgs_py"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE: ["config/*.yaml", "data/*"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/config", glob(PACKAGE + "/config/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="THOR flight stack developers",
+    maintainer_email="thor-dev@example.invalid",
+    description="THOR message boundary: topic names, QoS, frames, actuator names, converters, MCAP recording I/O.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            
+        ],
+    },
+)

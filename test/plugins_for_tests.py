@@ -1,0 +1,31 @@
+"""Extra-physics plug-ins used by the tests (importable as ``plugins_for_tests:NAME``)."""
+from __future__ import annotations
+
+import math
+
+
+def constant_lift(t, state, command):
+    """0.5 N up along body z."""
+    return (0.0, 0.0, 0.5), (0.0, 0.0, 0.0)
+
+
+def raises_after_one_second(t, state, command):
+    if t >= 1.0:
+        raise RuntimeError("sensor fell off")
+    return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+
+
+def nan_after_one_second(t, state, command):
+    return (0.0, 0.0, math.nan if t >= 1.0 else 0.0), (0.0, 0.0, 0.0)
+
+
+def tries_to_write_state(t, state, command):
+    state.position[0] = 5.0
+    return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+
+
+def wrong_shape(t, state, command):
+    return (0.0, 0.0), (0.0, 0.0, 0.0)
+
+
+not_callable = 3
