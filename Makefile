@@ -33,7 +33,7 @@ bench: $(STAMP)
 	$(VENV)/bin/thor-bench
 
 typecheck: $(STAMP)
-	$(VENV)/bin/mypy --ignore-missing-imports src/thor_dynamics/thor_dynamics src/thor_msgs_py/thor_msgs_py
+	$(VENV)/bin/mypy --ignore-missing-imports src/thor_dynamics/thor_dynamics src/thor_msgs_py/thor_msgs_py src/thor_control/thor_control
 
 lock:
 	rm -rf /tmp/thor-lock-venv && $(PYTHON) -m venv /tmp/thor-lock-venv

@@ -140,7 +140,7 @@ def cache_dir() -> Path:
 
 def model_key(p: VehicleParams, opts: ModelOptions) -> str:
     h = hashlib.sha256()
-    h.update(ca.__version__.encode())
+    h.update(str(getattr(ca, "__version__", "?")).encode())
     for name in _SOURCES:
         h.update((_HERE / name).read_bytes())
     h.update(p.digest().encode())

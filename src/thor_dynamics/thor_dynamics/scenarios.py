@@ -172,9 +172,10 @@ def run_scenario(p: VehicleParams, scenario: str | Scenario, seed: int, out: str
             if sp.throttle is not None:
                 thr = sp.throttle
             else:
-                thr = pi.update(last_gyro_z, float(sp.omega_z_rad_s), steps_per_tick * dt)
+                target = p.control.omega_z_target_rad_s if sp.omega_z_rad_s is None else sp.omega_z_rad_s
+                thr = pi.update(last_gyro_z, target, steps_per_tick * dt)
             cmd = np.array([thr, thr, sp.flap_collective_rad, sp.flap_collective_rad, th_hover, th_hover])
-            writer.write(names.TOPIC_ACTUATORS, ActuatorSample(sim.stamp_ns, cmd))
+            writer.write(names.TOPIC_ACTUATORS, ActuatorSample(sim.stamp_ns, tuple(float(c) for c in cmd)))
             i0 = sim.step_index
             x_before = sim.x
             xs, sfs = sim.step(cmd, steps_per_tick)

@@ -17,6 +17,10 @@ from .model import IP, IQ, IV, IW, rotation_matrix
 from .params import VehicleParams
 
 
+def _vec3(v: np.ndarray) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     aw, ax, ay, az = a
     bw, bx, by, bz = b
@@ -60,12 +64,12 @@ class SensorSuite:
         s = self.p.sensors
         gyro = x[IW] + self.gyro_bias + self._n(s.gyro_noise_rad_s)
         acc = specific_force_body + self.accel_bias + self._n(s.accel_noise_m_s2)
-        return ImuSample(stamp_ns, gyro, acc, None)
+        return ImuSample(stamp_ns, _vec3(gyro), _vec3(acc), None)
 
     def mag(self, stamp_ns: int, x: np.ndarray) -> MagSample:
         r = np.array(rotation_matrix(x[IQ]), dtype=float)
         field = r.T @ self.field_world + self._n(self.p.sensors.mag_noise_t)
-        return MagSample(stamp_ns, field)
+        return MagSample(stamp_ns, _vec3(field))
 
     def mocap(self, stamp_ns: int, x: np.ndarray) -> PoseSample:
         s = self.p.sensors
@@ -79,11 +83,14 @@ class SensorSuite:
             q = np.array(x[IQ])
         if q[0] < 0:  # one hemisphere, so that a plot of the components has no sign flips
             q = -q
-        return PoseSample(stamp_ns, pos, q / np.linalg.norm(q))
+        qn = q / np.linalg.norm(q)
+        return PoseSample(stamp_ns, _vec3(pos), (float(qn[0]), float(qn[1]), float(qn[2]), float(qn[3])))
 
     @staticmethod
     def ground_truth(stamp_ns: int, x: np.ndarray) -> OdomSample:
-        return OdomSample(stamp_ns, x[IP], x[IQ], x[IV], x[IW])
+        q = x[IQ]
+        return OdomSample(stamp_ns, _vec3(x[IP]), (float(q[0]), float(q[1]), float(q[2]), float(q[3])), _vec3(x[IV]),
+                          _vec3(x[IW]))
 
 
 class SampleClock:
