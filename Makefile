@@ -10,7 +10,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PYTHONDONTWRITEBYTECODE := 1
 export MPLBACKEND := Agg
 
-.PHONY: venv demo test bench typecheck lock clean
+.PHONY: venv demo test bench blind-benchmark typecheck lock clean
 
 venv: $(STAMP)
 
@@ -31,6 +31,9 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/thor-bench
+
+blind-benchmark: $(STAMP)
+	$(VENV)/bin/thor-blind-benchmark
 
 typecheck: $(STAMP)
 	$(VENV)/bin/mypy --ignore-missing-imports src/thor_dynamics/thor_dynamics src/thor_msgs_py/thor_msgs_py src/thor_control/thor_control

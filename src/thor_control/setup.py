@@ -23,7 +23,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            
+            "thor-controller-node = thor_control.controller_node:main",
+            "controller_node = thor_control.controller_node:main",
+            "thor-control-bench = thor_control.bench:main",
         ],
     },
 )

@@ -23,9 +23,13 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            'thor-bench = thor_dynamics.bench:main',
-            'thor-plot = thor_dynamics.cli:plot_main',
-            'thor-sim = thor_dynamics.cli:sim_main'
+            "thor-sim = thor_dynamics.cli:sim_main",
+            "thor-plot = thor_dynamics.cli:plot_main",
+            "thor-bench = thor_dynamics.bench:main",
+            "thor-diagnose = thor_dynamics.diagnosis.cli:main",
+            "thor-blind-benchmark = thor_dynamics.diagnosis.blind_benchmark:main",
+            "thor-sim-node = thor_dynamics.sim_node:main",
+            "sim_node = thor_dynamics.sim_node:main",
         ],
     },
 )

@@ -23,7 +23,12 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            
+            "thor-record = thor_msgs_py.record:main",
+            "thor-play = thor_msgs_py.play:main",
+            "thor-launch = thor_msgs_py.launch:main",
+            "thor-bag-recover = thor_msgs_py.record:recover_main",
+            "recorder = thor_msgs_py.record:main",
+            "player = thor_msgs_py.play:main",
         ],
     },
 )

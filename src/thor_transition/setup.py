@@ -23,7 +23,10 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            
+            "thor-ft-tables = thor_transition.tables_cli:main",
+            "thor-sequencer-node = thor_transition.sequencer_node:main",
+            "sequencer_node = thor_transition.sequencer_node:main",
+            "thor-transition-bench = thor_transition.bench:main",
         ],
     },
 )

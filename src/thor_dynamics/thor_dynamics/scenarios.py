@@ -21,7 +21,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Protocol
 
 import numpy as np
 from scipy.optimize import brentq
@@ -29,7 +29,7 @@ from scipy.optimize import brentq
 from thor_control.yaw_rate import YawRateGains, YawRatePI
 from thor_msgs_py import names
 from thor_msgs_py.recording import RecordingWriter
-from thor_msgs_py.samples import ActuatorSample, ModeSample
+from thor_msgs_py.samples import ActuatorSample, ImuSample, MagSample, ModeSample, PoseSample
 
 from .model import ModelOptions, derivative_numpy, initial_state
 from .params import VehicleParams
@@ -47,13 +47,73 @@ class Setpoints:
     flap_collective_rad: float = 0.0
 
 
+@dataclass
+class SensorSnapshot:
+    """The latest sample of each sensor (None before the first): what a controller may use."""
+
+    imu: ImuSample | None = None
+    mag: MagSample | None = None
+    pose: PoseSample | None = None
+
+
+class Controller(Protocol):
+    """What :func:`run_scenario` closes the loop with (a pure object, no ROS)."""
+
+    #: Flight mode for ``/thor/mode`` (names.FLIGHT_MODES).
+    mode: str
+
+    def update(self, t: float, sensors: SensorSnapshot, dt_s: float) -> np.ndarray:
+        """Command (6, ACTUATOR_NAMES order) for the next control period."""
+        ...
+
+
+class OmegaLockController:
+    """The paper's Sec. 2.4 test flights: Eq. (22) PI on both motors, scheduled setpoints.
+
+    Flaps follow the schedule's collective; the wings stay at the hover angle.
+    """
+
+    mode = "HOVER"
+
+    def __init__(self, p: VehicleParams, schedule: Callable[[float, VehicleParams], Setpoints],
+                 integral_output: float = 0.0) -> None:
+        self.p = p
+        self.schedule = schedule
+        self.pi = YawRatePI(YawRateGains(p.control.yaw_rate_kp, p.control.yaw_rate_ki))
+        self.pi.reset(integral_output)
+        self.wing = p.actuators.hover_wing_angle_rad
+
+    def update(self, t: float, sensors: SensorSnapshot, dt_s: float) -> np.ndarray:
+        sp = self.schedule(t, self.p)
+        if sp.throttle is not None:
+            thr = sp.throttle
+        elif sensors.imu is None:
+            thr = self.pi.status.output
+        else:
+            target = self.p.control.omega_z_target_rad_s if sp.omega_z_rad_s is None else sp.omega_z_rad_s
+            thr = self.pi.update(sensors.imu.gyro_rad_s[2], target, dt_s)
+        f = sp.flap_collective_rad
+        return np.array([thr, thr, f, f, self.wing, self.wing])
+
+
+ControllerFactory = Callable[[VehicleParams, ModelOptions, np.ndarray], Controller]
+
+
 @dataclass(frozen=True)
 class Scenario:
+    """A named experiment: duration, start, and the controller that flies it.
+
+    ``controller`` builds the controller from (params, model options, initial state); the
+    default is :class:`OmegaLockController` on ``schedule``.
+    """
+
     name: str
     description: str
     duration_s: float
     schedule: Callable[[float, VehicleParams], Setpoints]
     hand_launch_height_m: float | None = None
+    controller: ControllerFactory | None = None
+    initial_state: Callable[[VehicleParams], np.ndarray] | None = None
 
 
 def _steps(t: float, values: list[float], period_s: float) -> float:
@@ -129,8 +189,13 @@ class RunSummary:
 def run_scenario(p: VehicleParams, scenario: str | Scenario, seed: int, out: str | Path,
                  duration_s: float | None = None, options: ModelOptions = ModelOptions(),
                  sim_config: SimConfig = SimConfig(), extra_physics: tuple = (), control_rate_hz: float = 250.0,
-                 sensor_noise: bool = True, ground_truth_rate_hz: float = 250.0) -> RunSummary:
+                 sensor_noise: bool = True, ground_truth_rate_hz: float = 250.0,
+                 controller: Controller | None = None) -> RunSummary:
     """Run ``scenario`` and record it to ``out``; returns a summary (``error`` set if it stopped early).
+
+    ``controller`` overrides the scenario's own. The controller sees only the latest sensor
+    samples (:class:`SensorSnapshot`), never the true state; the actuators topic records
+    its command as sent, before the simulator's command guard.
 
     The recording is closed in every case, so whatever was recorded before an error stays
     readable.
@@ -142,12 +207,15 @@ def run_scenario(p: VehicleParams, scenario: str | Scenario, seed: int, out: str
     rng = np.random.default_rng(seed)
     dt = sim_config.dt_s
     steps_per_tick = max(1, int(round(1.0 / (control_rate_hz * dt))))
-    x0 = initial_state(p)
-    pi = YawRatePI(YawRateGains(p.control.yaw_rate_kp, p.control.yaw_rate_ki))
+    x0 = initial_state(p) if sc.initial_state is None else np.asarray(sc.initial_state(p), dtype=float)
+    preload = 0.0
     if sc.hand_launch_height_m is not None:
         w0 = sc.schedule(0.0, p).omega_z_rad_s or p.control.omega_z_target_rad_s
         x0 = initial_state(p, position=(0.0, 0.0, sc.hand_launch_height_m), omega_z_rad_s=w0)
-        pi.reset(trim_throttle(p, w0, sc.hand_launch_height_m, options))
+        preload = trim_throttle(p, w0, sc.hand_launch_height_m, options)
+    if controller is None:
+        controller = (sc.controller(p, options, x0) if sc.controller is not None
+                      else OmegaLockController(p, sc.schedule, preload))
     sim = Simulator(p, options, sim_config, extra_physics, x0=x0)
     sensors = SensorSuite(p, rng, noise=sensor_noise)
     clocks = {
@@ -156,25 +224,21 @@ def run_scenario(p: VehicleParams, scenario: str | Scenario, seed: int, out: str
         "mocap": SampleClock(p.sensors.mocap_rate_hz, dt),
         "gt": SampleClock(ground_truth_rate_hz, dt),
     }
-    th_hover = p.actuators.hover_wing_angle_rad
     n_ticks = int(math.ceil(duration / (steps_per_tick * dt)))
     wall0 = time.perf_counter()
     error = None
     max_h = float(x0[2])
     omega_hist: list[tuple[float, float]] = []
+    snapshot = SensorSnapshot()
     writer = RecordingWriter(out)
     try:
-        writer.write(names.TOPIC_MODE, ModeSample(0, "HOVER"))
-        last_gyro_z = float(sim.x[12])  # before the first IMU sample: the launch rate
+        mode = controller.mode
+        writer.write(names.TOPIC_MODE, ModeSample(0, mode))
         for _tick in range(n_ticks):
-            t = sim.t
-            sp = sc.schedule(t, p)
-            if sp.throttle is not None:
-                thr = sp.throttle
-            else:
-                target = p.control.omega_z_target_rad_s if sp.omega_z_rad_s is None else sp.omega_z_rad_s
-                thr = pi.update(last_gyro_z, target, steps_per_tick * dt)
-            cmd = np.array([thr, thr, sp.flap_collective_rad, sp.flap_collective_rad, th_hover, th_hover])
+            cmd = np.asarray(controller.update(sim.t, snapshot, steps_per_tick * dt), dtype=float)
+            if controller.mode != mode:
+                mode = controller.mode
+                writer.write(names.TOPIC_MODE, ModeSample(sim.stamp_ns, mode))
             writer.write(names.TOPIC_ACTUATORS, ActuatorSample(sim.stamp_ns, tuple(float(c) for c in cmd)))
             i0 = sim.step_index
             x_before = sim.x
@@ -185,15 +249,15 @@ def run_scenario(p: VehicleParams, scenario: str | Scenario, seed: int, out: str
                 idx = i0 + k
                 stamp = int(round(idx * dt * 1e9))
                 x = x_before if k == 0 else xs[k - 1]
-                sf_next = sfs[k]
                 if clocks["imu"].due(idx):
-                    s = sensors.imu(stamp, x, sf_next)
-                    last_gyro_z = s.gyro_rad_s[2]
-                    writer.write(names.TOPIC_IMU, s)
+                    snapshot.imu = sensors.imu(stamp, x, sfs[k])
+                    writer.write(names.TOPIC_IMU, snapshot.imu)
                 if clocks["mag"].due(idx):
-                    writer.write(names.TOPIC_MAG, sensors.mag(stamp, x))
+                    snapshot.mag = sensors.mag(stamp, x)
+                    writer.write(names.TOPIC_MAG, snapshot.mag)
                 if clocks["mocap"].due(idx):
-                    writer.write(names.TOPIC_MOCAP_POSE, sensors.mocap(stamp, x))
+                    snapshot.pose = sensors.mocap(stamp, x)
+                    writer.write(names.TOPIC_MOCAP_POSE, snapshot.pose)
                 if clocks["gt"].due(idx):
                     writer.write(names.TOPIC_GROUND_TRUTH, sensors.ground_truth(stamp, x))
             max_h = max(max_h, float(np.max(xs[:, 2])))
