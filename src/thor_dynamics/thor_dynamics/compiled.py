@@ -25,7 +25,7 @@ import numpy as np
 
 from .model import NU, NX, ModelOptions
 from .params import VehicleParams
-from .symbolic import build_dynamics, build_rigid, build_wrench
+from .symbolic import build_parametric_functions
 
 _SOURCES = ("model.py", "section.py", "ops.py", "symbolic.py", "compiled.py", "data/naca0012_sheldahl_klimas.csv")
 _HERE = Path(__file__).resolve().parent
@@ -37,11 +37,13 @@ _DRIVER = r"""
 static casadi_int thor_iw[THOR_SZ_IW + 1];
 static casadi_real thor_w[THOR_SZ_W + 1];
 
+static const double *thor_theta = 0;
+
 static int thor_eval(const double *x, const double *u, const double *e, const double *wind,
                      double *xd, double *sf) {
   const casadi_real *arg[THOR_SZ_ARG];
   casadi_real *res[THOR_SZ_RES];
-  arg[0] = x; arg[1] = u; arg[2] = e; arg[3] = wind;
+  arg[0] = x; arg[1] = u; arg[2] = e; arg[3] = wind; arg[4] = thor_theta;
   res[0] = xd; res[1] = sf;
   return thor_f(arg, res, thor_iw, thor_w, 0);
 }
@@ -49,7 +51,7 @@ static int thor_eval(const double *x, const double *u, const double *e, const do
 static int thor_eval_wrench(const double *x, const double *u, const double *wind, double *w6) {
   const casadi_real *arg[THOR_SZ_ARG];
   casadi_real *res[THOR_SZ_RES];
-  arg[0] = x; arg[1] = u; arg[2] = wind;
+  arg[0] = x; arg[1] = u; arg[2] = wind; arg[3] = thor_theta;
   res[0] = w6;
   return thor_wrench(arg, res, thor_iw, thor_w, 0);
 }
@@ -57,7 +59,7 @@ static int thor_eval_wrench(const double *x, const double *u, const double *wind
 static int thor_eval_rigid(const double *x, const double *u, const double *w6, double *xd, double *sf) {
   const casadi_real *arg[THOR_SZ_ARG];
   casadi_real *res[THOR_SZ_RES];
-  arg[0] = x; arg[1] = u; arg[2] = w6;
+  arg[0] = x; arg[1] = u; arg[2] = w6; arg[3] = thor_theta;
   res[0] = xd; res[1] = sf;
   return thor_rigid(arg, res, thor_iw, thor_w, 0);
 }
@@ -75,11 +77,13 @@ static void thor_stage(int mode, const double *x, const double *u, const double 
    sf_out: n x 3 specific force at the start of each step. Returns 0, or 1 + the index of
    the first step that produced a non-finite state. */
 int thor_rollout(int mode, const double *x0, const double *u_seq, int u_stride, const double *e_seq,
-                 int e_stride, const double *wind, double dt, int n, double *x_out, double *sf_out) {
+                 int e_stride, const double *wind, const double *theta, double dt, int n,
+                 double *x_out, double *sf_out) {
   double x[THOR_NX], xt[THOR_NX], k1[THOR_NX], k2[THOR_NX], k3[THOR_NX], k4[THOR_NX], sf[3], sfd[3];
   double w6[6], wmid[6], wend[6];
   int i, j;
   memcpy(x, x0, sizeof(x));
+  thor_theta = theta;
   for (i = 0; i < n; ++i) {
     const double *u = u_seq + (long)i * u_stride;
     const double *e = e_seq + (long)i * e_stride;
@@ -116,11 +120,13 @@ int thor_rollout(int mode, const double *x0, const double *u_seq, int u_stride, 
 /* b vehicles, each n steps (the batch benchmark and parallel fits). Arrays are
    vehicle-major: x0 b x NX, u_seq b x n x NU, e_seq b x n x 6, x_out b x n x NX, sf_out b x n x 3. */
 int thor_rollout_batch(int mode, int b, const double *x0, const double *u_seq, const double *e_seq,
-                       const double *wind, double dt, int n, double *x_out, double *sf_out) {
+                       const double *wind, const double *theta, int n_theta, double dt, int n,
+                       double *x_out, double *sf_out) {
   int k, rc, worst = 0;
   for (k = 0; k < b; ++k) {
     rc = thor_rollout(mode, x0 + (long)k * THOR_NX, u_seq + (long)k * n * THOR_NU, THOR_NU,
-                      e_seq + (long)k * n * 6, 6, wind, dt, n, x_out + (long)k * n * THOR_NX,
+                      e_seq + (long)k * n * 6, 6, wind, theta + (long)k * n_theta, dt, n,
+                      x_out + (long)k * n * THOR_NX,
                       sf_out + (long)k * n * 3);
     if (rc && !worst) worst = rc;
   }
@@ -138,8 +144,9 @@ def cache_dir() -> Path:
     return Path(d) if d else Path.home() / ".cache" / "thor_dynamics"
 
 
-def model_key(p: VehicleParams, opts: ModelOptions) -> str:
+def model_key(p: VehicleParams, opts: ModelOptions, free: tuple[str, ...] = ()) -> str:
     h = hashlib.sha256()
+    h.update(repr(tuple(free)).encode())
     h.update(str(getattr(ca, "__version__", "?")).encode())
     for name in _SOURCES:
         h.update((_HERE / name).read_bytes())
@@ -148,11 +155,11 @@ def model_key(p: VehicleParams, opts: ModelOptions) -> str:
     return h.hexdigest()[:20]
 
 
-def _build(p: VehicleParams, opts: ModelOptions, target: Path) -> None:
+def _build(p: VehicleParams, opts: ModelOptions, target: Path, free: tuple[str, ...] = ()) -> None:
     cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
     if cc is None:
         raise CompileError("no C compiler found (install gcc, or use backend='numpy')")
-    funcs = [build_dynamics(p, opts, name="thor_f"), build_wrench(p, opts), build_rigid(p, opts)]
+    funcs = list(build_parametric_functions(p, opts, free))
     with tempfile.TemporaryDirectory(prefix="thor_cg_") as tmp:
         cg = ca.CodeGenerator("thor_model.c", {"with_header": False, "casadi_int": "long long int"})
         for f in funcs:
@@ -177,26 +184,36 @@ def _build(p: VehicleParams, opts: ModelOptions, target: Path) -> None:
 
 @dataclass
 class CompiledModel:
-    """ctypes handle on the compiled dynamics of one parameter set and option set."""
+    """ctypes handle on the compiled dynamics of one parameter set and option set.
+
+    ``free`` names parameters (``group.key``) that stay inputs of the compiled code: pass
+    their values as ``theta`` to :meth:`rollout` (default: their values in ``params``).
+    """
 
     params: VehicleParams
     options: ModelOptions
     path: Path
+    free: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         lib = ctypes.CDLL(str(self.path))
         self._rollout = lib.thor_rollout
         self._rollout.restype = ctypes.c_int
         vp, ci, cd = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
-        self._rollout.argtypes = [ci, vp, vp, ci, vp, ci, vp, cd, ci, vp, vp]
+        self._rollout.argtypes = [ci, vp, vp, ci, vp, ci, vp, vp, cd, ci, vp, vp]
         self._batch = lib.thor_rollout_batch
         self._batch.restype = ctypes.c_int
-        self._batch.argtypes = [ci, ci, vp, vp, vp, vp, cd, ci, vp, vp]
+        self._batch.argtypes = [ci, ci, vp, vp, vp, vp, vp, ci, cd, ci, vp, vp]
+        vals = []
+        for key in self.free:
+            g, k = key.split(".")
+            vals.append(float(getattr(getattr(self.params, g), k)))
+        self.theta_default = np.array(vals + [0.0])  # never an empty buffer
 
     def rollout(self, x0: np.ndarray, u: np.ndarray, dt: float, n: int | None = None,
                 extra: np.ndarray | None = None, wind: np.ndarray | None = None,
-                out: tuple[np.ndarray, np.ndarray] | None = None, integrator: str = "rk4"
-                ) -> tuple[np.ndarray, np.ndarray, int]:
+                out: tuple[np.ndarray, np.ndarray] | None = None, integrator: str = "rk4",
+                theta: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int]:
         """Integrate ``n`` steps. ``u``: (NU,) held, or (n, NU). Returns (states (n, NX), sf (n, 3), rc).
 
         ``integrator``: ``"rk4"`` evaluates the whole model at every stage; ``"rk4-mid"``
@@ -224,22 +241,40 @@ class CompiledModel:
             sf = np.empty((n, 3))
         else:
             xs, sf = out
+        th = self._theta(theta)
         rc = self._rollout(INTEGRATORS[integrator], x0.ctypes.data, u.ctypes.data, u_stride, extra.ctypes.data, e_stride,
-                           wind.ctypes.data, dt, n, xs.ctypes.data, sf.ctypes.data)
+                           wind.ctypes.data, th.ctypes.data, dt, n, xs.ctypes.data, sf.ctypes.data)
         return xs, sf, rc
 
+    def _theta(self, theta: np.ndarray | None) -> np.ndarray:
+        if theta is None:
+            return self.theta_default
+        th = np.ascontiguousarray(theta, dtype=float).reshape(-1)
+        if th.shape != (len(self.free),):
+            raise ValueError(f"theta must have {len(self.free)} values ({', '.join(self.free)}), got {th.shape}")
+        return np.concatenate([th, [0.0]])
+
     def rollout_batch(self, x0: np.ndarray, u: np.ndarray, dt: float, extra: np.ndarray | None = None,
-                      wind: np.ndarray | None = None, integrator: str = "rk4") -> tuple[np.ndarray, np.ndarray, int]:
-        """``x0`` (b, NX), ``u`` (b, n, NU) -> states (b, n, NX), sf (b, n, 3), rc."""
+                      wind: np.ndarray | None = None, integrator: str = "rk4",
+                      theta: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+        """``x0`` (b, NX), ``u`` (b, n, NU), ``theta`` (b, n_free) -> states (b, n, NX), sf (b, n, 3), rc."""
         x0 = np.ascontiguousarray(x0, dtype=float)
         u = np.ascontiguousarray(u, dtype=float)
         b, n, _ = u.shape
         extra = np.zeros((b, n, 6)) if extra is None else np.ascontiguousarray(extra, dtype=float)
         wind = _ZERO3 if wind is None else np.ascontiguousarray(wind, dtype=float)
+        nf = len(self.free)
+        if theta is None:
+            th = np.ascontiguousarray(np.tile(self.theta_default[:nf], (b, 1)).reshape(-1))
+        else:
+            th = np.ascontiguousarray(theta, dtype=float).reshape(-1)
+            if th.size != b * nf:
+                raise ValueError(f"theta must be ({b}, {nf}), got {np.shape(theta)}")
+        th = np.concatenate([th, [0.0]])
         xs = np.empty((b, n, NX))
         sf = np.empty((b, n, 3))
-        rc = self._batch(INTEGRATORS[integrator], b, x0.ctypes.data, u.ctypes.data, extra.ctypes.data, wind.ctypes.data, dt, n,
-                         xs.ctypes.data, sf.ctypes.data)
+        rc = self._batch(INTEGRATORS[integrator], b, x0.ctypes.data, u.ctypes.data, extra.ctypes.data, wind.ctypes.data,
+                         th.ctypes.data, nf, dt, n, xs.ctypes.data, sf.ctypes.data)
         return xs, sf, rc
 
 
@@ -249,14 +284,19 @@ _ZERO3 = np.zeros(3)
 _LOADED: dict[str, CompiledModel] = {}
 
 
-def compiled_model(p: VehicleParams, opts: ModelOptions = ModelOptions()) -> CompiledModel:
-    """The compiled model for ``(p, opts)``, built on first use and cached on disk."""
-    key = model_key(p, opts)
+def compiled_model(p: VehicleParams, opts: ModelOptions = ModelOptions(), free: tuple[str, ...] = ()) -> CompiledModel:
+    """The compiled model for ``(p, opts)``, built on first use and cached on disk.
+
+    ``free``: parameters kept as run-time inputs (``theta`` of :meth:`CompiledModel.rollout`),
+    so that a fit can vary them without recompiling.
+    """
+    free = tuple(free)
+    key = model_key(p, opts, free)
     if key in _LOADED:
         return _LOADED[key]
     target = cache_dir() / f"thor_{key}.so"
     if not target.exists():
-        _build(p, opts, target)
-    cm = CompiledModel(p, opts, target)
+        _build(p, opts, target, free)
+    cm = CompiledModel(p, opts, target, free)
     _LOADED[key] = cm
     return cm

@@ -54,6 +54,44 @@ def build_rigid(p: VehicleParams, opts: ModelOptions = ModelOptions(), name: str
     return ca.Function(name, [x, u, w6], [ca.vertcat(*xd), ca.vertcat(*sf)], ["x", "u", "wrench"], ["xdot", "specific_force"])
 
 
+def substitute_parameters(p: VehicleParams, free: Sequence[str]) -> tuple[VehicleParams, Any]:
+    """Replace the parameters named ``group.key`` by the entries of a symbol ``theta``."""
+    theta = ca.SX.sym("theta", len(free))
+    groups: dict[str, dict[str, Any]] = {}
+    for i, key in enumerate(free):
+        g, _, k = key.partition(".")
+        if not (hasattr(p, g) and dataclasses.is_dataclass(getattr(p, g)) and hasattr(getattr(p, g), k)):
+            raise KeyError(f"unknown parameter {key!r} (expected group.key, e.g. 'hover_aero.k_wl')")
+        if not isinstance(getattr(getattr(p, g), k), float):
+            raise KeyError(f"parameter {key!r} is not a scalar float and cannot be made free")
+        groups.setdefault(g, {})[k] = theta[i]
+    ps = dataclasses.replace(p, **{g: dataclasses.replace(getattr(p, g), **kv) for g, kv in groups.items()})
+    return ps, theta
+
+
+def build_parametric_functions(p: VehicleParams, opts: ModelOptions, free: Sequence[str]
+                               ) -> tuple[ca.Function, ca.Function, ca.Function]:
+    """(f, wrench, rigid) as in :func:`build_dynamics`, :func:`build_wrench`, :func:`build_rigid`,
+    each with one more input ``theta`` holding the parameters named in ``free`` (may be empty).
+
+    Used by the compiled model so that fits change parameters without recompiling.
+    """
+    ps, theta = substitute_parameters(p, free)
+    x = ca.SX.sym("x", NX)
+    u = ca.SX.sym("u", NU)
+    extra = ca.SX.sym("extra", 6)
+    wind = ca.SX.sym("wind", 3)
+    w6 = ca.SX.sym("wrench", 6)
+    xs, us, ws = [x[i] for i in range(NX)], [u[i] for i in range(NU)], [wind[i] for i in range(3)]
+    xd, sf = derivative(xs, us, ps, opts, CASADI, [extra[i] for i in range(3)], [extra[3 + i] for i in range(3)], ws)
+    f = ca.Function("thor_f", [x, u, extra, wind, theta], [ca.vertcat(*xd), ca.vertcat(*sf)])
+    wr = wrench(xs, us, ps, opts, CASADI, ws)
+    w = ca.Function("thor_wrench", [x, u, wind, theta], [ca.vertcat(*wr.force_body, *wr.torque_body)])
+    xd2, sf2 = rigid_derivative(xs, us, [w6[i] for i in range(3)], [w6[3 + i] for i in range(3)], ps, opts, CASADI)
+    r = ca.Function("thor_rigid", [x, u, w6, theta], [ca.vertcat(*xd2), ca.vertcat(*sf2)])
+    return f, w, r
+
+
 def build_dynamics_with_parameters(p: VehicleParams, opts: ModelOptions, free: Sequence[str],
                                    name: str = "thor_fp") -> tuple[ca.Function, list[str]]:
     """Dynamics with some parameters as inputs: ``f(x, u, extra, wind, theta)``.
@@ -61,21 +99,7 @@ def build_dynamics_with_parameters(p: VehicleParams, opts: ModelOptions, free: S
     ``free`` names parameters as ``group.key`` (e.g. ``"hover_aero.k_wl"``); ``theta`` holds
     them in that order. Used for gradient-based fitting by the analysis.
     """
-    theta = ca.SX.sym("theta", len(free))
-    groups: dict[str, dict[str, Any]] = {}
-    for i, key in enumerate(free):
-        g, k = key.split(".")
-        if not hasattr(getattr(p, g), k):
-            raise KeyError(f"unknown parameter {key!r}")
-        groups.setdefault(g, {})[k] = theta[i]
-    ps = dataclasses.replace(p, **{g: dataclasses.replace(getattr(p, g), **kv) for g, kv in groups.items()})
-    x = ca.SX.sym("x", NX)
-    u = ca.SX.sym("u", NU)
-    extra = ca.SX.sym("extra", 6)
-    wind = ca.SX.sym("wind", 3)
-    xd, sf = derivative([x[i] for i in range(NX)], [u[i] for i in range(NU)], ps, opts, CASADI,
-                        [extra[i] for i in range(3)], [extra[3 + i] for i in range(3)], [wind[i] for i in range(3)])
-    f = ca.Function(name, [x, u, extra, wind, theta], [ca.vertcat(*xd), ca.vertcat(*sf)])
+    f, _, _ = build_parametric_functions(p, opts, free)
     return f, list(free)
 
 
