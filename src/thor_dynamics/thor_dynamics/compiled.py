@@ -209,6 +209,16 @@ class CompiledModel:
             g, k = key.split(".")
             vals.append(float(getattr(getattr(self.params, g), k)))
         self.theta_default = np.array(vals + [0.0])  # never an empty buffer
+        # persistent buffers with cached addresses for short rollouts: numpy's .ctypes.data
+        # costs ~3 us per access, more than a 1 kHz step of the model itself
+        self._sx = np.zeros(NX)
+        self._su = np.zeros(NU)
+        self._se = np.zeros(6)
+        self._sw = np.zeros(3)
+        self._sth = self.theta_default.copy()
+        self._sxs = np.zeros((_SHORT, NX))
+        self._ssf = np.zeros((_SHORT, 3))
+        self._addr = [a.ctypes.data for a in (self._sx, self._su, self._se, self._sw, self._sth, self._sxs, self._ssf)]
 
     def rollout(self, x0: np.ndarray, u: np.ndarray, dt: float, n: int | None = None,
                 extra: np.ndarray | None = None, wind: np.ndarray | None = None,
@@ -221,6 +231,8 @@ class CompiledModel:
         step (linear in time over the step); ``"rk4-hold"`` once (held over the step). The
         rigid body, gravity and contact are always integrated with RK4.
         """
+        if out is None and (n or 1) <= _SHORT and np.ndim(u) == 1 and (extra is None or np.ndim(extra) == 1):
+            return self._rollout_short(x0, u, dt, n or 1, extra, wind, integrator, theta)
         x0 = np.ascontiguousarray(x0, dtype=float)
         u = np.ascontiguousarray(u, dtype=float)
         if u.ndim == 1:
@@ -245,6 +257,27 @@ class CompiledModel:
         rc = self._rollout(INTEGRATORS[integrator], x0.ctypes.data, u.ctypes.data, u_stride, extra.ctypes.data, e_stride,
                            wind.ctypes.data, th.ctypes.data, dt, n, xs.ctypes.data, sf.ctypes.data)
         return xs, sf, rc
+
+    def _rollout_short(self, x0: np.ndarray, u: np.ndarray, dt: float, n: int, extra: np.ndarray | None,
+                       wind: np.ndarray | None, integrator: str, theta: np.ndarray | None
+                       ) -> tuple[np.ndarray, np.ndarray, int]:
+        self._sx[:] = x0
+        self._su[:] = u
+        if extra is None:
+            self._se.fill(0.0)
+        else:
+            self._se[:] = extra
+        if wind is None:
+            self._sw.fill(0.0)
+        else:
+            self._sw[:] = wind
+        if theta is not None:
+            self._sth[:] = self._theta(theta)
+        a = self._addr
+        rc = self._rollout(INTEGRATORS[integrator], a[0], a[1], 0, a[2], 0, a[3], a[4], dt, n, a[5], a[6])
+        if theta is not None:
+            self._sth[:] = self.theta_default
+        return self._sxs[:n].copy(), self._ssf[:n].copy(), rc
 
     def _theta(self, theta: np.ndarray | None) -> np.ndarray:
         if theta is None:
@@ -279,6 +312,7 @@ class CompiledModel:
 
 
 INTEGRATORS = {"rk4": 0, "rk4-hold": 1, "rk4-mid": 2}
+_SHORT = 64
 _ZERO6 = np.zeros(6)
 _ZERO3 = np.zeros(3)
 _LOADED: dict[str, CompiledModel] = {}

@@ -71,12 +71,12 @@ class StateView:
     __slots__ = ("position", "velocity", "quaternion", "angular_velocity", "height", "wing_angles")
 
     def __init__(self, x: np.ndarray) -> None:
+        frozen = np.array(x, dtype=float)
+        frozen.flags.writeable = False  # slices of a read-only array are read-only too
         for name, sl in (("position", IP), ("velocity", IV), ("quaternion", IQ), ("angular_velocity", IW),
                          ("wing_angles", slice(13, 15))):
-            a = np.array(x[sl], dtype=float)
-            a.flags.writeable = False
-            object.__setattr__(self, name, a)
-        object.__setattr__(self, "height", float(x[2]))
+            object.__setattr__(self, name, frozen[sl])
+        object.__setattr__(self, "height", float(frozen[2]))
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError("the simulator state is read-only for plug-ins")
@@ -94,6 +94,10 @@ class CommandGuard:
     last: np.ndarray
     clamped: np.ndarray = field(default_factory=lambda: np.zeros(NU, dtype=int))
     rejected: np.ndarray = field(default_factory=lambda: np.zeros(NU, dtype=int))
+
+    def __post_init__(self) -> None:
+        self._lo = self.lower.tolist()
+        self._hi = self.upper.tolist()
 
     @classmethod
     def for_vehicle(cls, p: VehicleParams) -> "CommandGuard":
@@ -114,6 +118,10 @@ class CommandGuard:
             raw = np.asarray(command, dtype=float).reshape(-1)
             if raw.shape != (NU,):
                 raise ValueError(f"command must have {NU} values ({', '.join(ACTUATOR_NAMES)}), got {raw.shape}")
+        # the common case in one cheap pass (NaN fails every comparison)
+        if all(lo <= v <= hi for v, lo, hi in zip(raw.tolist(), self._lo, self._hi)):
+            self.last = raw.copy()
+            return raw.copy()
         bad = ~np.isfinite(raw)
         self.rejected += bad
         value = np.where(bad, self.last, raw)
