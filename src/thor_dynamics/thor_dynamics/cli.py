@@ -24,14 +24,15 @@ def _fail(msg: str, code: int = EXIT_BAD_INPUT) -> int:
 def sim_main(argv: Sequence[str] | None = None) -> int:
     from .model import GROUND_EFFECT_FORMS, ModelOptions
     from .params import ParameterError, load_vehicle
-    from .scenarios import SCENARIOS, run_scenario
+    from .scenarios import all_scenarios, run_scenario
     from .simulator import INTEGRATOR_NAMES, ExtraPhysicsError, SimConfig
 
+    scenarios = all_scenarios()
     ap = argparse.ArgumentParser(prog="thor-sim", description="THOR headless simulator (no ROS graph needed)")
     sub = ap.add_subparsers(dest="cmd", required=True)
     run = sub.add_parser("run", help="run a scenario and record it")
     run.add_argument("--vehicle", default="spartan", help="spartan, mini, or a vehicle YAML file")
-    run.add_argument("--scenario", default="hover", help=f"one of: {', '.join(SCENARIOS)}")
+    run.add_argument("--scenario", default="hover", help=f"one of: {', '.join(scenarios)}")
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--out", required=True, help="recording: a rosbag2 folder, or a file ending in .mcap")
     run.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
@@ -47,11 +48,11 @@ def sim_main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     if args.cmd == "list":
-        for s in SCENARIOS.values():
+        for s in scenarios.values():
             print(f"{s.name:16s} {s.duration_s:5.0f} s  {s.description}")
         return 0
-    if args.scenario not in SCENARIOS:
-        return _fail(f"--scenario {args.scenario!r}: unknown; choose one of {', '.join(SCENARIOS)}")
+    if args.scenario not in scenarios:
+        return _fail(f"--scenario {args.scenario!r}: unknown; choose one of {', '.join(scenarios)}")
     try:
         p = load_vehicle(args.vehicle)
         opts = ModelOptions.from_spec(args.disable, args.ground_effect)

@@ -155,6 +155,19 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
+def all_scenarios() -> dict[str, Scenario]:
+    """These scenarios plus the closed-loop ones of ``thor_control.scenarios`` (when present)."""
+    merged = dict(SCENARIOS)
+    try:
+        from thor_control.scenarios import CONTROL_SCENARIOS  # type: ignore[import-not-found]
+    except ModuleNotFoundError as exc:
+        if exc.name not in ("thor_control.scenarios", "thor_control"):
+            raise
+        return merged
+    merged.update(CONTROL_SCENARIOS)
+    return merged
+
+
 def trim_throttle(p: VehicleParams, omega_z_rad_s: float, height_m: float, opts: ModelOptions = ModelOptions()) -> float:
     """Throttle (both motors) at which omega_z is steady at ``height_m`` (no vertical motion)."""
     x = initial_state(p, position=(0.0, 0.0, height_m), omega_z_rad_s=omega_z_rad_s)
@@ -200,7 +213,13 @@ def run_scenario(p: VehicleParams, scenario: str | Scenario, seed: int, out: str
     The recording is closed in every case, so whatever was recorded before an error stays
     readable.
     """
-    sc = SCENARIOS[scenario] if isinstance(scenario, str) else scenario
+    if isinstance(scenario, str):
+        known = all_scenarios()
+        if scenario not in known:
+            raise ValueError(f"unknown scenario {scenario!r}; known: {', '.join(known)}")
+        sc = known[scenario]
+    else:
+        sc = scenario
     duration = sc.duration_s if duration_s is None else float(duration_s)
     if not duration > 0:
         raise ValueError(f"duration must be > 0 s, got {duration}")
