@@ -1,0 +1,390 @@
+"""Controller node ``thor_controller``: wraps a pure ``Controller`` object in ROS.
+
+The controller is any object of the protocol of :class:`thor_dynamics.scenarios.Controller`
+(attribute ``mode``, ``update(t, sensors, dt_s) -> command (6,)``), built by a factory named
+by import path in the ``controller`` parameter (``"package.module:factory"``, called as
+``factory(params, model_options, x0)`` like ``Scenario.controller``); the default ``""`` is
+the scenario's own (today the omega lock of Eq. (22), :class:`OmegaLockController`).
+
+:class:`ControlLoop` (no ROS) holds the latest sensor samples and the pending tick and
+decides when to compute; :class:`ControllerNode` converts messages and publishes
+``/thor/actuators`` (stamped with the tick), ``/thor/mode`` (latched, on change),
+``/thor/setpoint/body_rate`` (on change, when the controller exposes a setpoint) and
+``/thor/diagnostics`` (1 Hz of sim time); a message on ``/thor/command/transition`` calls
+``controller.request_transition()`` where the controller has one (the FT sequencer).
+
+Lockstep (docs/nodes.md): on a :class:`~thor_msgs_py.convert.SimTick` the loop waits until it
+holds the sensor samples the tick names (at most ``sensor_wait_s`` of wall time, then it
+computes with what it has and counts a late tick), so that the same seed gives the same
+commands run after run. In realtime (``tick.lockstep`` false) it computes at once.
+"""
+from __future__ import annotations
+
+import importlib
+import json
+import math
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
+from thor_dynamics.model import GROUND_EFFECT_FORMS, ModelOptions
+from thor_dynamics.params import VehicleParams, load_vehicle
+from thor_dynamics.scenarios import Controller, OmegaLockController, SensorSnapshot
+from thor_dynamics.sim_node import find_scenario, scenario_start
+from thor_msgs_py import convert, names, qos, topics_ext
+from thor_msgs_py.convert import BodyRateSetpoint, SimTick
+from thor_msgs_py.ros_params import ParameterError, ParamSpec
+from thor_msgs_py.samples import ActuatorSample, ImuSample, MagSample, ModeSample, PoseSample
+
+PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("vehicle", "spartan", "vehicle: 'spartan', 'mini' or a YAML path (as the simulator's)"),
+    ParamSpec("scenario", "hover", "scenario: its controller, schedule and start (as the simulator's)"),
+    ParamSpec("controller", "", "controller factory 'package.module:factory', called as "
+              "factory(params, model_options, x0); '' = the scenario's own"),
+    ParamSpec("disable", (), "model effects switched off (passed to the factory in ModelOptions)"),
+    ParamSpec("ground_effect", "cheeseman_bennett", "ground-effect form (ModelOptions)",
+              choices=tuple(GROUND_EFFECT_FORMS)),
+    ParamSpec("control_rate_hz", 250.0, "nominal control rate, Hz (dt of the first tick)", 1.0, 1000.0),
+    ParamSpec("sensor_qos", "best_effort", "reliability of the sensor subscriptions",
+              choices=("best_effort", "reliable")),
+    ParamSpec("sensor_wait_s", 0.5, "lockstep: wall time to wait for a tick's sensor samples, s", 0.0, 60.0),
+    ParamSpec("summary_file", "", "write a JSON summary (messages published) here at exit"),
+)
+
+
+@dataclass(frozen=True)
+class ControllerNodeConfig:
+    """The controller node's parameters, checked (see :data:`PARAMS`)."""
+
+    vehicle: str = "spartan"
+    scenario: str = "hover"
+    controller: str = ""
+    disable: tuple[str, ...] = ()
+    ground_effect: str = "cheeseman_bennett"
+    control_rate_hz: float = 250.0
+    sensor_qos: str = "best_effort"
+    sensor_wait_s: float = 0.5
+    summary_file: str = ""
+
+    def __post_init__(self) -> None:
+        for spec in PARAMS:
+            spec.check(getattr(self, spec.name))
+        find_scenario(self.scenario)
+
+    def model_options(self) -> ModelOptions:
+        """The :class:`ModelOptions` passed to the factory."""
+        return ModelOptions.from_spec(",".join(self.disable), self.ground_effect)
+
+
+def load_factory(spec: str) -> Callable[[VehicleParams, ModelOptions, np.ndarray], Controller]:
+    """Import a controller factory ``package.module:callable``.
+
+    Raises
+    ------
+    ValueError
+        Naming the spec and what is wrong (form, module, attribute, not callable).
+    """
+    if spec.count(":") != 1 or not all(spec.split(":")):
+        raise ValueError(f"controller {spec!r}: expected 'package.module:factory'")
+    mod_name, attr = spec.split(":")
+    try:
+        module = importlib.import_module(mod_name)
+    except Exception as exc:  # noqa: BLE001 - any import failure is reported with the name
+        raise ValueError(f"controller {spec!r}: cannot import {mod_name!r}: {exc}") from None
+    obj: Any = module
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"controller {spec!r}: {mod_name!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise ValueError(f"controller {spec!r}: {attr!r} is not callable")
+    return obj  # type: ignore[no-any-return]
+
+
+def build_controller(cfg: ControllerNodeConfig, p: VehicleParams | None = None) -> Controller:
+    """The controller of ``cfg``: the factory's, or the scenario's own (omega lock)."""
+    p = load_vehicle(cfg.vehicle) if p is None else p
+    sc = find_scenario(cfg.scenario)
+    opts = cfg.model_options()
+    x0, preload = scenario_start(p, sc, opts)
+    if cfg.controller:
+        ctrl = load_factory(cfg.controller)(p, opts, x0)
+    elif sc.controller is not None:
+        ctrl = sc.controller(p, opts, x0)
+    else:
+        ctrl = OmegaLockController(p, sc.schedule, preload)
+    if not isinstance(getattr(ctrl, "mode", None), str) or not callable(getattr(ctrl, "update", None)):
+        raise ValueError(f"controller {cfg.controller or cfg.scenario!r}: the factory's result has no "
+                         "'mode' string or no 'update' method (the Controller protocol)")
+    return ctrl
+
+
+def body_rate_setpoint(controller: Any, t: float) -> tuple[float, float, float] | None:
+    """The controller's body-rate setpoint (rad/s, NaN on free axes), if it exposes one.
+
+    A controller may offer ``body_rate_setpoint(t) -> (3,)``, or a ``last_setpoint`` with
+    ``body_rate_rad_s`` / ``yaw_rate_rad_s`` (thor_transition's ``FtSetpoint``); for the
+    omega lock the z setpoint is read from its schedule (Eq. 22 controls omega_z only).
+    """
+    fn = getattr(controller, "body_rate_setpoint", None)
+    if callable(fn):
+        v = tuple(float(x) for x in fn(t))
+        return (v[0], v[1], v[2])
+    last = getattr(controller, "last_setpoint", None)  # thor_transition's FtFlightController
+    if last is not None:
+        rates = getattr(last, "body_rate_rad_s", None)
+        if rates is not None:
+            return (float(rates[0]), float(rates[1]), float(rates[2]))
+        wz = getattr(last, "yaw_rate_rad_s", None)
+        return None if wz is None else (math.nan, math.nan, float(wz))
+    if isinstance(controller, OmegaLockController):
+        sp = controller.schedule(t, controller.p)
+        if sp.throttle is not None:
+            return None
+        wz = controller.p.control.omega_z_target_rad_s if sp.omega_z_rad_s is None else sp.omega_z_rad_s
+        return (math.nan, math.nan, float(wz))
+    return None
+
+
+class ControlLoop:
+    """When and with what the controller runs (no ROS).
+
+    Parameters
+    ----------
+    controller : Controller
+    nominal_dt_s : float
+        dt of the first tick, s (later ticks: the difference of the tick stamps).
+    """
+
+    def __init__(self, controller: Controller, nominal_dt_s: float) -> None:
+        self.controller = controller
+        self.snapshot = SensorSnapshot()
+        self.nominal_dt_s = nominal_dt_s
+        self.pending: SimTick | None = None
+        self.pending_since = 0.0
+        self.last_tick_ns: int | None = None
+        self.late_ticks = 0
+        self.skipped_ticks = 0
+        self.computed = 0
+
+    def on_imu(self, s: ImuSample) -> None:
+        self.snapshot.imu = s
+
+    def on_mag(self, s: MagSample) -> None:
+        self.snapshot.mag = s
+
+    def on_pose(self, s: PoseSample) -> None:
+        self.snapshot.pose = s
+
+    def on_tick(self, tick: SimTick, now_s: float) -> None:
+        """A new tick; a tick still pending is dropped (counted in ``skipped_ticks``)."""
+        if self.pending is not None:
+            self.skipped_ticks += 1
+        self.pending, self.pending_since = tick, now_s
+
+    def has_announced(self) -> bool:
+        """Whether the snapshot holds every sample the pending tick names."""
+        t = self.pending
+        if t is None:
+            return False
+        snap = self.snapshot
+        return all(want < 0 or (have is not None and have.stamp_ns >= want)
+                   for want, have in ((t.imu_ns, snap.imu), (t.mag_ns, snap.mag), (t.pose_ns, snap.pose)))
+
+    def ready(self, now_s: float, wait_s: float) -> bool:
+        """Whether to compute the pending tick now (samples there, realtime, or waited enough)."""
+        t = self.pending
+        if t is None:
+            return False
+        if not t.lockstep or self.has_announced():
+            return True
+        if now_s - self.pending_since >= wait_s:
+            self.late_ticks += 1
+            return True
+        return False
+
+    def compute(self) -> tuple[ActuatorSample, bool]:
+        """Run the controller for the pending tick.
+
+        Returns
+        -------
+        command : ActuatorSample
+            Stamped with the tick (the simulator matches it by stamp).
+        mode_changed : bool
+            Whether ``controller.mode`` changed in this update.
+        """
+        tick = self.pending
+        assert tick is not None
+        self.pending = None
+        dt = (self.nominal_dt_s if self.last_tick_ns is None
+              else (tick.stamp_ns - self.last_tick_ns) / 1e9)
+        self.last_tick_ns = tick.stamp_ns
+        mode = self.controller.mode
+        u = np.asarray(self.controller.update(tick.stamp_ns * 1e-9, self.snapshot, dt), dtype=float)
+        self.computed += 1
+        return ActuatorSample(tick.stamp_ns, tuple(float(c) for c in u.reshape(-1))), self.controller.mode != mode
+
+
+# =======================================================================================
+# The ROS side
+
+from rclpy.node import Node  # noqa: E402  (after thor_msgs_py.env)
+
+from thor_msgs_py.ros_params import declare_all  # noqa: E402
+
+
+class ControllerNode(Node):
+    """ROS adapter of :class:`ControlLoop` (node name ``thor_controller``).
+
+    Parameters
+    ----------
+    cfg : ControllerNodeConfig, optional
+        Instead of the ROS parameters (in-process tests).
+    controller : Controller, optional
+        Use this object instead of building one from ``cfg``.
+    **node_kwargs
+        Passed to :class:`rclpy.node.Node`.
+    """
+
+    def __init__(self, cfg: ControllerNodeConfig | None = None, controller: Controller | None = None,
+                 **node_kwargs: Any) -> None:
+        super().__init__(topics_ext.NODE_CONTROLLER, **node_kwargs)
+        if cfg is None:
+            cfg = ControllerNodeConfig(**declare_all(self, PARAMS))
+        self.cfg = cfg
+        ctrl = build_controller(cfg) if controller is None else controller
+        self.loop = ControlLoop(ctrl, 1.0 / cfg.control_rate_hz)
+        self.published: dict[str, int] = {}
+        self._wall0 = time.monotonic()
+        self._pubs = {t: self.create_publisher(convert.topic_class(t), t, qos.publisher_qos(t))
+                      for t in (names.TOPIC_ACTUATORS, names.TOPIC_MODE,
+                                topics_ext.TOPIC_SETPOINT_BODY_RATE, topics_ext.TOPIC_DIAGNOSTICS)}
+        sensor_qos = qos.SENSOR_SUB_RELIABLE if cfg.sensor_qos == "reliable" else qos.SENSOR_SUB
+        sub = self.create_subscription
+        sub(convert.topic_class(names.TOPIC_IMU), names.TOPIC_IMU,
+            lambda m: self._on_sensor(self.loop.on_imu, convert.imu_from_msg(m)), sensor_qos)
+        sub(convert.topic_class(names.TOPIC_MAG), names.TOPIC_MAG,
+            lambda m: self._on_sensor(self.loop.on_mag, convert.mag_from_msg(m)), sensor_qos)
+        sub(convert.topic_class(names.TOPIC_MOCAP_POSE), names.TOPIC_MOCAP_POSE,
+            lambda m: self._on_sensor(self.loop.on_pose, convert.pose_from_msg(m)), sensor_qos)
+        sub(convert.topic_class(topics_ext.TOPIC_SIM_TICK), topics_ext.TOPIC_SIM_TICK, self._on_tick, qos.COMMAND)
+        sub(convert.topic_class(topics_ext.TOPIC_TRANSITION_REQUEST), topics_ext.TOPIC_TRANSITION_REQUEST,
+            self._on_transition_request, qos.COMMAND)
+        self.transition_requests: list[bool] = []  # accepted or not, in order
+        self._mode = ctrl.mode
+        self._publish(names.TOPIC_MODE, ModeSample(0, ctrl.mode))
+        self._setpoint: tuple[float, ...] | None = None
+        self._next_diag_ns = 0
+        # A tick whose samples are late is computed when this timer sees the wait is over.
+        self.create_timer(0.01, self._poll)
+
+    def _publish(self, topic: str, sample: Any) -> None:
+        self._pubs[topic].publish(convert.to_msg(sample))
+        self.published[topic] = self.published.get(topic, 0) + 1
+
+    def _on_sensor(self, store: Callable[[Any], None], sample: Any) -> None:
+        store(sample)
+        self._poll()
+
+    def _on_tick(self, msg: Any) -> None:
+        self.loop.on_tick(convert.tick_from_msg(msg), time.monotonic())
+        self._poll()
+
+    def _on_transition_request(self, _msg: Any) -> None:
+        request = getattr(self.loop.controller, "request_transition", None)
+        accepted = bool(request()) if callable(request) else False
+        self.transition_requests.append(accepted)
+        if callable(request):
+            self.get_logger().info(f"transition request {'accepted' if accepted else 'refused'} "
+                                   f"in mode {self.loop.controller.mode}")
+        else:
+            self.get_logger().warning("transition request ignored: the controller has no request_transition()")
+
+    def _poll(self) -> None:
+        if not self.loop.ready(time.monotonic(), self.cfg.sensor_wait_s):
+            return
+        command, mode_changed = self.loop.compute()
+        if mode_changed:
+            self._mode = self.loop.controller.mode
+            self._publish(names.TOPIC_MODE, ModeSample(command.stamp_ns, self._mode))
+        self._publish(names.TOPIC_ACTUATORS, command)
+        sp = body_rate_setpoint(self.loop.controller, command.stamp_ns * 1e-9)
+        if sp is not None and (self._setpoint is None or not np.array_equal(sp, self._setpoint, equal_nan=True)):
+            self._setpoint = sp
+            self._publish(topics_ext.TOPIC_SETPOINT_BODY_RATE, BodyRateSetpoint(command.stamp_ns, sp))
+        if command.stamp_ns >= self._next_diag_ns:
+            self._next_diag_ns = command.stamp_ns + 1_000_000_000
+            self._diagnose(command.stamp_ns)
+
+    def _diagnose(self, stamp_ns: int) -> None:
+        ctrl = self.loop.controller
+        status = getattr(ctrl, "status", None)
+        if status is None and isinstance(ctrl, OmegaLockController):
+            status = ctrl.pi.status
+        values = (("mode", self._mode), ("computed", str(self.loop.computed)),
+                  ("late_ticks", str(self.loop.late_ticks)), ("skipped_ticks", str(self.loop.skipped_ticks)),
+                  ("transition_requests", str(len(self.transition_requests))),
+                  *convert.status_values(status))
+        level = "WARN" if self.loop.late_ticks or self.loop.skipped_ticks else "OK"
+        self._publish(topics_ext.TOPIC_DIAGNOSTICS,
+                      convert.Diagnostic(stamp_ns, topics_ext.NODE_CONTROLLER, level, self._mode, values))
+
+    def summary(self) -> dict[str, Any]:
+        """Messages published per topic and the loop's counters."""
+        return {"node": topics_ext.NODE_CONTROLLER, "published": dict(self.published),
+                "computed": self.loop.computed, "late_ticks": self.loop.late_ticks,
+                "skipped_ticks": self.loop.skipped_ticks, "mode": self._mode,
+                "transition_requests": self.transition_requests,
+                "wall_time_s": time.monotonic() - self._wall0}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point ``thor-controller-node``: run until SIGINT/SIGTERM.
+
+    Exit codes: 0 stopped, 2 bad parameter or controller factory.
+    """
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    args = list(sys.argv if argv is None else ["thor-controller-node", *argv])
+    stop = {"flag": False}
+
+    def _stop(_signum: int, _frame: Any) -> None:
+        stop["flag"] = True
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
+    node: ControllerNode | None = None
+    try:
+        try:
+            node = ControllerNode()
+        except (ParameterError, ValueError, FileNotFoundError) as exc:
+            print(f"thor-controller-node: {exc}", file=sys.stderr)
+            return 2
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while not stop["flag"]:
+            executor.spin_once(timeout_sec=0.1)
+        summary = node.summary()
+        print("thor_controller summary " + json.dumps(summary), flush=True)
+        if node.cfg.summary_file:
+            with open(node.cfg.summary_file, "w", encoding="utf-8") as f:
+                json.dump(summary, f, indent=1)
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

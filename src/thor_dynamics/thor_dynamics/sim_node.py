@@ -1,0 +1,580 @@
+"""Simulator node ``thor_sim``: steps :class:`~thor_dynamics.simulator.Simulator`, publishes
+the sensors, ground truth and ``/clock``, applies ``/thor/actuators``.
+
+A thin adapter: :class:`SimCore` (no ROS) holds the simulator, the sensor models of
+:mod:`thor_dynamics.sensors` and their sample clocks, and is the same loop as
+:func:`thor_dynamics.scenarios.run_scenario`, so that the same seed gives the same samples
+(tested). :class:`SimNode` turns its samples into messages (:mod:`thor_msgs_py.convert`).
+
+Two modes (parameter ``mode``; docs/nodes.md, "Lockstep protocol"):
+
+* ``lockstep``: sim time. At each control tick (4 ms at 250 Hz) the node publishes
+  ``/clock`` and a :class:`~thor_msgs_py.convert.SimTick` on ``/thor/sim/tick`` naming the
+  stamps of the last sensor samples, then waits for the ``/thor/actuators`` message whose
+  ``header.stamp`` is that tick; only then does it step the physics to the next tick. A
+  command that has not come within ``command_timeout_s`` (wall) is replaced by the last
+  one, and counted.
+* ``realtime``: physics at 1 kHz of wall time, sensors at their rates, ``/clock`` and the
+  tick at the control rate; the latest command received is applied.
+
+Run: ``thor-sim-node --ros-args -p vehicle:=mini -p mode:=lockstep -p duration_s:=10``
+or ``--ros-args --params-file sim.yaml`` (``thor_sim: ros__parameters: ...``).
+"""
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
+from thor_msgs_py import convert, names, qos, topics_ext
+from thor_msgs_py.convert import SimTick
+from thor_msgs_py.ros_params import ParameterError, ParamSpec
+from thor_msgs_py.samples import ClockSample, Sample
+
+from .model import GROUND_EFFECT_FORMS, ModelOptions, initial_state
+from .params import VehicleParams, load_vehicle
+from .scenarios import SCENARIOS, Scenario, trim_throttle
+from .sensors import SampleClock, SensorSuite
+from .simulator import INTEGRATOR_NAMES, ExtraPhysicsError, SimConfig, SimulationError, Simulator
+
+MODES = ("lockstep", "realtime")
+
+PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("vehicle", "spartan", "vehicle: 'spartan' (Table A.1), 'mini' (Table A.2) or a YAML path"),
+    ParamSpec("scenario", "hover", "scenario whose initial state is used: a name of "
+              "thor_dynamics.scenarios.SCENARIOS or thor_control.scenarios.CONTROL_SCENARIOS"),
+    ParamSpec("seed", 0, "seed of the sensor-noise generator", 0, 2**31 - 1),
+    ParamSpec("mode", "lockstep", "lockstep (sim time, waits for each command) or realtime (wall clock)",
+              choices=MODES),
+    ParamSpec("duration_s", 10.0, "sim time to run, s (0: until stopped)", 0.0, 1e6),
+    ParamSpec("extra_physics", (), "extra force/torque models, 'package.module:callable' (INTERFACES.md)"),
+    ParamSpec("control_rate_hz", 250.0, "control tick rate: /clock, /thor/sim/tick, commands, Hz", 1.0, 1000.0),
+    ParamSpec("imu_rate_hz", 0.0, "IMU rate, Hz (0: the vehicle's sensors.imu_rate_hz)", 0.0, 1000.0),
+    ParamSpec("mag_rate_hz", 0.0, "magnetometer rate, Hz (0: the vehicle's)", 0.0, 1000.0),
+    ParamSpec("mocap_rate_hz", 0.0, "motion-capture rate, Hz (0: the vehicle's)", 0.0, 1000.0),
+    ParamSpec("ground_truth_rate_hz", 250.0, "/thor/ground_truth/odom rate, Hz (0: off)", 0.0, 1000.0),
+    ParamSpec("sensor_noise", True, "add the sensor noise of the vehicle's sensors group"),
+    ParamSpec("disable", (), "model effects to switch off (ModelOptions field names)"),
+    ParamSpec("ground_effect", "cheeseman_bennett", "ground-effect form of Eq. (25)",
+              choices=tuple(GROUND_EFFECT_FORMS)),
+    ParamSpec("integrator", "rk4-mid", "integrator (SimConfig)", choices=tuple(INTEGRATOR_NAMES)),
+    ParamSpec("backend", "compiled", "model backend", choices=("compiled", "numpy")),
+    ParamSpec("command_timeout_s", 1.0, "lockstep: wall time to wait for a tick's command, s", 0.001, 60.0),
+    ParamSpec("start_timeout_s", 30.0, "wall time to wait for the graph (subscribers, controller), s",
+              0.0, 600.0),
+    ParamSpec("min_subscribers", 1, "subscribers every sensor/clock publisher needs before the start "
+              "(0: do not wait)", 0, 100),
+    ParamSpec("summary_file", "", "write a JSON summary (messages published, timeouts) here at exit"),
+)
+
+
+@dataclass(frozen=True)
+class SimNodeConfig:
+    """The simulator node's parameters, checked (see :data:`PARAMS` for units and ranges)."""
+
+    vehicle: str = "spartan"
+    scenario: str = "hover"
+    seed: int = 0
+    mode: str = "lockstep"
+    duration_s: float = 10.0
+    extra_physics: tuple[str, ...] = ()
+    control_rate_hz: float = 250.0
+    imu_rate_hz: float = 0.0
+    mag_rate_hz: float = 0.0
+    mocap_rate_hz: float = 0.0
+    ground_truth_rate_hz: float = 250.0
+    sensor_noise: bool = True
+    disable: tuple[str, ...] = ()
+    ground_effect: str = "cheeseman_bennett"
+    integrator: str = "rk4-mid"
+    backend: str = "compiled"
+    command_timeout_s: float = 1.0
+    start_timeout_s: float = 30.0
+    min_subscribers: int = 1
+    summary_file: str = ""
+
+    def __post_init__(self) -> None:
+        for spec in PARAMS:
+            spec.check(getattr(self, spec.name))
+        find_scenario(self.scenario)
+
+    def model_options(self) -> ModelOptions:
+        """The :class:`ModelOptions` of ``disable`` and ``ground_effect``."""
+        return ModelOptions.from_spec(",".join(self.disable), self.ground_effect)
+
+
+def find_scenario(name: str) -> Scenario:
+    """The scenario ``name``: of :data:`thor_dynamics.scenarios.SCENARIOS`, else of
+    ``thor_control.scenarios.CONTROL_SCENARIOS`` (the closed-loop controllers' scenarios).
+
+    Raises
+    ------
+    ParameterError
+        Naming the parameter and the known scenarios.
+    """
+    if name in SCENARIOS:
+        return SCENARIOS[name]
+    try:
+        from thor_control.scenarios import CONTROL_SCENARIOS
+    except Exception as exc:  # noqa: BLE001 - another package; say why it is not there
+        raise ParameterError(f"parameter scenario: {name!r} is not one of {', '.join(SCENARIOS)} "
+                             f"(thor_control.scenarios does not import: {exc})") from None
+    if name in CONTROL_SCENARIOS:
+        return CONTROL_SCENARIOS[name]
+    raise ParameterError(f"parameter scenario: {name!r} is not one of "
+                         f"{', '.join([*SCENARIOS, *CONTROL_SCENARIOS])}")
+
+
+def scenario_start(p: VehicleParams, scenario: Scenario, options: ModelOptions
+                   ) -> tuple[np.ndarray, float]:
+    """Initial state and the omega-lock integrator preload of a scenario.
+
+    The same start as :func:`thor_dynamics.scenarios.run_scenario`: on the skids, or
+    hand-launched at ``hand_launch_height_m`` spinning at the first omega_z setpoint with
+    the trim throttle as the PI's integral.
+
+    Returns
+    -------
+    x0 : ndarray, shape (15,)
+        Initial state (layout of :mod:`thor_dynamics.model`).
+    preload : float
+        Initial integral output (throttle 0..1) of the Eq. (22) PI.
+    """
+    x0 = initial_state(p) if scenario.initial_state is None else np.asarray(scenario.initial_state(p), dtype=float)
+    preload = 0.0
+    if scenario.hand_launch_height_m is not None:
+        w0 = scenario.schedule(0.0, p).omega_z_rad_s or p.control.omega_z_target_rad_s
+        x0 = initial_state(p, position=(0.0, 0.0, scenario.hand_launch_height_m), omega_z_rad_s=w0)
+        preload = trim_throttle(p, w0, scenario.hand_launch_height_m, options)
+    return x0, preload
+
+
+class SimCore:
+    """The simulation loop of the node, without ROS.
+
+    Parameters
+    ----------
+    cfg : SimNodeConfig
+    params : VehicleParams, optional
+        Already loaded vehicle (default: ``load_vehicle(cfg.vehicle)``).
+
+    Notes
+    -----
+    Sensors sample on the physics grid at the start of each 1 ms step (the state before
+    it, the specific force of its first stage), in the order IMU, magnetometer, mocap, as
+    :func:`~thor_dynamics.scenarios.run_scenario` does: one seed, one noise sequence.
+    """
+
+    def __init__(self, cfg: SimNodeConfig, params: VehicleParams | None = None) -> None:
+        self.cfg = cfg
+        self.params = load_vehicle(cfg.vehicle) if params is None else params
+        self.options = cfg.model_options()
+        p = self.params
+        self.x0, _ = scenario_start(p, find_scenario(cfg.scenario), self.options)
+        self.sim = Simulator(p, self.options, SimConfig(integrator=cfg.integrator, backend=cfg.backend),
+                             cfg.extra_physics, x0=self.x0)
+        self.sensors = SensorSuite(p, np.random.default_rng(cfg.seed), noise=cfg.sensor_noise)
+        dt = self.sim.config.dt_s
+        self.dt_s = dt
+        self.steps_per_tick = max(1, int(round(1.0 / (cfg.control_rate_hz * dt))))
+        self.tick_s = self.steps_per_tick * dt
+        rate = {"imu": cfg.imu_rate_hz or p.sensors.imu_rate_hz,
+                "mag": cfg.mag_rate_hz or p.sensors.mag_rate_hz,
+                "mocap": cfg.mocap_rate_hz or p.sensors.mocap_rate_hz}
+        self._clocks = {k: SampleClock(v, dt) for k, v in rate.items()}
+        self.ground_truth_clock = SampleClock(cfg.ground_truth_rate_hz, dt) if cfg.ground_truth_rate_hz > 0 else None
+        self.last_stamp = {"imu": -1, "mag": -1, "pose": -1}
+        self.n_ticks = (int(math.ceil(cfg.duration_s / self.tick_s - 1e-9)) if cfg.duration_s > 0 else None)
+
+    @property
+    def stamp_ns(self) -> int:
+        """Sim time, ns."""
+        return self.sim.stamp_ns
+
+    @property
+    def tick_index(self) -> int:
+        """Control ticks completed."""
+        return self.sim.step_index // self.steps_per_tick
+
+    @property
+    def done(self) -> bool:
+        """Whether ``duration_s`` of sim time has been run."""
+        return self.n_ticks is not None and self.tick_index >= self.n_ticks
+
+    def tick(self, lockstep: bool) -> SimTick:
+        """The tick message for the current sim time (a control-tick boundary)."""
+        s = self.last_stamp
+        return SimTick(self.stamp_ns, s["imu"], s["mag"], s["pose"], lockstep)
+
+    def step(self, command: Any, n_steps: int) -> list[tuple[str, Sample]]:
+        """Advance ``n_steps`` physics steps holding ``command``.
+
+        Parameters
+        ----------
+        command : array (6,) or mapping
+            Actuator command, :data:`~thor_msgs_py.names.ACTUATOR_NAMES` order; the
+            simulator's guard clamps it and holds the last value for NaN entries.
+        n_steps : int
+            Physics steps (1 ms each).
+
+        Returns
+        -------
+        list of (topic, sample)
+            The sensor and ground-truth samples taken during these steps, in time order.
+
+        Raises
+        ------
+        ExtraPhysicsError, SimulationError
+            From the simulator (a failing plug-in, a non-finite state).
+        """
+        sim = self.sim
+        i0 = sim.step_index
+        x_before = sim.x
+        xs, sfs = sim.step(command, n_steps)
+        out: list[tuple[str, Sample]] = []
+        su = self.sensors
+        for k in range(n_steps):
+            idx = i0 + k
+            stamp = int(round(idx * self.dt_s * 1e9))
+            x = x_before if k == 0 else xs[k - 1]
+            if self._clocks["imu"].due(idx):
+                out.append((names.TOPIC_IMU, su.imu(stamp, x, sfs[k])))
+                self.last_stamp["imu"] = stamp
+            if self._clocks["mag"].due(idx):
+                out.append((names.TOPIC_MAG, su.mag(stamp, x)))
+                self.last_stamp["mag"] = stamp
+            if self._clocks["mocap"].due(idx):
+                out.append((names.TOPIC_MOCAP_POSE, su.mocap(stamp, x)))
+                self.last_stamp["pose"] = stamp
+            if self.ground_truth_clock is not None and self.ground_truth_clock.due(idx):
+                out.append((names.TOPIC_GROUND_TRUTH, su.ground_truth(stamp, x)))
+        return out
+
+
+def config_from_values(values: dict[str, Any]) -> SimNodeConfig:
+    """A :class:`SimNodeConfig` from declared parameter values (names of :data:`PARAMS`)."""
+    return SimNodeConfig(**values)
+
+
+# =======================================================================================
+# The ROS side
+
+from rclpy.node import Node  # noqa: E402  (after thor_msgs_py.env)
+
+from thor_msgs_py.ros_params import declare_all  # noqa: E402
+
+
+class SimNode(Node):
+    """ROS adapter of :class:`SimCore` (node name ``thor_sim``).
+
+    Parameters
+    ----------
+    cfg : SimNodeConfig, optional
+        Use this configuration instead of the node's ROS parameters (in-process tests).
+    **node_kwargs
+        Passed to :class:`rclpy.node.Node` (e.g. ``context``, ``parameter_overrides``).
+    """
+
+    def __init__(self, cfg: SimNodeConfig | None = None, **node_kwargs: Any) -> None:
+        super().__init__(topics_ext.NODE_SIM, **node_kwargs)
+        if cfg is None:
+            cfg = config_from_values(declare_all(self, PARAMS))
+        self.cfg = cfg
+        self.core = SimCore(cfg)
+        self.lockstep = cfg.mode == "lockstep"
+        self.published: Counter[str] = Counter()
+        self.timeouts = 0
+        self.stale_commands = 0
+        self.late_steps = 0
+        self.max_lag_s = 0.0
+        self._pubs: dict[str, Any] = {}
+        for topic in (names.TOPIC_IMU, names.TOPIC_MAG, names.TOPIC_MOCAP_POSE, names.TOPIC_GROUND_TRUTH,
+                      names.TOPIC_CLOCK, topics_ext.TOPIC_SIM_TICK, topics_ext.TOPIC_DIAGNOSTICS):
+            self._pubs[topic] = self.create_publisher(convert.topic_class(topic), topic,
+                                                      qos.publisher_qos(topic))
+        self._command: np.ndarray | None = None
+        self._command_stamp_ns = -1
+        self.commands_received = 0
+        self.create_subscription(convert.topic_class(names.TOPIC_ACTUATORS), names.TOPIC_ACTUATORS,
+                                 self._on_command, qos.COMMAND)
+        self._next_diag_ns = 0
+        self._wall0 = time.monotonic()
+        self.flight_wall_s = 0.0
+
+    # -- messages ------------------------------------------------------------------------
+    def _on_command(self, msg: Any) -> None:
+        sample = convert.actuators_from_msg(msg)
+        self.commands_received += 1
+        if sample.stamp_ns < self._command_stamp_ns:
+            self.stale_commands += 1
+            return
+        self._command_stamp_ns = sample.stamp_ns
+        self._command = np.array(sample.positions)
+
+    def publish(self, topic: str, sample: Any) -> None:
+        """Publish a sample (or project type) on ``topic`` and count it."""
+        self._pubs[topic].publish(convert.to_msg(sample))
+        self.published[topic] += 1
+
+    def publish_tick(self) -> SimTick:
+        """Publish ``/clock`` and the tick of the current sim time."""
+        tick = self.core.tick(self.lockstep)
+        self.publish(names.TOPIC_CLOCK, ClockSample(tick.stamp_ns))
+        self.publish(topics_ext.TOPIC_SIM_TICK, tick)
+        return tick
+
+    def command_for(self, stamp_ns: int) -> np.ndarray | None:
+        """The command received for the tick at ``stamp_ns``, or None (not yet)."""
+        return self._command if self._command_stamp_ns == stamp_ns else None
+
+    def latest_command(self) -> np.ndarray:
+        """The newest command received (the simulator's hold value before any)."""
+        return self.core.sim.guard.last.copy() if self._command is None else self._command
+
+    def advance(self, command: np.ndarray, n_steps: int) -> None:
+        """Step the core and publish what it sampled."""
+        for topic, sample in self.core.step(command, n_steps):
+            self.publish(topic, sample)
+        self._maybe_diagnose()
+
+    def graph_ready(self) -> bool:
+        """Whether the graph is there to start the flight.
+
+        Every publisher of the simulator has ``min_subscribers`` subscribers (the
+        recorders) and, in lockstep, also the controller on the sensors and the tick; the
+        controller publishes ``/thor/actuators`` and the recorders listen to it and to
+        ``/thor/mode``, so that nothing the controller says is lost to them.
+        """
+        need = self.cfg.min_subscribers
+        controller = 1 if self.lockstep else 0
+        listens_to_controller = (topics_ext.TOPIC_SIM_TICK, names.TOPIC_IMU, names.TOPIC_MAG,
+                                 names.TOPIC_MOCAP_POSE)
+        for topic, pub in self._pubs.items():
+            if topic == topics_ext.TOPIC_DIAGNOSTICS and need == 0:
+                continue
+            if topic == names.TOPIC_GROUND_TRUTH and self.core.ground_truth_clock is None:
+                continue
+            want = need + (controller if topic in listens_to_controller else 0)
+            if pub.get_subscription_count() < want:
+                return False
+        if self.lockstep:
+            if self.count_publishers(names.TOPIC_ACTUATORS) < 1:
+                return False
+            # this node's own subscription counts too
+            if self.count_subscribers(names.TOPIC_ACTUATORS) < 1 + need:
+                return False
+            for topic in (names.TOPIC_MODE, topics_ext.TOPIC_SETPOINT_BODY_RATE):
+                if self.count_subscribers(topic) < need:
+                    return False
+        return True
+
+    def summary(self) -> dict[str, Any]:
+        """What the run did: messages published per topic, timeouts, guard report."""
+        return {"node": topics_ext.NODE_SIM, "mode": self.cfg.mode, "sim_time_s": self.core.sim.t,
+                "ticks": self.core.tick_index, "wall_time_s": time.monotonic() - self._wall0,
+                "flight_wall_s": self.flight_wall_s,
+                "sim_time_factor": self.core.sim.t / self.flight_wall_s if self.flight_wall_s > 0 else None,
+                "published": dict(self.published), "command_timeouts": self.timeouts,
+                "stale_commands": self.stale_commands, "late_steps": self.late_steps,
+                "max_lag_ms": self.max_lag_s * 1e3, "command_report": self.core.sim.guard.report()}
+
+    def _maybe_diagnose(self) -> None:
+        if self.core.stamp_ns < self._next_diag_ns:
+            return
+        self._next_diag_ns += 1_000_000_000
+        s = self.summary()
+        level = "WARN" if s["command_timeouts"] or s["late_steps"] else "OK"
+        values = (("sim_time_s", f"{s['sim_time_s']:.3f}"), ("ticks", str(s["ticks"])),
+                  ("command_timeouts", str(s["command_timeouts"])),
+                  ("stale_commands", str(s["stale_commands"])), ("late_steps", str(s["late_steps"])),
+                  ("command_report", json.dumps(s["command_report"])))
+        self.publish(topics_ext.TOPIC_DIAGNOSTICS,
+                     convert.Diagnostic(self.core.stamp_ns, topics_ext.NODE_SIM, level,
+                                        f"{self.cfg.mode} at t = {s['sim_time_s']:.2f} s", values))
+
+
+# =======================================================================================
+# Run loops (outside callbacks: the executor only delivers messages)
+
+StopFlag = Callable[[], bool]
+LOST_AFTER = 3
+"""Lockstep: command timeouts in a row after which the simulator stops waiting."""
+
+
+def wait_for_graph(node: SimNode, executor: Any, should_stop: StopFlag) -> bool:
+    """Spin until :meth:`SimNode.graph_ready` (True) or ``start_timeout_s`` / stop (False)."""
+    if node.cfg.min_subscribers == 0 and not node.lockstep:
+        return True
+    deadline = time.monotonic() + node.cfg.start_timeout_s
+    while not should_stop():
+        if node.graph_ready():
+            # Endpoints of one participant are discovered one by one: give the rest a moment.
+            settle = time.monotonic() + 0.3
+            while time.monotonic() < settle:
+                executor.spin_once(timeout_sec=0.05)
+            return True
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.05)
+    return False
+
+
+def run_lockstep(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
+    """Lockstep: tick, wait for its command (or time out), step to the next tick.
+
+    After :data:`LOST_AFTER` timeouts in a row the controller is taken as gone: the
+    simulator stops waiting and runs on with the last command (each tick still counted as
+    a timeout) until a command arrives again.
+    """
+    core = node.core
+    timeout = node.cfg.command_timeout_s
+    in_a_row = 0
+    while not core.done and not should_stop():
+        tick = node.publish_tick()
+        received = node.commands_received
+        deadline = time.monotonic() + (timeout if in_a_row < LOST_AFTER else 0.0)
+        command = node.command_for(tick.stamp_ns)
+        while command is None and not should_stop():
+            remaining = deadline - time.monotonic()
+            executor.spin_once(timeout_sec=min(max(remaining, 0.0), 0.1))
+            command = node.command_for(tick.stamp_ns)
+            if remaining <= 0:
+                break
+        if command is None:
+            if should_stop():
+                break
+            node.timeouts += 1
+            in_a_row = 0 if node.commands_received > received else in_a_row + 1
+            command = node.latest_command()
+        else:
+            in_a_row = 0
+        node.advance(command, core.steps_per_tick)
+    if core.done:  # /clock reaches duration_s; no tick: no command is wanted any more
+        node.publish(names.TOPIC_CLOCK, ClockSample(core.stamp_ns))
+
+
+def run_realtime(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
+    """Realtime: one physics step per ms of wall time; tick and /clock at the control rate.
+
+    A step that starts more than one control tick late is counted in ``late_steps``.
+    """
+    core = node.core
+    dt = core.dt_s
+    t0 = time.monotonic()
+    lag_limit = core.tick_s
+    ticked = -1
+    while not core.done and not should_stop():
+        i = core.sim.step_index
+        if i % core.steps_per_tick == 0 and i != ticked:
+            node.publish_tick()
+            ticked = i
+        target = t0 + core.sim.step_index * dt
+        now = time.monotonic()
+        if now < target:
+            executor.spin_once(timeout_sec=target - now)
+            continue
+        lag = now - target
+        node.max_lag_s = max(node.max_lag_s, lag)
+        if lag > lag_limit:
+            node.late_steps += 1
+        executor.spin_once(timeout_sec=0.0)
+        node.advance(node.latest_command(), 1)
+    if core.done:
+        node.publish(names.TOPIC_CLOCK, ClockSample(core.stamp_ns))
+
+
+def run_flight(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
+    """Run the node's mode to its duration (or a stop); the wall time goes in the summary."""
+    t0 = time.monotonic()
+    try:
+        (run_lockstep if node.lockstep else run_realtime)(node, executor, should_stop)
+    finally:
+        node.flight_wall_s = time.monotonic() - t0
+
+
+def flush_publishers(node: SimNode, timeout_s: float = 2.0) -> None:
+    """Wait until reliable subscribers acknowledged everything published (bounded)."""
+    deadline = time.monotonic() + timeout_s
+    for pub in node._pubs.values():
+        remaining = max(0.0, deadline - time.monotonic())
+        try:
+            pub.wait_for_all_acked(timeout=_duration(remaining))
+        except Exception:  # noqa: BLE001 - best effort at shutdown
+            pass
+
+
+def _duration(seconds: float) -> Any:
+    from rclpy.duration import Duration
+
+    return Duration(nanoseconds=int(seconds * 1e9))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point ``thor-sim-node``: run the simulator node until its duration or SIGINT/SIGTERM.
+
+    Exit codes: 0 done (or stopped), 2 bad parameter, 3 the simulation failed (an extra
+    physics model raised, a non-finite state), 4 the graph did not come up in time.
+    """
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    args = list(sys.argv if argv is None else ["thor-sim-node", *argv])
+    stop = {"flag": False}
+
+    def _stop(_signum: int, _frame: Any) -> None:
+        stop["flag"] = True
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
+    node: SimNode | None = None
+    code = 0
+    try:
+        try:
+            node = SimNode()
+        except (ParameterError, ValueError, FileNotFoundError, ExtraPhysicsError, SimulationError) as exc:
+            print(f"thor-sim-node: {exc}", file=sys.stderr)
+            return 2
+        executor = EventsExecutor()
+        executor.add_node(node)
+        should_stop: StopFlag = lambda: stop["flag"]  # noqa: E731
+        log = node.get_logger()
+        if not wait_for_graph(node, executor, should_stop):
+            if not stop["flag"]:
+                print(f"thor-sim-node: the graph did not come up within start_timeout_s = "
+                      f"{node.cfg.start_timeout_s} s (controller and subscribers)", file=sys.stderr)
+                code = 4
+        else:
+            log.info(f"{node.cfg.mode} run of {node.cfg.vehicle}, {node.cfg.duration_s} s")
+            try:
+                run_flight(node, executor, should_stop)
+            except (ExtraPhysicsError, SimulationError) as exc:
+                print(f"thor-sim-node: simulation stopped at t = {node.core.sim.t:.3f} s: {exc}",
+                      file=sys.stderr)
+                code = 3
+            flush_publishers(node)
+        summary = node.summary()
+        print("thor_sim summary " + json.dumps(summary), flush=True)
+        if node.cfg.summary_file:
+            with open(node.cfg.summary_file, "w", encoding="utf-8") as f:
+                json.dump(summary, f, indent=1)
+        return code
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,409 @@
+"""Sample <-> rclpy message converters for every topic of the THOR graph.
+
+The cores speak :mod:`thor_msgs_py.samples`; the nodes speak ROS messages. These functions
+are the only place where one becomes the other, field by field, with the conventions of
+:mod:`thor_msgs_py.cdr` (the hand-written codec of the recordings), so that a message a
+node publishes serialises to the same values the headless recorder writes (tested):
+
+* quaternions are (w, x, y, z) in samples and (x, y, z, w) in messages;
+* ``sensor_msgs/Imu`` without an orientation estimate has ``orientation_covariance[0] = -1``
+  (REP 145) and identity orientation;
+* ``nav_msgs/Odometry`` carries the twist in the child frame ``thor/base_link``: the
+  world-frame velocity of :class:`~thor_msgs_py.samples.OdomSample` is rotated on the way;
+* ``std_msgs/String`` (mode) has no header: the sample's stamp is given by the caller.
+
+Project types (:mod:`thor_msgs_py.topics_ext`): :class:`SimTick` (lockstep tick,
+``std_msgs/Int64MultiArray``), :class:`BodyRateSetpoint` (``geometry_msgs/Vector3Stamped``)
+and :class:`Diagnostic` (``diagnostic_msgs/DiagnosticArray``).
+"""
+from __future__ import annotations
+
+import importlib
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Final
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState, MagneticField
+from std_msgs.msg import Int64MultiArray, String
+
+from thor_msgs_py import cdr
+from thor_msgs_py.names import ACTUATOR_NAMES, BODY_FRAME, WORLD_FRAME
+from thor_msgs_py.samples import (
+    ActuatorSample,
+    ClockSample,
+    ImuSample,
+    MagSample,
+    ModeSample,
+    OdomSample,
+    PoseSample,
+    Sample,
+)
+from thor_msgs_py.topics_ext import ALL_TOPIC_TYPES
+
+_NS: Final = 1_000_000_000
+
+
+# ---------------------------------------------------------------------------------------
+# Time
+
+def time_msg(stamp_ns: int) -> Time:
+    """builtin_interfaces/Time of ``stamp_ns`` (ns); nanosec stays in [0, 1e9)."""
+    sec, nsec = divmod(int(stamp_ns), _NS)
+    return Time(sec=sec, nanosec=nsec)
+
+
+def stamp_ns(t: Time) -> int:
+    """Nanoseconds of a builtin_interfaces/Time."""
+    return int(t.sec) * _NS + int(t.nanosec)
+
+
+# ---------------------------------------------------------------------------------------
+# Project types
+
+@dataclass(frozen=True, slots=True)
+class SimTick:
+    """The simulator's lockstep request (``/thor/sim/tick``, ``std_msgs/Int64MultiArray``).
+
+    On the wire ``data = [stamp_ns, imu_ns, mag_ns, pose_ns, lockstep]``.
+
+    Attributes
+    ----------
+    stamp_ns : int
+        Sim time of the control tick the command is wanted for, ns.
+    imu_ns, mag_ns, pose_ns : int
+        Stamp of the last sample published on each sensor topic before this tick, ns;
+        -1 if none yet. A controller computes the command once it holds these samples.
+    lockstep : bool
+        Whether the simulator waits for the command (lockstep) or runs on (realtime).
+    """
+
+    stamp_ns: int
+    imu_ns: int = -1
+    mag_ns: int = -1
+    pose_ns: int = -1
+    lockstep: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class BodyRateSetpoint:
+    """Body-rate setpoint (``/thor/setpoint/body_rate``, ``geometry_msgs/Vector3Stamped``).
+
+    Attributes
+    ----------
+    stamp_ns : int
+        Time of the control tick, ns.
+    rate_rad_s : tuple of 3 float
+        Setpoint, body frame ``thor/base_link``, rad/s; NaN on an axis not controlled
+        (the omega lock of Eq. (22) sets z only).
+    """
+
+    stamp_ns: int
+    rate_rad_s: tuple[float, float, float]
+
+
+DIAGNOSTIC_LEVELS: Final = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
+                            "ERROR": DiagnosticStatus.ERROR, "STALE": DiagnosticStatus.STALE}
+
+
+@dataclass(frozen=True, slots=True)
+class Diagnostic:
+    """One node's health (``/thor/diagnostics``, ``diagnostic_msgs/DiagnosticArray``).
+
+    Attributes
+    ----------
+    stamp_ns : int
+        Time of the report, ns.
+    name : str
+        Reporting node, e.g. ``"thor_sim"``.
+    level : str
+        ``"OK"``, ``"WARN"``, ``"ERROR"`` or ``"STALE"``.
+    message : str
+        One-line summary.
+    values : tuple of (str, str)
+        Key-value pairs (counters, figures), values as text.
+    """
+
+    stamp_ns: int
+    name: str
+    level: str = "OK"
+    message: str = ""
+    values: tuple[tuple[str, str], ...] = field(default_factory=tuple)
+
+
+# ---------------------------------------------------------------------------------------
+# Sample -> message
+
+def _quat_to_msg(q_wxyz: Sequence[float], out: Any) -> None:
+    out.w, out.x, out.y, out.z = (float(v) for v in q_wxyz)
+
+
+def imu_to_msg(s: ImuSample) -> Imu:
+    """``sensor_msgs/Imu`` (frame ``thor/base_link``) of an :class:`ImuSample`."""
+    m = Imu()
+    m.header.stamp = time_msg(s.stamp_ns)
+    m.header.frame_id = BODY_FRAME
+    if s.orientation_wxyz is None:
+        m.orientation.w = 1.0
+        m.orientation_covariance[0] = -1.0  # REP 145: no orientation estimate
+    else:
+        _quat_to_msg(s.orientation_wxyz, m.orientation)
+    g, a = s.gyro_rad_s, s.specific_force_m_s2
+    m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = g
+    m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z = a
+    return m
+
+
+def mag_to_msg(s: MagSample) -> MagneticField:
+    """``sensor_msgs/MagneticField`` (T, frame ``thor/base_link``) of a :class:`MagSample`."""
+    m = MagneticField()
+    m.header.stamp = time_msg(s.stamp_ns)
+    m.header.frame_id = BODY_FRAME
+    m.magnetic_field.x, m.magnetic_field.y, m.magnetic_field.z = s.field_t
+    return m
+
+
+def pose_to_msg(s: PoseSample) -> PoseStamped:
+    """``geometry_msgs/PoseStamped`` (frame ``world``) of a :class:`PoseSample`."""
+    m = PoseStamped()
+    m.header.stamp = time_msg(s.stamp_ns)
+    m.header.frame_id = WORLD_FRAME
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = s.position_m
+    _quat_to_msg(s.quaternion_wxyz, m.pose.orientation)
+    return m
+
+
+def actuators_to_msg(s: ActuatorSample) -> JointState:
+    """``sensor_msgs/JointState`` of an :class:`ActuatorSample`: names ``ACTUATOR_NAMES``,
+    ``position`` the commanded values, no velocity or effort, empty frame."""
+    m = JointState()
+    m.header.stamp = time_msg(s.stamp_ns)
+    m.name = list(ACTUATOR_NAMES)
+    m.position = list(s.positions)
+    return m
+
+
+def odom_to_msg(s: OdomSample) -> Odometry:
+    """``nav_msgs/Odometry`` (``world`` -> ``thor/base_link``) of an :class:`OdomSample`;
+    the velocity is rotated into the child (body) frame."""
+    m = Odometry()
+    m.header.stamp = time_msg(s.stamp_ns)
+    m.header.frame_id = WORLD_FRAME
+    m.child_frame_id = BODY_FRAME
+    m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = s.position_m
+    _quat_to_msg(s.quaternion_wxyz, m.pose.pose.orientation)
+    v = cdr._rotate(s.quaternion_wxyz, s.velocity_world_m_s, inverse=True)  # same as the codec
+    m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.linear.z = v
+    w = s.angular_velocity_body_rad_s
+    m.twist.twist.angular.x, m.twist.twist.angular.y, m.twist.twist.angular.z = w
+    return m
+
+
+def mode_to_msg(s: ModeSample) -> String:
+    """``std_msgs/String`` of a :class:`ModeSample` (the stamp is not on the wire)."""
+    return String(data=s.mode)
+
+
+def clock_to_msg(s: ClockSample) -> Clock:
+    """``rosgraph_msgs/Clock`` of a :class:`ClockSample`."""
+    return Clock(clock=time_msg(s.stamp_ns))
+
+
+def tick_to_msg(s: SimTick) -> Int64MultiArray:
+    """``std_msgs/Int64MultiArray`` of a :class:`SimTick` (see its layout)."""
+    return Int64MultiArray(data=[s.stamp_ns, s.imu_ns, s.mag_ns, s.pose_ns, int(s.lockstep)])
+
+
+def setpoint_to_msg(s: BodyRateSetpoint) -> Vector3Stamped:
+    """``geometry_msgs/Vector3Stamped`` (frame ``thor/base_link``) of a setpoint."""
+    m = Vector3Stamped()
+    m.header.stamp = time_msg(s.stamp_ns)
+    m.header.frame_id = BODY_FRAME
+    m.vector.x, m.vector.y, m.vector.z = (float(v) for v in s.rate_rad_s)
+    return m
+
+
+def diagnostic_to_msg(d: Diagnostic) -> DiagnosticArray:
+    """``diagnostic_msgs/DiagnosticArray`` holding one status for ``d``."""
+    if d.level not in DIAGNOSTIC_LEVELS:
+        raise ValueError(f"Diagnostic.level: {d.level!r} is not one of {sorted(DIAGNOSTIC_LEVELS)}")
+    status = DiagnosticStatus(level=DIAGNOSTIC_LEVELS[d.level], name=d.name, message=d.message,
+                              hardware_id="thor",
+                              values=[KeyValue(key=k, value=v) for k, v in d.values])
+    m = DiagnosticArray(status=[status])
+    m.header.stamp = time_msg(d.stamp_ns)
+    return m
+
+
+# ---------------------------------------------------------------------------------------
+# Message -> sample
+
+def _quat_from_msg(q: Any) -> tuple[float, float, float, float]:
+    return (q.w, q.x, q.y, q.z)
+
+
+def _xyz(v: Any) -> tuple[float, float, float]:
+    return (v.x, v.y, v.z)
+
+
+def imu_from_msg(m: Imu) -> ImuSample:
+    """:class:`ImuSample` of a ``sensor_msgs/Imu``; ``orientation_covariance[0] == -1``
+    gives ``orientation_wxyz=None``."""
+    q = None if m.orientation_covariance[0] == -1.0 else _quat_from_msg(m.orientation)
+    return ImuSample(stamp_ns(m.header.stamp), _xyz(m.angular_velocity),
+                     _xyz(m.linear_acceleration), q)
+
+
+def mag_from_msg(m: MagneticField) -> MagSample:
+    """:class:`MagSample` of a ``sensor_msgs/MagneticField``."""
+    return MagSample(stamp_ns(m.header.stamp), _xyz(m.magnetic_field))
+
+
+def pose_from_msg(m: PoseStamped) -> PoseSample:
+    """:class:`PoseSample` of a ``geometry_msgs/PoseStamped``."""
+    return PoseSample(stamp_ns(m.header.stamp), _xyz(m.pose.position),
+                      _quat_from_msg(m.pose.orientation))
+
+
+def actuators_from_msg(m: JointState) -> ActuatorSample:
+    """:class:`ActuatorSample` of a ``sensor_msgs/JointState``, reordered by name; an
+    actuator the message lacks is NaN (as :func:`thor_msgs_py.cdr.actuator_sample_from_joint_state`).
+
+    Raises
+    ------
+    ValueError
+        If ``position`` is neither empty nor as long as ``name``.
+    """
+    js = cdr.JointState(stamp_ns(m.header.stamp), m.header.frame_id, tuple(m.name),
+                        tuple(m.position), tuple(m.velocity), tuple(m.effort))
+    return cdr.actuator_sample_from_joint_state(js)[0]
+
+
+def odom_from_msg(m: Odometry) -> OdomSample:
+    """:class:`OdomSample` of a ``nav_msgs/Odometry``; the child-frame twist is rotated
+    back into the world frame."""
+    q = _quat_from_msg(m.pose.pose.orientation)
+    v = cdr._rotate(q, _xyz(m.twist.twist.linear), inverse=False)
+    return OdomSample(stamp_ns(m.header.stamp), _xyz(m.pose.pose.position), q, v,
+                      _xyz(m.twist.twist.angular))
+
+
+def mode_from_msg(m: String, stamp_ns_: int = 0) -> ModeSample:
+    """:class:`ModeSample` of a ``std_msgs/String``, stamped ``stamp_ns_`` (ns)."""
+    return ModeSample(stamp_ns_, m.data)
+
+
+def clock_from_msg(m: Clock) -> ClockSample:
+    """:class:`ClockSample` of a ``rosgraph_msgs/Clock``."""
+    return ClockSample(stamp_ns(m.clock))
+
+
+def tick_from_msg(m: Int64MultiArray) -> SimTick:
+    """:class:`SimTick` of a ``std_msgs/Int64MultiArray``.
+
+    Raises
+    ------
+    ValueError
+        If ``data`` does not hold 5 values.
+    """
+    d = list(m.data)
+    if len(d) != 5:
+        raise ValueError(f"SimTick: expected 5 values [stamp, imu, mag, pose, lockstep], got {len(d)}")
+    return SimTick(int(d[0]), int(d[1]), int(d[2]), int(d[3]), bool(d[4]))
+
+
+def setpoint_from_msg(m: Vector3Stamped) -> BodyRateSetpoint:
+    """:class:`BodyRateSetpoint` of a ``geometry_msgs/Vector3Stamped``."""
+    return BodyRateSetpoint(stamp_ns(m.header.stamp), _xyz(m.vector))
+
+
+def diagnostics_from_msg(m: DiagnosticArray) -> list[Diagnostic]:
+    """One :class:`Diagnostic` per status of a ``diagnostic_msgs/DiagnosticArray``."""
+    level_names = {int.from_bytes(v, "little") if isinstance(v, bytes) else int(v): k
+                   for k, v in DIAGNOSTIC_LEVELS.items()}
+    t = stamp_ns(m.header.stamp)
+    out = []
+    for s in m.status:
+        level = s.level
+        level = int.from_bytes(level, "little") if isinstance(level, bytes) else int(level)
+        out.append(Diagnostic(t, s.name, level_names.get(level, "STALE"), s.message,
+                              tuple((kv.key, kv.value) for kv in s.values)))
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# Dispatch by sample class / by type name
+
+_TO_MSG: Final = {
+    ImuSample: imu_to_msg, MagSample: mag_to_msg, PoseSample: pose_to_msg,
+    ActuatorSample: actuators_to_msg, OdomSample: odom_to_msg, ModeSample: mode_to_msg,
+    ClockSample: clock_to_msg, SimTick: tick_to_msg, BodyRateSetpoint: setpoint_to_msg,
+    Diagnostic: diagnostic_to_msg,
+}
+
+
+def to_msg(sample: Sample | SimTick | BodyRateSetpoint | Diagnostic) -> Any:
+    """The rclpy message of any sample or project type.
+
+    Raises
+    ------
+    TypeError
+        If there is no converter for ``sample``'s class.
+    """
+    try:
+        return _TO_MSG[type(sample)](sample)  # type: ignore[operator]
+    except KeyError:
+        raise TypeError(f"no message converter for {type(sample).__name__}") from None
+
+
+def message_class(type_name: str) -> Any:
+    """The rclpy message class of a ROS type name such as ``"sensor_msgs/msg/Imu"``.
+
+    Raises
+    ------
+    ValueError
+        If the name is not ``pkg/msg/Name`` or the type is not installed.
+    """
+    parts = type_name.split("/")
+    if len(parts) != 3 or parts[1] != "msg" or not all(parts):
+        raise ValueError(f"message type {type_name!r}: expected 'package/msg/Name'")
+    try:
+        return getattr(importlib.import_module(f"{parts[0]}.msg"), parts[2])
+    except (ImportError, AttributeError):
+        raise ValueError(f"message type {type_name!r} is not installed in this environment") from None
+
+
+def topic_class(topic: str) -> Any:
+    """The rclpy message class of a THOR topic (:data:`topics_ext.ALL_TOPIC_TYPES`).
+
+    Raises
+    ------
+    KeyError
+        If ``topic`` is not a THOR topic.
+    """
+    return message_class(ALL_TOPIC_TYPES[topic])
+
+
+def status_values(status: Any) -> tuple[tuple[str, str], ...]:
+    """Key-value pairs of a status object (dataclass or mapping) for a :class:`Diagnostic`.
+
+    Floats are printed with 6 significant digits; non-scalar fields are skipped.
+    """
+    if isinstance(status, Mapping):
+        items = list(status.items())
+    elif hasattr(status, "__dataclass_fields__"):
+        items = [(k, getattr(status, k)) for k in status.__dataclass_fields__]
+    else:
+        return ()
+    out = []
+    for k, v in items:
+        if isinstance(v, bool) or isinstance(v, (int, str)):
+            out.append((str(k), str(v)))
+        elif isinstance(v, float):
+            out.append((str(k), f"{v:.6g}" if math.isfinite(v) else str(v)))
+    return tuple(out)

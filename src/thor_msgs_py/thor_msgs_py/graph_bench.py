@@ -1,0 +1,152 @@
+"""Benchmark of the node graph: ``python -m thor_msgs_py.graph_bench``.
+
+Prints, one figure a line:
+
+* the lockstep sim-time factor of the whole graph (sim s per wall s, launcher flight of
+  ``--lockstep-s`` of sim time, sim + controller + recorder as separate processes);
+* the messages lost in a realtime flight of ``--realtime-s`` (published by the simulator
+  and the controller, against recorded), the simulator's late steps and the controller's
+  commands per tick;
+* the recorder's throughput: raw messages written per second by :class:`RecordingSink`
+  alone (no DDS), and the rate it sustained in the lockstep flight;
+* the executor throughput: messages per second from one publisher to one raw subscriber
+  in one process, with the EventsExecutor and the SingleThreadedExecutor.
+
+Uses ``ROS_DOMAIN_ID`` of the environment (``--domain-id`` to set one) and temporary folders.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+from thor_msgs_py import cdr, names, topics_ext
+from thor_msgs_py.env import apply_ros_env
+from thor_msgs_py.samples import ImuSample
+
+
+def _flight(out: Path, mode: str, duration: float, domain: int | None) -> dict[str, Any]:
+    cmd = [sys.executable, "-m", "thor_msgs_py.launch", "flight", "--out", str(out), "--mode", mode,
+           "--duration", str(duration), "--timeout", str(10 * duration + 60)]
+    if domain is not None:
+        cmd += ["--domain-id", str(domain)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=apply_ros_env(dict(os.environ)))
+    for line in proc.stdout.splitlines():
+        if line.startswith("thor-launch summary "):
+            return dict(json.loads(line[len("thor-launch summary "):]))
+    raise RuntimeError(f"launcher failed (code {proc.returncode}): {proc.stderr.strip()[-500:]}")
+
+
+def _lost(summary: dict[str, Any]) -> tuple[int, int, dict[str, int]]:
+    published: dict[str, int] = defaultdict(int)
+    for name in (topics_ext.NODE_SIM, topics_ext.NODE_CONTROLLER):
+        for topic, n in (summary["nodes"].get(name) or {}).get("published", {}).items():
+            published[topic] += n
+    recorded = (summary["nodes"].get(topics_ext.NODE_RECORDER) or {}).get("recorded", {})
+    lost = {t: n - recorded.get(t, 0) for t, n in published.items() if n != recorded.get(t, 0)}
+    return sum(published.values()), sum(recorded.values()), lost
+
+
+def sink_throughput(n: int = 50_000) -> tuple[float, float]:
+    """Raw IMU messages per second and MB/s written by the recorder core alone."""
+    from thor_msgs_py.record import RecorderConfig, RecordingSink
+
+    payload = cdr.encode(ImuSample(0, (0.1, 0.2, 31.0), (0.0, 0.0, 9.81)))
+    with tempfile.TemporaryDirectory() as tmp:
+        sink = RecordingSink(RecorderConfig(out=str(Path(tmp) / "bench")))
+        t0 = time.perf_counter()
+        for i in range(n):
+            p = payload[:4] + (i // 1000).to_bytes(4, "little") + ((i % 1000) * 1_000_000).to_bytes(4, "little") \
+                + payload[12:]
+            sink.write(names.TOPIC_IMU, cdr.IMU, "header", p)
+        sink.close()
+        dt = time.perf_counter() - t0
+    return n / dt, n * len(payload) / dt / 1e6
+
+
+def executor_throughput(n: int = 5000) -> dict[str, float]:
+    """Messages per second through one raw subscription, per executor kind."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
+    from rclpy.qos import QoSProfile, QoSReliabilityPolicy
+    from sensor_msgs.msg import Imu
+
+    payload = cdr.encode(ImuSample(0, (0.1, 0.2, 31.0), (0.0, 0.0, 9.81)))
+    out = {}
+    for name, make in (("EventsExecutor", EventsExecutor), ("SingleThreadedExecutor", SingleThreadedExecutor)):
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        try:
+            node = rclpy.create_node("bench_exec", context=ctx)
+            got = [0]
+            qos = QoSProfile(depth=n, reliability=QoSReliabilityPolicy.RELIABLE)
+            pub = node.create_publisher(Imu, "/thor_bench/imu", qos)
+
+            def cb(_msg: bytes) -> None:
+                got[0] += 1
+
+            node.create_subscription(Imu, "/thor_bench/imu", cb, qos, raw=True)
+            ex = make(context=ctx)
+            ex.add_node(node)
+            deadline = time.monotonic() + 5
+            while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.05)
+            t0 = time.perf_counter()
+            for _ in range(n):
+                pub.publish(payload)
+                ex.spin_once(timeout_sec=0.0)
+            while got[0] < n and time.perf_counter() - t0 < 30:
+                ex.spin_once(timeout_sec=0.01)
+            out[name] = got[0] / (time.perf_counter() - t0)
+            node.destroy_node()
+        finally:
+            rclpy.shutdown(context=ctx)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m thor_msgs_py.graph_bench", description=__doc__.split("\n")[0])
+    p.add_argument("--lockstep-s", type=float, default=10.0, help="sim time of the lockstep flight, s")
+    p.add_argument("--realtime-s", type=float, default=60.0, help="duration of the realtime flight, s")
+    p.add_argument("--domain-id", type=int, default=None)
+    args = p.parse_args(argv)
+    if not (args.lockstep_s > 0 and args.realtime_s > 0):
+        print("graph_bench: --lockstep-s and --realtime-s must be > 0", file=sys.stderr)
+        return 2
+    import thor_msgs_py.env  # noqa: F401  (before rclpy in executor_throughput)
+
+    with tempfile.TemporaryDirectory(prefix="thor_graph_bench_") as tmp:
+        ls = _flight(Path(tmp) / "lockstep", "lockstep", args.lockstep_s, args.domain_id)
+        sim = ls["nodes"][topics_ext.NODE_SIM]
+        rec = ls["nodes"][topics_ext.NODE_RECORDER]
+        pub, got, lost = _lost(ls)
+        print(f"lockstep: {sim['sim_time_s']:.1f} s sim in {sim['flight_wall_s']:.2f} s wall: sim-time factor "
+              f"{sim['sim_time_factor']:.2f}; command timeouts {sim['command_timeouts']}; "
+              f"{pub} messages published, {got} recorded, lost {lost or 0}")
+        print(f"recorder in the lockstep flight: {got / sim['flight_wall_s']:.0f} messages/s "
+              f"({rec['bytes'] / sim['flight_wall_s'] / 1e6:.2f} MB/s) sustained")
+        rt = _flight(Path(tmp) / "realtime", "realtime", args.realtime_s, args.domain_id)
+        sim = rt["nodes"][topics_ext.NODE_SIM]
+        ctl = rt["nodes"][topics_ext.NODE_CONTROLLER]
+        pub, got, lost = _lost(rt)
+        print(f"realtime {sim['sim_time_s']:.1f} s (wall {sim['flight_wall_s']:.2f} s): {pub} messages published, "
+              f"{got} recorded, lost {pub - got} {lost or ''}; late steps {sim['late_steps']} "
+              f"(max lag {sim.get('max_lag_ms', float('nan')):.1f} ms); "
+              f"commands {ctl['computed']} for {sim['ticks']} ticks (skipped {ctl['skipped_ticks']})")
+    rate, mb = sink_throughput()
+    print(f"recorder core alone: {rate:.0f} raw messages/s ({mb:.1f} MB/s of IMU payloads)")
+    for name, r in executor_throughput().items():
+        print(f"one process, 1 publisher -> 1 raw subscriber, {name}: {r:.0f} messages/s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

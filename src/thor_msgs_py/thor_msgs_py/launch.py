@@ -1,0 +1,292 @@
+"""``thor-launch``: start the THOR graph as separate OS processes, supervise it, stop it in order.
+
+``thor-launch flight --vehicle spartan --duration 10 --out bags/x --mode lockstep`` starts
+
+1. the recorder (``thor_msgs_py.record``) writing ``--out``,
+2. the simulator node (``thor_dynamics.sim_node``),
+3. the controller node (``thor_control.controller_node``),
+
+each in its own process and session (a Ctrl-C on the terminal reaches the launcher only,
+which decides the order), with the DDS environment of :mod:`thor_msgs_py.env`
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) and ``--domain-id`` as ``ROS_DOMAIN_ID``.
+The simulator starts its flight once the recorder and the controller are matched.
+
+Supervision: a node that dies is reported with its exit code (``thor_controller exited
+with code -9``); the flight goes on without it (the simulator holds the last command, the
+recorder keeps recording). The flight is over when the simulator exits (its duration) or
+on SIGINT/SIGTERM to the launcher. Shutdown order: simulator, controller, then, after
+``--drain`` s, the recorder (last, so that it loses nothing); each gets SIGINT, then
+SIGKILL after ``--kill-after`` s.
+
+Logs and summaries go to ``<out>.logs/`` (``*.log``, ``*_summary.json``, ``pids.json``);
+the launcher prints one JSON line ``thor-launch summary {...}`` at the end.
+
+Exit codes: 0 the flight ran and every node closed cleanly; 1 a node failed or was killed;
+2 bad arguments.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from thor_msgs_py.env import apply_ros_env
+from thor_msgs_py.topics_ext import NODE_CONTROLLER, NODE_RECORDER, NODE_SIM
+
+
+@dataclass
+class Child:
+    """One supervised process."""
+
+    name: str
+    cmd: list[str]
+    log_path: Path
+    proc: subprocess.Popen[bytes] | None = None
+    log: IO[bytes] | None = None
+    returncode: int | None = None
+    reported: bool = False
+    stopped_by_us: bool = False
+    events: list[str] = field(default_factory=list)
+
+    def start(self, env: dict[str, str]) -> None:
+        self.log = open(self.log_path, "wb")
+        self.proc = subprocess.Popen(self.cmd, stdout=self.log, stderr=subprocess.STDOUT, env=env,
+                                     start_new_session=True)
+
+    def poll(self) -> int | None:
+        if self.proc is not None and self.returncode is None:
+            self.returncode = self.proc.poll()
+        return self.returncode
+
+    def stop(self, kill_after_s: float) -> int | None:
+        """SIGINT, wait up to ``kill_after_s``, then SIGKILL. Returns the exit code."""
+        if self.proc is None:
+            return None
+        if self.poll() is None:
+            self.stopped_by_us = True
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.returncode = self.proc.wait(timeout=kill_after_s)
+            except subprocess.TimeoutExpired:
+                self.events.append(f"did not stop within {kill_after_s} s of SIGINT: SIGKILL")
+                self.proc.kill()
+                self.returncode = self.proc.wait()
+        if self.log is not None:
+            self.log.close()
+            self.log = None
+        return self.returncode
+
+
+def _ros_args(params: dict[str, Any]) -> list[str]:
+    out: list[str] = []
+    for k, v in params.items():
+        if isinstance(v, (list, tuple)) and not v:
+            continue  # the declared default is empty; '[]' has no element type to parse
+        if isinstance(v, bool):
+            text = "true" if v else "false"
+        elif isinstance(v, (list, tuple)):
+            text = json.dumps([str(x) for x in v])
+        elif isinstance(v, str):
+            text = json.dumps(v) if (v == "" or any(c in v for c in " :,[]{}#'\"")) else v
+        else:
+            text = repr(v)
+        out += ["-p", f"{k}:={text}"]
+    return out
+
+
+def build_children(args: argparse.Namespace) -> list[Child]:
+    """The processes of a flight, in start order (recorder, simulator, controller)."""
+    out = Path(args.out)
+    logs = Path(str(out) + ".logs")
+    logs.mkdir(parents=True, exist_ok=True)
+    py = sys.executable
+    common_model = {"vehicle": args.vehicle, "scenario": args.scenario, "disable": args.disable or [],
+                    "ground_effect": args.ground_effect}
+    extra_file = ["--params-file", args.params_file] if args.params_file else []
+    sim_params = {**common_model, "seed": args.seed, "mode": args.mode, "duration_s": float(args.duration),
+                  "extra_physics": args.extra_physics or [], "command_timeout_s": args.command_timeout,
+                  "sensor_noise": not args.no_noise, "min_subscribers": 0 if args.no_record else 1,
+                  "summary_file": str(logs / "sim_summary.json")}
+    ctl_params = {**common_model, "controller": args.controller,
+                  "sensor_qos": "reliable" if args.mode == "lockstep" else "best_effort",
+                  "summary_file": str(logs / "controller_summary.json")}
+    rec_params = {"out": str(out), "chunk_size": args.chunk_size, "summary_file": str(logs / "recorder_summary.json")}
+    if args.topics:
+        rec_params["topics"] = args.topics
+    children = []
+    if not args.no_record:
+        children.append(Child(NODE_RECORDER, [py, "-m", "thor_msgs_py.record", "--ros-args",
+                                              *_ros_args(rec_params)], logs / "recorder.log"))
+    children.append(Child(NODE_SIM, [py, "-m", "thor_dynamics.sim_node", "--ros-args", *extra_file,
+                                     *_ros_args(sim_params)], logs / "sim.log"))
+    children.append(Child(NODE_CONTROLLER, [py, "-m", "thor_control.controller_node", "--ros-args",
+                                            *extra_file, *_ros_args(ctl_params)], logs / "controller.log"))
+    return children
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def _last_lines(path: Path, n: int = 3) -> str:
+    try:
+        lines = path.read_text(encoding="utf-8", errors="replace").strip().splitlines()
+    except OSError:
+        return ""
+    return " | ".join(lines[-n:])
+
+
+def _report(c: Child, ok_codes: tuple[int, ...]) -> None:
+    """Print once that ``c`` ended, with its code and last log lines, unless the code is ok."""
+    code = c.poll()
+    if code is None or c.reported:
+        return
+    c.reported = True
+    if code in ok_codes:
+        return
+    how = " after SIGINT from the launcher" if c.stopped_by_us else ""
+    detail = _last_lines(c.log_path)
+    print(f"thor-launch: {c.name} exited with code {code}{how}" + (f": {detail}" if detail else ""),
+          file=sys.stderr, flush=True)
+
+
+def run_flight(args: argparse.Namespace) -> int:
+    """Start, supervise and stop the graph of a flight; see the module docstring."""
+    out = Path(args.out)
+    if not args.no_record and out.exists() and (not out.is_dir() or any(out.iterdir())):
+        print(f"thor-launch: --out {out}: exists and is not an empty folder; a recording is never "
+              "overwritten", file=sys.stderr)
+        return 2
+    env = dict(os.environ)
+    apply_ros_env(env)
+    if args.domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(args.domain_id)
+    children = build_children(args)
+    logs = children[0].log_path.parent
+    stop: dict[str, int | None] = {"signal": None}
+
+    def _stop(signum: int, _frame: Any) -> None:
+        stop["signal"] = signum
+
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    by_name = {c.name: c for c in children}
+    sim = by_name[NODE_SIM]
+    t0 = time.monotonic()
+    try:
+        for c in children:
+            c.start(env)
+        (logs / "pids.json").write_text(json.dumps({c.name: c.proc.pid for c in children if c.proc}),
+                                        encoding="utf-8")
+        while stop["signal"] is None:
+            for c in children:
+                _report(c, ok_codes=(0,) if c is sim else ())
+            if sim.returncode is not None:
+                break
+            if args.timeout and time.monotonic() - t0 > args.timeout:
+                print(f"thor-launch: the flight did not end within --timeout {args.timeout} s", file=sys.stderr)
+                break
+            time.sleep(0.05)
+    finally:
+        # Stop in an order that loses nothing: the producers first, the recorder last.
+        for name in (NODE_SIM, NODE_CONTROLLER):
+            by_name[name].stop(args.kill_after)
+        rec = by_name.get(NODE_RECORDER)
+        if rec is not None:
+            drain_end = time.monotonic() + args.drain
+            while rec.poll() is None and time.monotonic() < drain_end:
+                time.sleep(0.05)
+            rec.stop(args.kill_after)
+        for c in children:
+            # A node we stopped should exit 0; one that died on its own is reported as such.
+            _report(c, ok_codes=(0,))
+        for s, h in old.items():
+            signal.signal(s, h)
+    summary = {
+        "out": str(out), "stopped_by_signal": stop["signal"],
+        "exit_codes": {c.name: c.returncode for c in children},
+        "events": {c.name: c.events for c in children if c.events},
+        "wall_time_s": time.monotonic() - t0,
+        "nodes": {name: _read_json(logs / f"{stem}_summary.json")
+                  for name, stem in ((NODE_SIM, "sim"), (NODE_CONTROLLER, "controller"), (NODE_RECORDER, "recorder"))
+                  if name in by_name},
+        "logs": str(logs),
+    }
+    (logs / "launch_summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
+    print("thor-launch summary " + json.dumps(summary), flush=True)
+    clean = all(c.returncode == 0 and not c.events for c in children)
+    return 0 if clean else 1
+
+
+def _positive(text: str) -> float:
+    v = float(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return v
+
+
+def _non_negative(text: str) -> float:
+    v = float(text)
+    if not v >= 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return v
+
+
+def _domain(text: str) -> int:
+    v = int(text)
+    if not 0 <= v <= 232:
+        raise argparse.ArgumentTypeError(f"must be in 0..232, got {text}")
+    return v
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="thor-launch", description="Start the THOR node graph.")
+    sub = p.add_subparsers(dest="command", required=True)
+    f = sub.add_parser("flight", help="simulator + controller + recorder")
+    f.add_argument("--vehicle", default="spartan", help="spartan, mini or a vehicle YAML")
+    f.add_argument("--scenario", default="hover", help="scenario (start state, schedule)")
+    f.add_argument("--duration", type=_positive, default=10.0, help="sim time, s")
+    f.add_argument("--out", required=True, help="recording to create (rosbag2 folder or .mcap)")
+    f.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--controller", default="", help="controller factory 'package.module:factory'")
+    f.add_argument("--extra-physics", action="append", help="extra force/torque model (repeatable)")
+    f.add_argument("--disable", action="append", help="model effect to switch off (repeatable)")
+    f.add_argument("--ground-effect", default="cheeseman_bennett")
+    f.add_argument("--no-noise", action="store_true", help="sensors without noise")
+    f.add_argument("--domain-id", type=_domain, default=None, help="ROS_DOMAIN_ID for every node")
+    f.add_argument("--params-file", default=None, help="ros__parameters YAML passed to the sim and controller")
+    f.add_argument("--topics", action="append", help="topic pattern to record (repeatable; default /thor/** and /clock)")
+    f.add_argument("--chunk-size", type=int, default=1024 * 1024, help="recorder MCAP chunk size, bytes")
+    f.add_argument("--command-timeout", type=_positive, default=1.0, help="lockstep command timeout, s")
+    f.add_argument("--no-record", action="store_true", help="no recorder")
+    f.add_argument("--drain", type=_non_negative, default=0.5, help="s between stopping the controller and the recorder")
+    f.add_argument("--kill-after", type=_positive, default=10.0, help="s from SIGINT to SIGKILL of a node")
+    f.add_argument("--timeout", type=_non_negative, default=0.0, help="end the flight after this wall time, s (0: none)")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point ``thor-launch``."""
+    args = parser().parse_args(None if argv is None else list(argv))
+    if args.params_file and not Path(args.params_file).is_file():
+        print(f"thor-launch: --params-file {args.params_file}: no such file", file=sys.stderr)
+        return 2
+    if args.chunk_size < 1024:
+        print(f"thor-launch: --chunk-size {args.chunk_size}: must be at least 1024 bytes", file=sys.stderr)
+        return 2
+    return run_flight(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

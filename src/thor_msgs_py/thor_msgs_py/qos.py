@@ -1,0 +1,90 @@
+"""QoS profiles of the THOR graph: one per kind of topic, chosen here and nowhere else.
+
+The rule (docs/nodes.md, "QoS"):
+
+* **Sensor data** (``/thor/imu``, ``/thor/mag``, ``/thor/mocap/pose``, ground truth).
+  Consumers that only want the newest sample subscribe :data:`SENSOR_SUB`
+  (best effort, keep last 10): it matches a best-effort hardware driver as well as the
+  simulator, and a late sample is simply superseded. The *simulator* offers
+  :data:`SENSOR_PUB` (reliable, keep last 100): a reliable writer serves best-effort
+  readers too, and lets a reliable reader (the recorder, a lockstep controller) lose
+  nothing.
+* **Commands and the lockstep tick** (``/thor/actuators``, ``/thor/sim/tick``,
+  ``/thor/command/transition``):
+  :data:`COMMAND` (reliable, keep last 10). A lost command is a control error, not noise.
+* **Mode** (``/thor/mode``): :data:`LATCHED` (reliable, transient local, keep last 1), so
+  a node that starts late still learns the current mode.
+* **/clock**: :data:`CLOCK_PUB` (reliable, keep last 100) for the simulator and player;
+  rclpy's own time source subscribes best effort, which matches.
+* **Diagnostics**: :data:`DIAGNOSTICS` (reliable, keep last 10).
+* **Recorder**: :data:`RECORD_SUB` asks *best available* reliability and durability, so it
+  becomes reliable (and transient local) where every publisher offers it, best effort where
+  one does not (the rosbag2 approach). Depth 10000: the reader's history holds what
+  arrives while the recorder's Python side is descheduled (a loaded machine), about 5 s
+  of IMU at 2x real time; beyond that the oldest samples would be overwritten.
+"""
+from __future__ import annotations
+
+from typing import Final
+
+from rclpy.qos import (
+    QoSDurabilityPolicy,
+    QoSHistoryPolicy,
+    QoSProfile,
+    QoSReliabilityPolicy,
+)
+
+from thor_msgs_py import names, topics_ext
+
+_KEEP_LAST = QoSHistoryPolicy.KEEP_LAST
+
+SENSOR_SUB: Final = QoSProfile(history=_KEEP_LAST, depth=10,
+                               reliability=QoSReliabilityPolicy.BEST_EFFORT,
+                               durability=QoSDurabilityPolicy.VOLATILE)
+SENSOR_SUB_RELIABLE: Final = QoSProfile(history=_KEEP_LAST, depth=100,
+                                        reliability=QoSReliabilityPolicy.RELIABLE,
+                                        durability=QoSDurabilityPolicy.VOLATILE)
+SENSOR_PUB: Final = QoSProfile(history=_KEEP_LAST, depth=100,
+                               reliability=QoSReliabilityPolicy.RELIABLE,
+                               durability=QoSDurabilityPolicy.VOLATILE)
+COMMAND: Final = QoSProfile(history=_KEEP_LAST, depth=10,
+                            reliability=QoSReliabilityPolicy.RELIABLE,
+                            durability=QoSDurabilityPolicy.VOLATILE)
+LATCHED: Final = QoSProfile(history=_KEEP_LAST, depth=1,
+                            reliability=QoSReliabilityPolicy.RELIABLE,
+                            durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+CLOCK_PUB: Final = QoSProfile(history=_KEEP_LAST, depth=100,
+                              reliability=QoSReliabilityPolicy.RELIABLE,
+                              durability=QoSDurabilityPolicy.VOLATILE)
+DIAGNOSTICS: Final = QoSProfile(history=_KEEP_LAST, depth=10,
+                                reliability=QoSReliabilityPolicy.RELIABLE,
+                                durability=QoSDurabilityPolicy.VOLATILE)
+RECORD_SUB: Final = QoSProfile(history=_KEEP_LAST, depth=10000,
+                               reliability=QoSReliabilityPolicy.BEST_AVAILABLE,
+                               durability=QoSDurabilityPolicy.BEST_AVAILABLE)
+
+SENSOR_TOPICS: Final = (names.TOPIC_IMU, names.TOPIC_MAG, names.TOPIC_MOCAP_POSE,
+                        names.TOPIC_GROUND_TRUTH, names.TOPIC_BATTERY)
+
+PUBLISHER_QOS: Final = {
+    **{t: SENSOR_PUB for t in SENSOR_TOPICS},
+    names.TOPIC_ACTUATORS: COMMAND,
+    topics_ext.TOPIC_SIM_TICK: COMMAND,
+    topics_ext.TOPIC_SETPOINT_BODY_RATE: COMMAND,
+    topics_ext.TOPIC_TRANSITION_REQUEST: COMMAND,
+    names.TOPIC_MODE: LATCHED,
+    names.TOPIC_CLOCK: CLOCK_PUB,
+    topics_ext.TOPIC_DIAGNOSTICS: DIAGNOSTICS,
+}
+"""Topic -> the QoS a THOR publisher (simulator, controller, player) offers on it."""
+
+
+def publisher_qos(topic: str) -> QoSProfile:
+    """QoS a THOR publisher offers on ``topic`` (:data:`COMMAND` for a topic not listed)."""
+    return PUBLISHER_QOS.get(topic, COMMAND)
+
+
+def describe(profile: QoSProfile) -> str:
+    """One-line summary of a profile, e.g. ``'reliable, volatile, keep last 10'``."""
+    return (f"{profile.reliability.name.lower()}, {profile.durability.name.lower()}, "
+            f"keep last {profile.depth}")

@@ -1,0 +1,135 @@
+"""Faults of the graph in separate processes: a killed controller, a killed recorder,
+SIGINT to the launcher."""
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from graph_helpers import (cleanup_shm, env as child_env, kill, launch, private_domain, shm_files, summary_line,
+                           wait_for_text)
+from thor_msgs_py import names, topics_ext
+from thor_msgs_py.recording import read_recording
+
+pytestmark = pytest.mark.filterwarnings("ignore:.*no decoder for it", "ignore:.*truncated", "ignore:.*metadata.yaml")
+
+
+def _pids(out):
+    path = Path(str(out) + ".logs") / "pids.json"
+    deadline = time.monotonic() + 60
+    while not path.is_file() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return json.loads(path.read_text())
+
+
+def test_killed_controller_then_killed_recorder(tmp_path):
+    """Controller SIGKILLed mid-flight: the simulator runs on (last command, counted) and the
+    recorder records on. Recorder SIGKILLed later: readable up to its last chunk, and
+    thor-bag-recover makes it complete."""
+    before = shm_files()
+    out = tmp_path / "faults"
+    proc = launch(out, "--duration", 3.0, "--chunk-size", 16384, "--command-timeout", 0.1, "--timeout", 120,
+                  "--drain", 8.0, "--domain-id", private_domain())
+    try:
+        pids = _pids(out)
+        logs = Path(str(out) + ".logs")
+        wait_for_text(logs / "sim.log", "lockstep run of")
+        time.sleep(0.8)
+        kill(pids[topics_ext.NODE_CONTROLLER])
+        # the flight goes on to its end; the recorder (kept by --drain) is killed after it
+        wait_for_text(logs / "sim.log", "thor_sim summary")
+        time.sleep(1.0)
+        kill(pids[topics_ext.NODE_RECORDER])
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        cleanup_shm(before)
+    assert proc.returncode == 1
+    assert f"{topics_ext.NODE_CONTROLLER} exited with code -9" in stderr
+    assert f"{topics_ext.NODE_RECORDER} exited with code -9" in stderr
+    summary = summary_line(stdout, "thor-launch")
+    sim = summary["nodes"][topics_ext.NODE_SIM]
+    assert summary["exit_codes"][topics_ext.NODE_SIM] == 0
+    assert sim["sim_time_s"] == pytest.approx(3.0) and sim["command_timeouts"] > 0
+    # killed: no metadata.yaml, the MCAP has no footer; what is read stops at a chunk
+    assert not (out / "metadata.yaml").exists()
+    r = read_recording(out)
+    assert r.truncated and len(r.imu.t) > 0
+    n_before = sum(n for _t, n in r.topics.values())
+    # the recorder kept recording after the controller died (sensors past the last command)
+    assert r.imu.t[-1] > r.actuators.t[-1] + 0.5
+    fixed = subprocess.run([sys.executable, "-c", "import sys; from thor_msgs_py.record import recover_main; "
+                            "sys.exit(recover_main(sys.argv[1:]))", str(out)],
+                           capture_output=True, text=True, timeout=60, env=child_env())
+    assert fixed.returncode == 0, fixed.stderr
+    assert "repaired" in fixed.stdout
+    r2 = read_recording(out)
+    assert not r2.truncated and (out / "metadata.yaml").is_file()
+    assert sum(n for _t, n in r2.topics.values()) == n_before
+    assert r2.topics[names.TOPIC_IMU][1] <= sim["published"][names.TOPIC_IMU]
+    np.testing.assert_array_equal(r2.imu.gyro, r.imu.gyro)
+
+
+def test_sigint_to_the_launcher_closes_every_bag_and_loses_nothing(tmp_path):
+    before = shm_files()
+    out = tmp_path / "interrupted"
+    proc = launch(out, "--duration", 60.0, "--timeout", 120)
+    try:
+        wait_for_text(Path(str(out) + ".logs") / "sim.log", "lockstep run of")
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        cleanup_shm(before)
+    assert proc.returncode == 0, stderr
+    summary = summary_line(stdout, "thor-launch")
+    assert summary["stopped_by_signal"] == signal.SIGINT
+    sim = summary["nodes"][topics_ext.NODE_SIM]
+    assert 0 < sim["sim_time_s"] < 60.0
+    r = read_recording(out)
+    assert not r.truncated and (out / "metadata.yaml").is_file()
+    recorded = {t: n for t, (_ty, n) in r.topics.items()}
+    for topic, n in sim["published"].items():
+        if topic != topics_ext.TOPIC_DIAGNOSTICS:
+            assert recorded.get(topic) == n, (topic, stderr, summary)
+    ctl = summary["nodes"][topics_ext.NODE_CONTROLLER]
+    assert recorded[names.TOPIC_ACTUATORS] == ctl["published"][names.TOPIC_ACTUATORS]
+
+
+def test_launcher_rejects_bad_arguments_in_one_line(tmp_path):
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "x").write_text("x")
+    for args, word in ((["--out", tmp_path / "full"], "never overwritten"),
+                       (["--out", tmp_path / "a", "--params-file", tmp_path / "none.yaml"], "--params-file"),
+                       (["--out", tmp_path / "b", "--chunk-size", "10"], "--chunk-size")):
+        proc = subprocess.run([sys.executable, "-m", "thor_msgs_py.launch", "flight", *map(str, args)],
+                              capture_output=True, text=True, timeout=60, env=child_env())
+        assert proc.returncode == 2
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and word in lines[0]
+
+
+def test_launcher_reports_a_node_that_fails_to_start(tmp_path):
+    before = shm_files()
+    proc = launch(tmp_path / "bad", "--vehicle", "no_such_vehicle", "--duration", 1.0, "--timeout", 60)
+    stdout, stderr = proc.communicate(timeout=120)
+    cleanup_shm(before)
+    assert proc.returncode == 1
+    assert f"{topics_ext.NODE_SIM} exited with code 2" in stderr and "no_such_vehicle" in stderr
+
+
+def test_bag_recover_cli_names_a_missing_recording(tmp_path):
+    proc = subprocess.run([sys.executable, "-c", "import sys; from thor_msgs_py.record import recover_main; "
+                           "sys.exit(recover_main(sys.argv[1:]))", str(tmp_path / "nope")],
+                          capture_output=True, text=True, timeout=60, env=child_env())
+    assert proc.returncode == 1
+    assert proc.stderr.strip().count("\n") == 0 and "nope" in proc.stderr and "no such" in proc.stderr

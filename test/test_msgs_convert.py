@@ -1,0 +1,140 @@
+"""Sample <-> rclpy message converters: round trips, and agreement with the recording codec."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import thor_msgs_py.env  # noqa: F401  (before rclpy)
+from rclpy.serialization import deserialize_message, serialize_message
+
+from thor_msgs_py import cdr, convert, names, qos, topics_ext
+from thor_msgs_py.samples import (
+    ActuatorSample, ClockSample, ImuSample, MagSample, ModeSample, OdomSample, PoseSample,
+)
+
+
+def _unit_quat(rng):
+    q = rng.normal(size=4)
+    return tuple(q / np.linalg.norm(q))
+
+
+def _samples(rng):
+    t = int(rng.integers(0, 10**12))
+    q = _unit_quat(rng)
+    return [
+        ImuSample(t, rng.normal(size=3), rng.normal(size=3), None),
+        ImuSample(t + 1, rng.normal(size=3), rng.normal(size=3), _unit_quat(rng)),
+        MagSample(t, rng.normal(size=3) * 1e-5),
+        PoseSample(t, rng.normal(size=3), q),
+        ActuatorSample(t, rng.uniform(-1, 1, size=6)),
+        OdomSample(t, rng.normal(size=3), q, rng.normal(size=3), rng.normal(size=3)),
+        ClockSample(t),
+    ]
+
+
+FROM = {
+    ImuSample: convert.imu_from_msg, MagSample: convert.mag_from_msg, PoseSample: convert.pose_from_msg,
+    ActuatorSample: convert.actuators_from_msg, OdomSample: convert.odom_from_msg,
+    ClockSample: convert.clock_from_msg,
+}
+
+
+def _close(a, b):
+    for fa, fb in zip(a.__slots__, b.__slots__):
+        va, vb = getattr(a, fa), getattr(b, fb)
+        if isinstance(va, tuple):
+            assert vb is not None and np.allclose(va, vb, rtol=0, atol=1e-12), (fa, va, vb)
+        else:
+            assert va == vb, (fa, va, vb)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_round_trip_sample_message_sample(seed):
+    for s in _samples(np.random.default_rng(seed)):
+        back = FROM[type(s)](convert.to_msg(s))
+        _close(s, back)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_rclpy_serialisation_agrees_with_the_recording_codec(seed):
+    """A message the nodes publish decodes with cdr to the same sample, and a cdr payload
+    deserialises with rclpy to a message that converts to the same sample."""
+    for s in _samples(np.random.default_rng(seed)):
+        msg = convert.to_msg(s)
+        type_name = cdr.SAMPLE_TYPE_NAMES[type(s)]
+        _close(s, cdr.decode(type_name, serialize_message(msg)))
+        _close(s, FROM[type(s)](deserialize_message(cdr.encode(s), type(msg))))
+
+
+def test_imu_without_orientation_follows_rep145():
+    m = convert.imu_to_msg(ImuSample(5, (0, 0, 1), (0, 0, 9.8), None))
+    assert m.orientation_covariance[0] == -1.0
+    assert m.header.frame_id == names.BODY_FRAME
+    assert convert.imu_from_msg(m).orientation_wxyz is None
+
+
+def test_odometry_twist_is_in_the_child_frame():
+    # yaw +90 deg: world +x velocity is body -y
+    q = (math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4))
+    m = convert.odom_to_msg(OdomSample(0, (0, 0, 1), q, (1.0, 0, 0), (0, 0, 30.0)))
+    lin = m.twist.twist.linear
+    assert (m.header.frame_id, m.child_frame_id) == (names.WORLD_FRAME, names.BODY_FRAME)
+    assert np.allclose([lin.x, lin.y, lin.z], [0.0, -1.0, 0.0], atol=1e-12)
+
+
+def test_joint_state_is_reordered_by_name_and_missing_is_nan():
+    from sensor_msgs.msg import JointState
+
+    m = JointState(name=["wing_starboard", "motor_port"], position=[1.5, 0.4])
+    s = convert.actuators_from_msg(m)
+    assert s.positions[0] == 0.4 and s.positions[5] == 1.5
+    assert all(math.isnan(v) for v in s.positions[1:5])
+    with pytest.raises(ValueError, match="positions"):
+        convert.actuators_from_msg(JointState(name=["motor_port", "flap_port"], position=[0.1]))
+
+
+def test_mode_and_project_types_round_trip():
+    assert convert.mode_from_msg(convert.mode_to_msg(ModeSample(7, "FT_A")), 7) == ModeSample(7, "FT_A")
+    tick = convert.SimTick(4_000_000, 2_000_000, -1, 0, lockstep=False)
+    assert convert.tick_from_msg(convert.tick_to_msg(tick)) == tick
+    sp = convert.BodyRateSetpoint(12, (float("nan"), float("nan"), 31.0))
+    back = convert.setpoint_from_msg(convert.setpoint_to_msg(sp))
+    assert back.stamp_ns == 12 and back.rate_rad_s[2] == 31.0 and math.isnan(back.rate_rad_s[0])
+    d = convert.Diagnostic(3 * 10**9 + 5, "thor_sim", "WARN", "late", (("timeouts", "2"),))
+    assert convert.diagnostics_from_msg(convert.diagnostic_to_msg(d)) == [d]
+    with pytest.raises(ValueError, match="level"):
+        convert.diagnostic_to_msg(convert.Diagnostic(0, "x", "BAD"))
+    with pytest.raises(ValueError, match="5 values"):
+        from std_msgs.msg import Int64MultiArray
+        convert.tick_from_msg(Int64MultiArray(data=[1, 2]))
+
+
+def test_negative_stamp_keeps_nanosec_in_range():
+    t = convert.time_msg(-1)
+    assert (t.sec, t.nanosec) == (-1, 999_999_999)
+    assert convert.stamp_ns(t) == -1
+
+
+def test_every_graph_topic_has_an_installed_type_and_a_qos():
+    for topic, type_name in topics_ext.ALL_TOPIC_TYPES.items():
+        cls = convert.topic_class(topic)
+        assert f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}" == type_name
+        assert qos.publisher_qos(topic).depth >= 1
+    assert qos.publisher_qos(names.TOPIC_MODE).durability.name == "TRANSIENT_LOCAL"
+    assert qos.SENSOR_SUB.reliability.name == "BEST_EFFORT"
+    assert qos.COMMAND.reliability.name == "RELIABLE"
+    with pytest.raises(ValueError, match="not installed"):
+        convert.message_class("nosuch_msgs/msg/Thing")
+    with pytest.raises(ValueError, match="package/msg/Name"):
+        convert.message_class("Imu")
+    with pytest.raises(TypeError, match="no message converter"):
+        convert.to_msg(object())
+
+
+def test_status_values_formats_dataclass_fields():
+    from thor_control.yaw_rate import YawRateStatus
+
+    vals = dict(convert.status_values(YawRateStatus(output=0.5, saturated=True)))
+    assert vals["output"] == "0.5" and vals["saturated"] == "True"

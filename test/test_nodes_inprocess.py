@@ -1,0 +1,325 @@
+"""Node logic with several nodes in one executor, in this process (no launcher)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from collections import defaultdict
+
+import numpy as np
+import pytest
+
+import thor_msgs_py.env  # noqa: F401  (before rclpy)
+import rclpy
+from rclpy.experimental import EventsExecutor
+
+from graph_helpers import env as child_env
+from thor_control.controller_node import (
+    ControlLoop, ControllerNode, ControllerNodeConfig, build_controller, load_factory,
+)
+from thor_dynamics.scenarios import OmegaLockController, SCENARIOS, run_scenario
+from thor_dynamics.sim_node import SimNode, SimNodeConfig, run_flight, wait_for_graph
+from thor_msgs_py import convert, names, topics_ext
+from thor_msgs_py.convert import SimTick
+from thor_msgs_py.record import RecorderConfig, RecorderNode, drain, payload_stamp_ns, topic_matches
+from thor_msgs_py.recording import iter_raw, read_recording
+from thor_msgs_py.ros_params import ParameterError
+from thor_msgs_py.samples import ImuSample, MagSample, PoseSample
+
+# The project topics (tick, setpoint, diagnostics) have no decoder in read_recording.
+pytestmark = pytest.mark.filterwarnings("ignore:.*no decoder for it")
+
+
+@pytest.fixture()
+def ctx():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.shutdown(context=context)
+
+
+def _fly(ctx, out, sim_cfg, ctl_cfg=ControllerNodeConfig(sensor_qos="reliable"), record=True):
+    """Sim + controller (+ recorder) in one EventsExecutor until the sim's duration."""
+    ex = EventsExecutor(context=ctx)
+    nodes = []
+    rec = None
+    if record:
+        rec = RecorderNode(RecorderConfig(out=str(out), drain_s=0.5), context=ctx)
+        nodes.append(rec)
+    sim = SimNode(sim_cfg, context=ctx)
+    nodes.append(sim)
+    ctl = ControllerNode(ctl_cfg, context=ctx) if ctl_cfg is not None else None
+    if ctl is not None:
+        nodes.append(ctl)
+    for n in nodes:
+        ex.add_node(n)
+    try:
+        assert wait_for_graph(sim, ex, lambda: False), "graph did not come up"
+        try:
+            run_flight(sim, ex, lambda: False)
+        finally:
+            if rec is not None:
+                drain(rec, ex)
+                rec.sink.close()
+        return sim, ctl, rec
+    finally:
+        for n in nodes:
+            n.destroy_node()
+
+
+def test_lockstep_graph_reproduces_the_headless_scenario(ctx, tmp_path, spartan):
+    """Same seed, same loop: the node graph's recording equals run_scenario's, value by value."""
+    sim, ctl, rec = _fly(ctx, tmp_path / "graph", SimNodeConfig(duration_s=1.0, seed=7))
+    run_scenario(spartan, "hover", seed=7, out=tmp_path / "headless", duration_s=1.0)
+    g = read_recording(tmp_path / "graph")
+    h = read_recording(tmp_path / "headless")
+    assert sim.timeouts == 0 and ctl.loop.late_ticks == 0
+    assert len(g.imu.t) == 500 and len(g.actuators.t) == 250
+    for a, b in ((g.imu.stamp_ns, h.imu.stamp_ns), (g.imu.gyro, h.imu.gyro),
+                 (g.imu.specific_force, h.imu.specific_force), (g.mag.field, h.mag.field),
+                 (g.pose.position, h.pose.position), (g.pose.quaternion, h.pose.quaternion),
+                 (g.actuators.stamp_ns, h.actuators.stamp_ns), (g.actuators.positions, h.actuators.positions),
+                 (g.ground_truth.position, h.ground_truth.position)):
+        np.testing.assert_array_equal(a, b)
+    assert g.mode.mode == ["HOVER"] and g.mode.stamp_ns[0] == 0
+    # the omega lock drove the throttle up from zero
+    assert g.actuators.positions[-1, 0] > 0.1
+
+
+def _payloads(path):
+    out = defaultdict(list)
+    for topic, _type, _log, payload in iter_raw(path):
+        out[topic].append(bytes(payload))
+    return out
+
+
+def test_same_seed_gives_the_same_payloads_and_another_seed_does_not(ctx, tmp_path):
+    cfg = SimNodeConfig(duration_s=0.4, seed=3)
+    _fly(ctx, tmp_path / "a", cfg)
+    _fly(ctx, tmp_path / "b", cfg)
+    _fly(ctx, tmp_path / "c", SimNodeConfig(duration_s=0.4, seed=4))
+    a, b, c = (_payloads(tmp_path / x) for x in "abc")
+    assert set(a) == set(b) and len(a[names.TOPIC_IMU]) == 200
+    for topic in a:
+        assert a[topic] == b[topic], topic
+    assert a[names.TOPIC_IMU] != c[names.TOPIC_IMU]
+
+
+def test_a_silent_controller_costs_timeouts_and_the_sim_runs_on(ctx, tmp_path):
+    """A node that offers /thor/actuators but never answers: LOST_AFTER timeouts, then no waiting."""
+    mute = rclpy.create_node("mute", context=ctx)
+    mute.create_publisher(convert.topic_class(names.TOPIC_ACTUATORS), names.TOPIC_ACTUATORS, 10)
+    for topic in (topics_ext.TOPIC_SIM_TICK, names.TOPIC_IMU, names.TOPIC_MAG, names.TOPIC_MOCAP_POSE):
+        mute.create_subscription(convert.topic_class(topic), topic, lambda m: None, 10)
+    ex = EventsExecutor(context=ctx)
+    sim = SimNode(SimNodeConfig(duration_s=0.2, command_timeout_s=0.05, min_subscribers=0), context=ctx)
+    ex.add_node(sim)
+    ex.add_node(mute)
+    try:
+        assert wait_for_graph(sim, ex, lambda: False)
+        t0 = time.monotonic()
+        run_flight(sim, ex, lambda: False)
+        wall = time.monotonic() - t0
+    finally:
+        sim.destroy_node()
+        mute.destroy_node()
+    assert sim.core.sim.t == pytest.approx(0.2)
+    assert sim.timeouts == 50  # every tick
+    assert wall < 50 * 0.05  # it stopped waiting after the first few
+    assert sim.published[names.TOPIC_IMU] == 100
+
+
+def test_realtime_mode_publishes_at_the_sensor_rates(ctx, tmp_path):
+    sim, ctl, _ = _fly(ctx, None, SimNodeConfig(duration_s=0.4, mode="realtime", min_subscribers=0),
+                       ControllerNodeConfig(), record=False)
+    s = sim.summary()
+    assert s["ticks"] == 100 and s["published"][names.TOPIC_IMU] == 200
+    assert s["published"][names.TOPIC_MAG] == 40 and s["published"][names.TOPIC_CLOCK] == 101
+    assert ctl.loop.computed >= 50  # realtime: computed on arrival, not waited for
+    print(f"realtime 0.4 s: flight wall {s['flight_wall_s']:.3f} s, late steps {s['late_steps']}, "
+          f"commands computed {ctl.loop.computed}")
+
+
+# -- the controller loop (pure) ------------------------------------------------------------
+
+def _imu(t_ns):
+    return ImuSample(t_ns, (0, 0, 30.0), (0, 0, 9.8))
+
+
+def test_control_loop_waits_for_the_samples_the_tick_names(spartan):
+    loop = ControlLoop(OmegaLockController(spartan, SCENARIOS["hover"].schedule), 0.004)
+    loop.on_tick(SimTick(4_000_000, 2_000_000, 0, 0, True), now_s=0.0)
+    loop.on_imu(_imu(0))
+    loop.on_mag(MagSample(0, (1e-5, 0, 0)))
+    loop.on_pose(PoseSample(0, (0, 0, 0), (1, 0, 0, 0)))
+    assert not loop.ready(0.01, wait_s=0.5)  # IMU of 2 ms still missing
+    loop.on_imu(_imu(2_000_000))
+    assert loop.ready(0.01, wait_s=0.5)
+    cmd, changed = loop.compute()
+    assert cmd.stamp_ns == 4_000_000 and not changed and loop.pending is None
+    assert 0.0 < cmd.positions[0] <= 1.0  # 30 rad/s below the 31 rad/s target: throttle up
+    # a tick whose samples never come is computed after the wait, and counted
+    loop.on_tick(SimTick(8_000_000, 6_000_000, 0, 0, True), now_s=1.0)
+    assert not loop.ready(1.1, wait_s=0.5) and loop.ready(1.6, wait_s=0.5)
+    assert loop.late_ticks == 1
+    # realtime ticks do not wait; dt comes from the stamps
+    loop.compute()
+    loop.on_tick(SimTick(12_000_000, 6_000_000, 0, 0, False), now_s=2.0)
+    assert loop.ready(2.0, wait_s=0.5)
+
+
+def test_control_loop_counts_a_skipped_tick(spartan):
+    loop = ControlLoop(OmegaLockController(spartan, SCENARIOS["hover"].schedule), 0.004)
+    loop.on_tick(SimTick(0, lockstep=True), 0.0)
+    loop.on_tick(SimTick(4_000_000, lockstep=True), 0.0)
+    assert loop.skipped_ticks == 1 and loop.pending.stamp_ns == 4_000_000
+
+
+def test_controller_factory_by_import_path(spartan):
+    ctrl = build_controller(ControllerNodeConfig(controller="controllers_for_tests:hover_then_abort"))
+    assert ctrl.mode == "HOVER"
+    with pytest.raises(ValueError, match="package.module:factory"):
+        load_factory("no_colon")
+    with pytest.raises(ValueError, match="cannot import"):
+        load_factory("no_such_module_xyz:f")
+    with pytest.raises(ValueError, match="has no attribute"):
+        load_factory("controllers_for_tests:nope")
+    with pytest.raises(ValueError, match="Controller protocol"):
+        build_controller(ControllerNodeConfig(controller="controllers_for_tests:not_a_controller"))
+
+
+# -- parameters ----------------------------------------------------------------------------
+
+def test_params_file_in_ros_parameters_form_configures_the_sim(tmp_path):
+    f = tmp_path / "sim_node.yaml"
+    f.write_text("thor_sim:\n  ros__parameters:\n    vehicle: mini\n    seed: 11\n    mode: realtime\n"
+                 "    duration_s: 2.5\n    control_rate_hz: 200.0\n"
+                 "    extra_physics: ['plugins_for_tests:constant_lift']\n    disable: ['disc_drag']\n")
+    context = rclpy.Context()
+    rclpy.init(args=["x", "--ros-args", "--params-file", str(f)], context=context)
+    try:
+        node = SimNode(context=context)
+        cfg = node.cfg
+        desc = node.describe_parameter("control_rate_hz")
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    assert (cfg.vehicle, cfg.seed, cfg.mode, cfg.duration_s) == ("mini", 11, "realtime", 2.5)
+    assert cfg.extra_physics == ("plugins_for_tests:constant_lift",) and cfg.disable == ("disc_drag",)
+    assert cfg.model_options().disc_drag is False
+    assert desc.read_only and desc.floating_point_range[0].to_value == 1000.0 and "Hz" in desc.description
+
+
+@pytest.mark.parametrize("arg, word", [("mode:=bogus", "mode"), ("extra_physics:=['nomod_xyz:f']", "nomod_xyz")])
+def test_sim_node_cli_rejects_bad_parameters_in_one_line(arg, word):
+    proc = subprocess.run([sys.executable, "-m", "thor_dynamics.sim_node", "--ros-args", "-p", arg],
+                          capture_output=True, text=True, timeout=60, env=child_env())
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and word in lines[0] and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("arg, error, word", [("control_rate_hz:=5000.0", ParameterError, "control_rate_hz"),
+                                              ("seed:=-3", ParameterError, "seed"),
+                                              ("vehicle:=/no/such.yaml", Exception, "no/such")])
+def test_sim_node_rejects_out_of_range_parameters(arg, error, word):
+    context = rclpy.Context()
+    rclpy.init(args=["x", "--ros-args", "-p", arg], context=context)
+    try:
+        with pytest.raises(error, match=word):
+            SimNode(context=context)
+    finally:
+        rclpy.shutdown(context=context)
+
+
+def test_sim_config_checks_ranges():
+    with pytest.raises(ParameterError, match="seed"):
+        SimNodeConfig(seed=-1)
+    with pytest.raises(ParameterError, match="out"):
+        RecorderConfig(out="")
+
+
+def test_recorder_topic_patterns_and_stamps():
+    pats = ("/thor/**", "/clock")
+    assert topic_matches("/thor/imu", pats) and topic_matches("/thor/mocap/pose", pats)
+    assert topic_matches("/clock", pats) and not topic_matches("/rosout", pats)
+    assert not topic_matches("/thorx/imu", pats)
+    from thor_msgs_py import cdr
+    assert payload_stamp_ns(cdr.encode(_imu(1_234_567_890_123))) == 1_234_567_890_123
+    with pytest.raises(ValueError):
+        payload_stamp_ns(b"\x00\x01\x00\x00")
+
+
+def test_the_shipped_params_file_configures_both_nodes():
+    from pathlib import Path
+
+    import yaml
+
+    f = Path(__file__).resolve().parents[1] / "src" / "thor_msgs_py" / "thor_msgs_py" / "config" / "flight_nodes.yaml"
+    values = yaml.safe_load(f.read_text())
+    context = rclpy.Context()
+    rclpy.init(args=["x", "--ros-args", "--params-file", str(f)], context=context)
+    try:
+        sim = SimNode(context=context)
+        ctl = ControllerNode(context=context)
+        sim_cfg, ctl_cfg = sim.cfg, ctl.cfg
+        sim.destroy_node()
+        ctl.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    for key, value in values["thor_sim"]["ros__parameters"].items():
+        assert getattr(sim_cfg, key) == value, key
+    for key, value in values["thor_controller"]["ros__parameters"].items():
+        assert getattr(ctl_cfg, key) == value, key
+
+
+def test_a_transition_request_reaches_the_controller(ctx):
+    """/thor/command/transition calls controller.request_transition(); the mode follows."""
+    requester = rclpy.create_node("requester", context=ctx)
+    pub = requester.create_publisher(convert.topic_class(topics_ext.TOPIC_TRANSITION_REQUEST),
+                                     topics_ext.TOPIC_TRANSITION_REQUEST, 10)
+    modes = []
+    requester.create_subscription(convert.topic_class(names.TOPIC_MODE), names.TOPIC_MODE,
+                                  lambda m: modes.append(m.data), 10)
+    sent = []
+
+    def send_once():
+        if not sent and pub.get_subscription_count() > 0:
+            pub.publish(convert.topic_class(topics_ext.TOPIC_TRANSITION_REQUEST)())
+            sent.append(True)
+
+    requester.create_timer(0.05, send_once)
+    ex = EventsExecutor(context=ctx)
+    sim = SimNode(SimNodeConfig(duration_s=1.0, min_subscribers=0), context=ctx)
+    ctl = ControllerNode(ControllerNodeConfig(controller="controllers_for_tests:transition_on_request",
+                                              sensor_qos="reliable"), context=ctx)
+    for n in (sim, ctl, requester):
+        ex.add_node(n)
+    try:
+        assert wait_for_graph(sim, ex, lambda: False)
+        run_flight(sim, ex, lambda: False)
+        for _ in range(20):
+            ex.spin_once(timeout_sec=0.01)
+    finally:
+        for n in (sim, ctl, requester):
+            n.destroy_node()
+    assert sent and ctl.transition_requests == [True]
+    assert ctl.loop.controller.mode == "FT_A" and modes[-1] == "FT_A"
+    assert ctl.summary()["published"][names.TOPIC_MODE] == 2
+
+
+def test_scenarios_of_thor_control_are_found_and_unknown_ones_named():
+    from thor_dynamics.sim_node import find_scenario
+
+    assert find_scenario("hover").name == "hover"
+    with pytest.raises(ParameterError, match="no_such_scenario.*hover"):
+        SimNodeConfig(scenario="no_such_scenario")
+
+
+def test_a_failing_extra_physics_model_stops_the_flight_naming_it(ctx, tmp_path):
+    from thor_dynamics.simulator import ExtraPhysicsError
+
+    with pytest.raises(ExtraPhysicsError, match="raises_after_one_second"):
+        _fly(ctx, tmp_path / "x", SimNodeConfig(duration_s=2.0, extra_physics=("plugins_for_tests:raises_after_one_second",)))
+    r = read_recording(tmp_path / "x")  # what was recorded before the failure stays readable
+    assert not r.truncated and r.imu.t[-1] == pytest.approx(1.0, abs=0.01)
