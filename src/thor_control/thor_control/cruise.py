@@ -1,0 +1,203 @@
+"""Cruise (Sec. 3.5): airspeed / altitude / course hold of the transformed THOR-Mini.
+
+Wings at pi/2: body z is the forward (roll) axis, body x the starboard wing, body y = z x x
+points down. The law is the FT-a cascade (:mod:`thor_control.ft_a`) with a wanted attitude
+built from the flight-path loops:
+
+* course chi (ENU, rad) -> bank: phi = k_chi V/g wrap(chi_sp - chi) (+ the orbit's
+  V^2/(g R)), clamped;
+* altitude -> pitch of the forward axis: PI on the height error minus climb-rate damping,
+  clamped (the integral finds the trim angle of attack);
+* airspeed -> thrust along body z: PI, added to the weight component.
+
+:class:`~thor_control.ft_a.ControlAllocator` then uses the model's effectiveness at the
+cruise wing angle and airspeed: common flaps roll (about body z), opposite flaps are the
+elevator (about body x: the two wings' normals are opposite, so an aircraft "elevator"
+is opposite deflections here), and differential thrust yaws (about body y) — the paper's
+"differential thrust for yaw control" (Sec. 3.5). ``orbit_center_m`` turns the course loop
+into an orbit of ``orbit_radius_m``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from thor_dynamics.model import initial_state
+from thor_dynamics.params import VehicleParams
+
+from .azimuth import wrap_angle
+from .ft_a import (AttitudeController, AttitudeGains, AllocationWeights, ControlAllocator, EffectivenessTable,
+                   RateController, RateGains, quat_integrate)
+
+
+def quat_from_matrix(r: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) with w >= 0 of a rotation matrix (body -> world)."""
+    m = np.asarray(r, float)
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = np.array([0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s])
+    else:
+        i = int(np.argmax([m[0, 0], m[1, 1], m[2, 2]]))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
+        q = np.zeros(4)
+        q[0] = (m[k, j] - m[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (m[j, i] + m[i, j]) / s
+        q[1 + k] = (m[k, i] + m[i, k]) / s
+    q /= np.linalg.norm(q)
+    return -q if q[0] < 0 else q
+
+
+def cruise_attitude(course_rad: float, pitch_rad: float, bank_rad: float) -> np.ndarray:
+    """Quaternion of the cruise attitude: body z along the course pitched up, banked right by ``bank``.
+
+    course: ENU direction of the forward axis' ground track (0 = east, CCW).
+    """
+    f = np.array([math.cos(pitch_rad) * math.cos(course_rad), math.cos(pitch_rad) * math.sin(course_rad),
+                  math.sin(pitch_rad)])
+    up = np.array([0.0, 0.0, 1.0]) - math.sin(pitch_rad) * f
+    up /= np.linalg.norm(up)
+    right = np.cross(f, up)
+    up_b = math.cos(bank_rad) * up + math.sin(bank_rad) * right
+    y_b = -up_b
+    x_b = np.cross(y_b, f)
+    return quat_from_matrix(np.column_stack([x_b, y_b, f]))
+
+
+@dataclass(frozen=True)
+class CruiseConfig:
+    """Setpoints and gains of :class:`CruiseController` (tuned in simulation, docs/control.md)."""
+
+    airspeed_sp_m_s: float = 8.0
+    altitude_sp_m: float = 8.0
+    course_sp_rad: float = math.pi / 2
+    orbit_center_m: tuple[float, float] | None = None
+    orbit_radius_m: float = 25.0
+    orbit_gain_per_m: float = 0.1
+    k_course: float = 1.5
+    max_bank_rad: float = 0.6
+    pitch_trim_rad: float = 0.55
+    k_alt_rad_per_m: float = 0.08
+    ki_alt_rad_per_m_s: float = 0.03
+    k_climb_rad_s_per_m: float = 0.08
+    max_pitch_rad: float = 1.2
+    min_pitch_rad: float = -0.3
+    k_speed_n_s_per_m: float = 0.6
+    ki_speed_n_per_m: float = 0.3
+    attitude: AttitudeGains = field(default_factory=lambda: AttitudeGains(kp=(5.0, 5.0, 4.0), yaw_weight=1.0,
+                                                                          max_rate_rad_s=(2.0, 2.0, 3.0)))
+    # high rate gains and a wide integrator: the tiny inertia (Table A.2 layout) against the
+    # wings' aerodynamic moments at the cruise angle of attack, which the zero-alpha
+    # effectiveness table does not carry
+    rate: RateGains = field(default_factory=lambda: RateGains(kp=(30.0, 30.0, 30.0), ki=(30.0, 30.0, 30.0),
+                                                              integral_limit=(200.0, 200.0, 200.0)))
+    allocation: AllocationWeights = field(default_factory=lambda: AllocationWeights((1.0, 30.0, 30.0, 30.0)))
+
+
+@dataclass
+class CruiseStatus:
+    airspeed_m_s: float = 0.0
+    course_rad: float = 0.0
+    course_sp_rad: float = 0.0
+    bank_sp_rad: float = 0.0
+    pitch_sp_rad: float = 0.0
+    thrust_n: float = 0.0
+
+
+class CruiseController:
+    """Cruise :class:`~thor_dynamics.scenarios.Controller` (mode ``CRUISE``) for the THOR-Mini.
+
+    Uses mocap pose (position, attitude; velocity by filtered differences) and the gyro.
+    """
+
+    mode = "CRUISE"
+
+    def __init__(self, p: VehicleParams, config: CruiseConfig | None = None,
+                 table: EffectivenessTable | None = None) -> None:
+        if not p.actuators.has_collective_servo:
+            raise ValueError(f"{p.name}: cruise needs the transformed wings (THOR-Mini)")
+        self.p = p
+        self.config = CruiseConfig() if config is None else config
+        c = self.config
+        wing = p.actuators.cruise_wing_angle_rad
+        self.table = EffectivenessTable.build(p, wing_angles_rad=[wing - 0.05, wing + 0.05], omegas_rad_s=[0.0, 3.0],
+                                              airspeed_m_s=c.airspeed_sp_m_s) if table is None else table
+        self.attitude = AttitudeController(c.attitude)
+        self.rates = RateController(c.rate)
+        self.allocator = ControlAllocator(self.table, p.actuators.flap_limit_rad, c.allocation)
+        self.status = CruiseStatus()
+        self._pose_ns: int | None = None
+        self._q: np.ndarray | None = None
+        self._pos: np.ndarray | None = None
+        self._vel = np.zeros(3)
+        self._i_alt = 0.0
+        self._i_speed = 0.0
+        self._wing = wing
+
+    def update(self, t: float, sensors: Any, dt_s: float) -> np.ndarray:
+        c, st, p = self.config, self.status, self.p
+        dt = min(max(dt_s, 1e-4), 0.05) if math.isfinite(dt_s) else 0.004
+        imu, pose = sensors.imu, sensors.pose
+        gyro = np.zeros(3) if imu is None else np.asarray(imu.gyro_rad_s, float)
+        if pose is not None and pose.stamp_ns != self._pose_ns:
+            pos = np.asarray(pose.position_m, float)
+            if self._pos is not None and self._pose_ns is not None:
+                dtp = (pose.stamp_ns - self._pose_ns) * 1e-9
+                if dtp > 0:
+                    a = dtp / (0.08 + dtp)
+                    self._vel = self._vel + a * ((pos - self._pos) / dtp - self._vel)
+            self._pos, self._pose_ns = pos, pose.stamp_ns
+            self._q = np.asarray(pose.quaternion_wxyz, float)
+        if self._q is None or self._pos is None or self._pose_ns is None:
+            return np.array([0.5, 0.5, 0.0, 0.0, self._wing, self._wing])
+        q = quat_integrate(self._q, gyro, max(0.0, t - self._pose_ns * 1e-9))
+        v = self._vel
+        speed = float(np.linalg.norm(v))
+        course = math.atan2(v[1], v[0]) if math.hypot(v[0], v[1]) > 1.0 else c.course_sp_rad
+        # course / orbit -> bank
+        ff = 0.0
+        chi_sp = c.course_sp_rad
+        if c.orbit_center_m is not None:
+            r = self._pos[:2] - np.array(c.orbit_center_m)
+            chi_sp = math.atan2(r[1], r[0]) + math.pi / 2 + math.atan(c.orbit_gain_per_m * (float(np.hypot(*r)) - c.orbit_radius_m))
+            ff = -math.atan(speed * speed / (p.environment.gravity_m_s2 * c.orbit_radius_m))  # counter-clockwise: bank left
+        g = p.environment.gravity_m_s2
+        bank = -c.k_course * max(speed, 1.0) / g * wrap_angle(chi_sp - course) + ff
+        bank = min(max(bank, -c.max_bank_rad), c.max_bank_rad)
+        # altitude -> pitch (PI, climb-rate damping)
+        e_h = c.altitude_sp_m - float(self._pos[2])
+        # in a bank the wings' lift tilts away from the vertical: more pitch by 1/cos(bank) - 1
+        bank_comp = c.pitch_trim_rad * (1.0 / math.cos(bank) - 1.0)
+        pitch_raw = c.pitch_trim_rad + bank_comp + c.k_alt_rad_per_m * e_h + c.ki_alt_rad_per_m_s * self._i_alt - c.k_climb_rad_s_per_m * v[2]
+        pitch = min(max(pitch_raw, c.min_pitch_rad), c.max_pitch_rad)
+        if pitch == pitch_raw:
+            self._i_alt += e_h * dt
+        q_sp = cruise_attitude(course, pitch, bank)  # forward axis on the ground track; the bank turns it
+        rate_sp = self.attitude.update(q, q_sp, dt)
+        al = self.allocator.status
+        acc = self.rates.update(gyro, rate_sp, dt, al.saturated_pos[1:], al.saturated_neg[1:])
+        torque = np.array(p.rigid_body.inertia_kg_m2, float) @ acc
+        e_v = c.airspeed_sp_m_s - speed
+        thrust = p.rigid_body.mass_kg * g * math.sin(pitch) + c.k_speed_n_s_per_m * e_v + c.ki_speed_n_per_m * self._i_speed
+        if not (al.saturated_pos[0] and e_v > 0) and not (al.saturated_neg[0] and e_v < 0):
+            self._i_speed += e_v * dt
+        u4 = self.allocator.update(np.array([thrust, *torque]), self._wing, float(gyro[2]))
+        st.airspeed_m_s, st.course_rad, st.course_sp_rad = speed, course, chi_sp
+        st.bank_sp_rad, st.pitch_sp_rad, st.thrust_n = bank, pitch, thrust
+        return np.array([u4[0], u4[1], u4[2], u4[3], self._wing, self._wing])
+
+
+def cruise_initial_state(p: VehicleParams, airspeed_m_s: float = 8.0, altitude_m: float = 8.0,
+                         course_rad: float = math.pi / 2, pitch_rad: float = 0.55) -> np.ndarray:
+    """Wings at pi/2, flying along ``course`` at ``airspeed`` (no wind), body z pitched up by ``pitch``."""
+    x = initial_state(p, position=(0.0, 0.0, altitude_m))
+    x[3:6] = [airspeed_m_s * math.cos(course_rad), airspeed_m_s * math.sin(course_rad), 0.0]
+    x[6:10] = cruise_attitude(course_rad, pitch_rad, 0.0)
+    x[10:13] = 0.0
+    x[13:15] = p.actuators.cruise_wing_angle_rad
+    return x

@@ -1,0 +1,48 @@
+"""Cruise (Sec. 3.5): attitude construction and an 8 m/s orbit of the transformed Mini."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from thor_control.cruise import CruiseController, cruise_attitude, quat_from_matrix
+from thor_control.evaluate import fly_cruise_orbit
+from thor_control.ft_a import quat_rotate
+
+
+def test_quat_from_matrix_round_trip():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        w, x, y, z = q
+        r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        qq = quat_from_matrix(r)
+        assert np.allclose(qq, q if q[0] >= 0 else -q, atol=1e-9)
+
+
+def test_cruise_attitude_axes():
+    q = cruise_attitude(course_rad=math.pi / 2, pitch_rad=0.2, bank_rad=0.0)
+    fwd = quat_rotate(q, np.array([0.0, 0.0, 1.0]))
+    assert fwd == pytest.approx([0.0, math.cos(0.2), math.sin(0.2)], abs=1e-12)  # body z: north, pitched up
+    assert quat_rotate(q, np.array([1.0, 0.0, 0.0])) == pytest.approx([1.0, 0.0, 0.0], abs=1e-12)  # starboard: east
+    banked = cruise_attitude(math.pi / 2, 0.0, 0.3)
+    right = quat_rotate(banked, np.array([1.0, 0.0, 0.0]))
+    assert right[2] == pytest.approx(-math.sin(0.3), abs=1e-12)  # bank right: starboard wing down
+
+
+def test_cruise_refuses_a_vehicle_without_collective(spartan):
+    with pytest.raises(ValueError, match="transformed"):
+        CruiseController(spartan)
+
+
+def test_cruise_orbit_at_8_m_s(mini, tmp_path):
+    r = fly_cruise_orbit(mini, seed=4, out=tmp_path / "orbit.mcap", duration_s=25.0, settle_s=15.0)
+    assert r.error is None
+    assert abs(r.speed_m_s[0] - 8.0) < 0.3 and r.speed_m_s[1] > 7.0
+    assert r.radius_error_m[1] < 1.5
+    assert r.altitude_error_m < 1.0
+    assert r.turned_rad > 2.5  # counter-clockwise, ~half an orbit in 10 s at 8 m/s on 25 m
