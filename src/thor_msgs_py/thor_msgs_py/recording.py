@@ -39,6 +39,7 @@ import zstandard
 from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
 
+from thor_msgs_py.topics_ext import EXT_TOPIC_TYPES as _EXT_TOPIC_TYPES
 from thor_msgs_py import cdr
 from thor_msgs_py.cdr import RecordingError
 from thor_msgs_py.names import (
@@ -1133,7 +1134,8 @@ def read_recording(path: PathLike) -> Recording:
             for cid, channel in mcap.channels.items():
                 counts.setdefault(channel.topic, [channel.type_name, 0])
                 handler = handlers.get(channel.topic)
-                if handler is None and not (channel.decodable and channel.type_name in cdr.MSGDEFS):
+                project_topic = _EXT_TOPIC_TYPES.get(channel.topic) == channel.type_name
+                if handler is None and not project_topic and not (channel.decodable and channel.type_name in cdr.MSGDEFS):
                     _warn(problems, f"{mcap.path}: skipping {channel.topic} "
                                     f"({channel.type_name or 'no schema'}): no decoder for it")
                 routes[cid] = (channel.topic, handler)
