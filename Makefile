@@ -22,9 +22,16 @@ $(STAMP): requirements.txt requirements.lock $(foreach p,$(PKGS),$(p)/setup.py)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation $(foreach p,$(PKGS),-e $(p))
 	touch $(STAMP)
 
+DEMO_VEHICLE ?= spartan
+DEMO_SCENARIO ?= hover_box
+DEMO_DURATION ?= 20
+DEMO_OUT := bags/demo_flight
+
 demo: $(STAMP)
-	$(VENV)/bin/thor-sim run --vehicle spartan --scenario hover --seed 1 --duration 20 --out bags/demo_hover --force
-	$(VENV)/bin/thor-plot bags/demo_hover
+	rm -rf $(DEMO_OUT) $(DEMO_OUT).logs $(DEMO_OUT)_report
+	$(VENV)/bin/thor-launch flight --vehicle $(DEMO_VEHICLE) --scenario $(DEMO_SCENARIO) --duration $(DEMO_DURATION) \
+		--mode lockstep --seed 1 --out $(DEMO_OUT)
+	$(VENV)/bin/thor-report $(DEMO_OUT)
 
 test: $(STAMP)
 	$(PY) -m pytest -q test

@@ -25,6 +25,7 @@ setup(
         "console_scripts": [
             "thor-sim = thor_dynamics.cli:sim_main",
             "thor-plot = thor_dynamics.cli:plot_main",
+            "thor-report = thor_dynamics.report:main",
             "thor-bench = thor_dynamics.bench:main",
             "thor-diagnose = thor_dynamics.diagnosis.cli:main",
             "thor-blind-benchmark = thor_dynamics.diagnosis.blind_benchmark:main",

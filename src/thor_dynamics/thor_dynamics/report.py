@@ -1,0 +1,122 @@
+"""``thor-report RECORDING``: plots and a short text summary of a flight recording.
+
+Uses only the topics every recording has (plus ``/thor/mode`` when present); never the
+ground truth. The summary gives the flight phases and their times, the altitude lost in
+the transition, the horizontal extent of the hover, the spin rate held, and the messages
+recorded per topic.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from thor_msgs_py.recording import Recording
+
+
+def phases(rec: Recording) -> list[dict[str, Any]]:
+    """Flight phases from ``/thor/mode``: name, start, end, duration (s)."""
+    if rec.mode is None or len(rec.mode.t) == 0:
+        end = float(rec.imu.t[-1]) if len(rec.imu.t) else 0.0
+        return [{"mode": "unknown", "start_s": 0.0, "end_s": end, "duration_s": end}]
+    t_end = max(float(rec.imu.t[-1]) if len(rec.imu.t) else 0.0, float(rec.mode.t[-1]))
+    out = []
+    for i, (t, m) in enumerate(zip(rec.mode.t, rec.mode.mode)):
+        t1 = float(rec.mode.t[i + 1]) if i + 1 < len(rec.mode.t) else t_end
+        out.append({"mode": m, "start_s": float(t), "end_s": t1, "duration_s": t1 - float(t)})
+    return out
+
+
+def summarize(rec: Recording) -> dict[str, Any]:
+    ph = phases(rec)
+    pos = rec.pose.position
+    t = rec.pose.t
+    s: dict[str, Any] = {"recording": str(rec.path), "phases": ph,
+                         "messages": {k: v[1] for k, v in sorted(rec.topics.items())},
+                         "duration_s": float(t[-1] - t[0]) if len(t) else 0.0}
+    hover = [p for p in ph if p["mode"] == "HOVER"]
+    if hover and len(t):
+        h = hover[0]
+        sel = (t >= h["start_s"] + min(5.0, 0.5 * h["duration_s"])) & (t < h["end_s"])
+        if np.any(sel):
+            s["hover"] = {
+                "extent_x_m": float(np.ptp(pos[sel, 0])), "extent_y_m": float(np.ptp(pos[sel, 1])),
+                "height_mean_m": float(np.mean(pos[sel, 2])),
+            }
+        gsel = (rec.imu.t >= h["start_s"] + min(5.0, 0.5 * h["duration_s"])) & (rec.imu.t < h["end_s"])
+        if np.any(gsel):
+            s["hover"]["omega_z_mean_rad_s"] = float(np.mean(rec.imu.gyro[gsel, 2]))
+    ft = [p for p in ph if p["mode"] in ("FT_A", "FT_B")]
+    if ft and len(t):
+        t0, t1 = ft[0]["start_s"], ft[-1]["end_s"]
+        before = pos[t <= t0, 2]
+        during = pos[(t >= t0) & (t <= t1), 2]
+        if len(before) and len(during):
+            s["transition"] = {"start_s": t0, "end_s": t1, "altitude_lost_m": float(before[-1] - during.min())}
+    cruise = [p for p in ph if p["mode"] == "CRUISE"]
+    if cruise and len(t) > 2:
+        c = cruise[0]
+        sel = (t >= c["start_s"]) & (t <= c["end_s"])
+        if np.count_nonzero(sel) > 2:
+            v = np.gradient(pos[sel], t[sel], axis=0)
+            s["cruise"] = {"duration_s": c["duration_s"], "ground_speed_mean_m_s": float(np.mean(np.linalg.norm(v, axis=1))),
+                           "height_mean_m": float(np.mean(pos[sel, 2]))}
+    return s
+
+
+def to_markdown(s: dict[str, Any]) -> str:
+    lines = [f"# Flight report: {s['recording']}", "", f"Duration {s['duration_s']:.1f} s.", "",
+             "| phase | start (s) | end (s) | duration (s) |", "|---|---|---|---|"]
+    lines += [f"| {p['mode']} | {p['start_s']:.2f} | {p['end_s']:.2f} | {p['duration_s']:.2f} |" for p in s["phases"]]
+    if "hover" in s:
+        h = s["hover"]
+        lines += ["", f"Hover (after the first 5 s): x-y extent {h['extent_x_m']:.3f} m x {h['extent_y_m']:.3f} m, "
+                      f"mean height {h['height_mean_m']:.3f} m"
+                  + (f", mean omega_z {h['omega_z_mean_rad_s']:.2f} rad/s." if "omega_z_mean_rad_s" in h else ".")]
+    if "transition" in s:
+        lines += ["", f"Transition {s['transition']['start_s']:.2f}-{s['transition']['end_s']:.2f} s, "
+                      f"altitude lost {s['transition']['altitude_lost_m']:.3f} m."]
+    if "cruise" in s:
+        c = s["cruise"]
+        lines += ["", f"Cruise {c['duration_s']:.1f} s, mean ground speed {c['ground_speed_mean_m_s']:.2f} m/s, "
+                      f"mean height {c['height_mean_m']:.2f} m."]
+    lines += ["", "| topic | messages |", "|---|---|"] + [f"| `{k}` | {v} |" for k, v in s["messages"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from thor_msgs_py.recording import RecordingError, read_recording
+
+    from .plotting import plot_recording
+
+    ap = argparse.ArgumentParser(prog="thor-report", description=__doc__)
+    ap.add_argument("recording")
+    ap.add_argument("--out", default=None, help="folder (default: RECORDING_report)")
+    args = ap.parse_args(argv)
+    try:
+        rec = read_recording(args.recording)
+    except RecordingError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if rec.missing_required:
+        print(f"error: {args.recording}: missing topics {', '.join(rec.missing_required)}; "
+              f"present: {', '.join(sorted(rec.topics)) or 'none'}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else Path(str(Path(args.recording)).rstrip("/") + "_report")
+    out.mkdir(parents=True, exist_ok=True)
+    s = summarize(rec)
+    plot_recording(rec, out, title=Path(args.recording).name)
+    (out / "summary.json").write_text(json.dumps(s, indent=1))
+    md = to_markdown(s)
+    (out / "summary.md").write_text(md)
+    print(md)
+    print(f"plots and summary in {out}/")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
