@@ -1,0 +1,743 @@
+"""Model-mismatch diagnosis: recalibrate, locate, name, fit, and show the fit improve.
+
+Equation error is the fast path. At every measured sample the model's wrench (its forces
+and torques at the *measured* state and the recorded command) is compared with the wrench
+the measured motion needs:
+
+    world force  m (a + g e_z)          (a: mocap, Savitzky-Golay second derivative)
+    body torque  I w_dot + w x I w      (w: gyro; Eq. 3)
+
+Both sides carry the same linear smoothing (:func:`.data.matched_kernels`). The model is
+linear in the parameters that are refitted (k_wd, k_wl, k_dd, c_ge, k_fl, k_fd all scale
+one term of Eqs. 21-27) and each candidate adds columns linear in its own parameters (one
+nonlinear parameter at most, searched on an interval), so every fit is a weighted linear
+least-squares problem: a candidate costs milliseconds, not rollouts.
+
+Selection (forward, one candidate per round):
+
+* the samples are split into alternating blocks (train / held out);
+* a candidate passes when, fitted on the train blocks together with the recalibrated
+  parameters, it lowers an information criterion computed with the *effective* sample
+  size of autocorrelated residuals, n_eff = n (1 - rho) / (1 + rho), rho the lag-1
+  autocorrelation, by more than ``bic_margin``, and improves the held-out blocks
+  consistently (t statistic of the per-block improvements > ``t_min``) by a relative
+  amount > ``min_gain``;
+* the best passing candidate is named; another one from a different family whose held-out
+  gain is within ``ambiguity_ratio`` of it and which no longer passes once the best is in
+  is reported as "ambiguous between ...";
+* when nothing passes, the remaining residual of each channel is tested against measured
+  variables (correlation ratio in quantile bins): the generic fallback.
+
+Output error then shows the result: short-horizon rollouts from measured states (1 s,
+held-out blocks) and an open-loop replay of the recorded commands (:mod:`.replay`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from ..model import ModelOptions
+from ..params import VehicleParams
+from .candidates import IMU_BIAS, LIBRARY, Candidate
+from .data import FlightData, _sg, matched_kernels, quat_conj, quat_mul, rotation_vector, smooth
+from .predictor import ThorPredictor, rotations
+
+CHANNELS = ("force_x_world", "force_y_world", "force_z_world", "torque_x_body", "torque_y_body", "torque_z_body")
+#: Which flight channel each wrench channel drives (for the report).
+CHANNEL_EFFECT = {
+    "force_x_world": "horizontal position", "force_y_world": "horizontal position", "force_z_world": "vel_z, pos_z",
+    "torque_x_body": "attitude", "torque_y_body": "attitude", "torque_z_body": "omega_z",
+}
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Selection thresholds (chosen on null recordings, docs/diagnosis.md)."""
+
+    block_s: float = 2.0
+    bic_margin: float = 10.0
+    t_min: float = 1.0
+    min_blocks_improved: float = 0.6
+    min_gain: float = 0.02
+    ambiguity_ratio: float = 0.8
+    max_terms: int = 4
+    implausible_ratio: float = 2.5
+    imu_bias_sigmas: float = 4.0
+    #: Fit what is left of the gyro bias (after the mocap check) as nuisance parameters.
+    gyro_nuisance: bool = True
+
+
+class Context:
+    """One model variant at the measured samples: linearisation and observation maps."""
+
+    def __init__(self, data: FlightData, predictor: ThorPredictor, command_jacobians: bool = True) -> None:
+        self.data = data
+        self.pred = predictor
+        self.p: VehicleParams = predictor.p
+        self.t = data.t
+        self.n = data.n
+        self.valid = data.valid
+        self.u = predictor.clamp_commands(data.command)
+        self.x = data.state(predictor.wing_angles(data.t, data.command))
+        self.rates = data.rates
+        self.rates_dot = data.rates_dot
+        self.rot = rotations(data.quaternion)
+        self.lin = predictor.linearise(self.x, self.u, command_jacobians=command_jacobians)
+        self.k_force, self.k_torque = matched_kernels(data.sg_window, data.dt)
+        self._fine: tuple[np.ndarray, np.ndarray] | None = None
+
+    def fine_command(self) -> tuple[np.ndarray, np.ndarray]:
+        """The clamped command, zero-order hold on a 1 ms grid (t, (M, 6))."""
+        if self._fine is None:
+            d = self.data
+            tf = np.arange(min(d.raw_command_t[0], 0.0), d.t[-1] + 1e-3, 1e-3)
+            k = np.clip(np.searchsorted(d.raw_command_t, tf, side="right") - 1, 0, d.raw_command_t.size - 1)
+            self._fine = (tf, self.pred.clamp_commands(d.raw_command[k]))
+        return self._fine
+
+    def observe(self, w_body: np.ndarray) -> np.ndarray:
+        """Body wrench(es) (N, 6[, k]) -> observation space: world force, body torque, smoothed."""
+        flat = w_body if w_body.ndim == 3 else w_body[:, :, None]
+        f = np.einsum("nij,njk->nik", self.rot, flat[:, 0:3, :])
+        out = np.concatenate([smooth(f, self.k_force), smooth(flat[:, 3:6, :], self.k_torque)], axis=1)
+        return out if w_body.ndim == 3 else out[:, :, 0]
+
+
+@dataclass
+class Fit:
+    names: list[str]
+    values: np.ndarray
+    sigma: np.ndarray
+    sse_train: float
+    sse_test: float
+    block_sse: np.ndarray
+    n_eff: float
+    rho: float
+    residual: np.ndarray  # weighted, (N, 6)
+    nonlinear: dict = field(default_factory=dict)
+    bic: float = 0.0
+    chan_test: np.ndarray = field(default_factory=lambda: np.zeros(6))
+
+
+@dataclass
+class Problem:
+    """Weighted target and fixed part for one variant."""
+
+    ctx: Context
+    free: tuple[str, ...]
+    theta0: np.ndarray
+    y: np.ndarray
+    fixed: np.ndarray
+    cols: np.ndarray  # (N, 6, k) recal columns, observation space
+
+
+class Diagnoser:
+    """Runs the diagnosis of one flight against one model.
+
+    Parameters
+    ----------
+    data : FlightData
+    p : VehicleParams
+    opts : ModelOptions
+        The model under test (e.g. ``BASE_HOVER_OPTIONS``).
+    settings : Settings
+    library : tuple of Candidate
+    """
+
+    def __init__(self, data: FlightData, p: VehicleParams, opts: ModelOptions, settings: Settings = Settings(),
+                 library: tuple[Candidate, ...] = LIBRARY) -> None:
+        self.p = p
+        self.s = settings
+        self.data = data
+        # the gyro is corrected by its bias against the mocap before anything else: a gyro
+        # bias enters the gyroscopic term w x I w as a body-fixed torque (Eq. 3)
+        self.imu = self.imu_consistency()
+        self.data = dataclasses.replace(data, rates=data.rates - np.array(self.imu["gyro_bias_rad_s"]["estimate"]))
+        data = self.data
+        self.opts = opts
+        self.library = library
+        self._ctx: dict[Any, Context] = {}
+        self._prob: dict[Any, Problem] = {}
+        b = np.floor(data.t / settings.block_s).astype(int)
+        self.block = b
+        self.train = data.valid & (b % 2 == 0)
+        self.test = data.valid & (b % 2 == 1)
+        self.notes: list[str] = []
+        self.weights: np.ndarray | None = None
+        self.tau_int: float | None = None
+        self._cols: dict[Any, tuple[np.ndarray | None, np.ndarray]] = {}
+
+    # ------------------------------------------------------------------ variants
+    def recal_free(self, opts: ModelOptions, ctx: Context | None = None) -> tuple[str, ...]:
+        """Existing parameters refitted for a model variant (recalibrate first)."""
+        free = ["hover_aero.k_wd", "hover_aero.k_wl"]
+        if opts.disc_drag:
+            free.append("hover_aero.k_dd")
+        if opts.ground_effect == "printed":
+            r = self.p.geometry.wing_tip_radius_m
+            below = int(np.count_nonzero(self.data.valid & (self.data.position[:, 2] < 0.5 * r)))
+            if below >= 50:
+                free.append("hover_aero.c_ge")
+            else:
+                note = (f"c_ge not identifiable: {below} usable samples below z = R/2 = {0.5 * r:.3f} m "
+                        f"(Eq. 25 applies c_ge only there); kept at {self.p.hover_aero.c_ge}")
+                if note not in self.notes:
+                    self.notes.append(note)
+        if opts.flaps and float(np.std(self.data.command[self.data.valid, 2:4])) > 0.01:
+            free += ["hover_aero.k_fl", "hover_aero.k_fd"]
+        return tuple(free)
+
+    def problem(self, opts: ModelOptions) -> Problem:
+        key = opts
+        if key in self._prob:
+            return self._prob[key]
+        free = self.recal_free(opts)
+        pred = ThorPredictor(self.p, opts, free)
+        # the model under test carries the command Jacobians the extra candidates use;
+        # its variants (options candidates) need only the parameter Jacobians
+        ctx = Context(self.data, pred, command_jacobians=(opts == self.opts))
+        self._ctx[key] = ctx
+        lin = ctx.lin
+        m = self.p.rigid_body.mass_kg
+        g = self.p.environment.gravity_m_s2
+        inertia = self.p.inertia
+        y = np.zeros((ctx.n, 6))
+        y[:, 0:3] = m * self.data.acceleration
+        y[:, 2] += m * g
+        y[:, 3:6] = self.data.rates_dot @ inertia.T
+        base = lin.wrench - np.einsum("nik,k->ni", lin.d_theta, pred.theta0)
+        gyro = np.zeros((ctx.n, 6))
+        gyro[:, 3:6] = -np.cross(ctx.rates, ctx.rates @ inertia.T)
+        fixed = ctx.observe(base) + ctx.observe(gyro)
+        cols = ctx.observe(lin.d_theta) if len(free) else np.zeros((ctx.n, 6, 0))
+        # nuisance: what is left of the gyro bias after the mocap correction, through w x I w
+        nuis = np.zeros((ctx.n, 6, 2))
+        iw = ctx.rates @ inertia.T
+        for j in range(2):
+            e = np.zeros(3)
+            e[j] = 1.0
+            nuis[:, 3:6, j] = np.cross(e, iw) + np.cross(ctx.rates, inertia @ e)
+        if self.s.gyro_nuisance:
+            cols = np.concatenate([cols, ctx.observe(nuis)], axis=2)
+            free = tuple(free) + ("nuisance.gyro_bias_x", "nuisance.gyro_bias_y")
+            theta0 = np.concatenate([pred.theta0, [0.0, 0.0]])
+        else:
+            theta0 = pred.theta0
+        pr = Problem(ctx, tuple(free), theta0, y, fixed, cols)
+        self._prob[key] = pr
+        if self.weights is None:
+            self.weights = self._noise_weights(pr)
+        return pr
+
+    def _correlation_length(self, res: np.ndarray) -> float:
+        """Integrated autocorrelation time (samples) of the noise part of the residual.
+
+        The residual minus its 1 s running mean is the measurement noise as the filters
+        shaped it; n_eff = n / tau_int (tau_int = 1 + 2 sum of its autocorrelation up to the
+        filter width) then counts the independent samples of autocorrelated residuals.
+        """
+        k = max(3, int(round(1.0 / self.data.dt)))
+        hf = res - smooth(res, np.ones(k) / k)
+        m = self.data.valid
+        tau = []
+        for c in range(hf.shape[1]):
+            x = np.where(m, hf[:, c], 0.0)
+            den = float(np.sum(x * x))
+            if den == 0:
+                continue
+            acc = 1.0
+            for lag in range(1, 2 * self.data.sg_window):
+                rho = float(np.sum(x[lag:] * x[:-lag]) / den)
+                if rho <= 0:
+                    break
+                acc += 2 * rho
+            tau.append(acc)
+        return float(max(np.median(tau), 1.0)) if tau else 1.0
+
+    def _noise_weights(self, pr: Problem) -> np.ndarray:
+        """1 / noise level per channel: the robust spread of the residual about its 1 s mean."""
+        r = pr.y - pr.fixed - pr.cols @ pr.theta0
+        k = max(3, int(round(1.0 / self.data.dt)))
+        slow = smooth(r, np.ones(k) / k)
+        hf = (r - slow)[self.data.valid]
+        sig = 1.4826 * np.median(np.abs(hf - np.median(hf, axis=0)), axis=0)
+        floor = np.array([1e-3] * 3 + [1e-5] * 3)
+        return 1.0 / np.maximum(sig, floor)
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, opts: ModelOptions, extras: list[tuple[Candidate, float | None]] | tuple = ()) -> Fit:
+        """Weighted least squares on the train blocks; scores on the held-out blocks."""
+        if self.tau_int is None:
+            # the noise correlation length, from a first fit of the model under test, before
+            # anything (prior weight, criterion) depends on it
+            self.tau_int = 1.0
+            self.tau_int = self._correlation_length(self.fit(self.opts).residual)
+        pr = self.problem(opts)
+        wgt = self.weights
+        assert wgt is not None  # set by the first problem()
+        target = pr.y - pr.fixed
+        cols = [pr.cols]
+        names = list(pr.free)
+        nonlin: dict[str, float] = {}
+        for cand, nl in extras:
+            offset, c = self.candidate_columns(cand, nl)
+            if offset is not None:
+                target = target - offset
+            if c.shape[2]:
+                cols.append(c)
+                names += [f"{cand.name}.{pn}" for pn in cand.params[: c.shape[2]]]
+            if cand.nonlinear is not None and nl is not None:
+                nonlin[f"{cand.name}.{cand.nonlinear[0]}"] = float(nl)
+        a = np.concatenate(cols, axis=2) * wgt[None, :, None]
+        b = target * wgt[None, :]
+        tr = self.train
+        at = a[tr].reshape(-1, a.shape[2])
+        bt = b[tr].reshape(-1)
+        # fix parameters that the data do not excite at all (the column is below the noise)
+        keep = np.ones(a.shape[2], dtype=bool)
+        theta0 = np.concatenate([pr.theta0, np.zeros(a.shape[2] - pr.theta0.size)])
+        for j in range(pr.theta0.size):
+            if theta0[j] != 0 and np.linalg.norm(at[:, j]) * abs(theta0[j]) < 2.0:
+                keep[j] = False
+        bt_k = bt - at[:, ~keep] @ theta0[~keep]
+        # prior on the nuisance gyro bias: zero within the standard error of the mocap check
+        prior_rows = []
+        for j, nm in enumerate(names):
+            if nm.startswith("nuisance.gyro_bias_"):
+                se = self.imu["gyro_bias_rad_s"]["se"]["xyz".index(nm[-1])]
+                row = np.zeros(a.shape[2])
+                # sqrt(tau_int): the data rows are autocorrelated, the prior is one fact
+                row[j] = math.sqrt(self.tau_int or 1.0) / max(se, 1e-5)
+                prior_rows.append(row)
+        ap = at[:, keep]
+        bp = bt_k
+        if prior_rows:
+            pr_a = np.array(prior_rows)[:, keep]
+            ap = np.vstack([ap, pr_a])
+            bp = np.concatenate([bp, np.zeros(len(prior_rows))])
+        scale = np.linalg.norm(ap, axis=0)
+        scale[scale == 0] = 1.0
+        sol, *_ = np.linalg.lstsq(ap / scale, bp, rcond=None)
+        values = theta0.copy()
+        values[keep] = sol / scale
+        res = (b - a @ values)
+        rt = res[tr]
+        sse_train = float(np.sum(rt**2))
+        if prior_rows:
+            sse_train += float(np.sum((np.array(prior_rows) @ values) ** 2))
+        n = int(rt.size)
+        rho = (self.tau_int - 1.0) / (self.tau_int + 1.0)
+        n_eff = max(n / self.tau_int, 10.0)
+        # parameter covariance, inflated for the autocorrelation (n / n_eff)
+        sigma = np.zeros_like(values)
+        try:
+            ak = ap / scale
+            cov = np.linalg.inv(ak.T @ ak) * (sse_train / max(n - keep.sum(), 1)) * (n / n_eff)
+            sigma[keep] = np.sqrt(np.maximum(np.diag(cov), 0.0)) / scale
+        except np.linalg.LinAlgError:
+            sigma[keep] = np.inf
+        sigma[~keep] = np.nan
+        te = self.test
+        sse_test = float(np.sum(res[te] ** 2))
+        chan_test = np.sum(res[te] ** 2, axis=0)
+        blocks = np.unique(self.block[te])
+        block_sse = np.array([np.sum(res[te & (self.block == k)] ** 2) for k in blocks])
+        k_par = int(keep.sum()) + len(nonlin)
+        bic = n_eff * math.log(sse_train / n) + k_par * math.log(n_eff)
+        return Fit(names, values, sigma, sse_train, sse_test, block_sse, n_eff, rho, res, nonlin, bic, chan_test)
+
+    def candidate_columns(self, cand: Candidate, nl: float | None) -> tuple[np.ndarray | None, np.ndarray]:
+        """A candidate's offset and columns in observation space, on the model under test.
+
+        Computed once per (candidate, nonlinear value) on the model under test: the
+        variants differ from it by small terms, and the extra candidates are small terms.
+        """
+        key = (cand.name, cand.label, None if nl is None else round(float(nl), 9))
+        if key not in self._cols:
+            ctx = self.problem(self.opts).ctx
+            assert cand.columns is not None, f"{cand.name} has no columns"
+            offset, c = cand.columns(ctx, nl if nl is not None else 0.0)
+            self._cols[key] = (None if offset is None else ctx.observe(offset), ctx.observe(c) if c.shape[2] else c)
+        return self._cols[key]
+
+    def fit_candidate(self, opts: ModelOptions, extras: list[tuple[Candidate, float | None]],
+                      cand: Candidate | None = None) -> tuple[ModelOptions, list, Fit]:
+        """Add ``cand`` (searching its nonlinear parameter) to (opts, extras) and fit."""
+        if cand is None:
+            return opts, list(extras), self.fit(opts, extras)
+        if cand.kind == "options":
+            o2 = ModelOptions(**{**opts.__dict__, **cand.options})
+            return o2, list(extras), self.fit(o2, extras)
+        if cand.nonlinear is None:
+            ex = list(extras) + [(cand, None)]
+            return opts, ex, self.fit(opts, ex)
+        _, lo, hi = cand.nonlinear
+        grid = np.linspace(lo, hi, 9)
+        vals = [self.fit(opts, list(extras) + [(cand, float(g))]).sse_train for g in grid]
+        i = int(np.argmin(vals))
+        a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
+        r = minimize_scalar(lambda v: self.fit(opts, list(extras) + [(cand, float(v))]).sse_train,
+                            bounds=(a, b), method="bounded", options={"xatol": 1e-3 * (hi - lo)})
+        ex = list(extras) + [(cand, float(r.x))]
+        return opts, ex, self.fit(opts, ex)
+
+    # ------------------------------------------------------------------ selection
+    def passes(self, before: Fit, after: Fit) -> tuple[bool, dict]:
+        d_bic = (before.n_eff * math.log(after.sse_train / before.sse_train)
+                 + (len(after.names) + len(after.nonlinear) - len(before.names) - len(before.nonlinear))
+                 * math.log(before.n_eff))
+        d = before.block_sse - after.block_sse
+        t_stat = float(np.mean(d) / (np.std(d, ddof=1) / math.sqrt(d.size) + 1e-300)) if d.size > 2 else 0.0
+        gain = 1.0 - after.sse_test / before.sse_test
+        # the best channel's held-out gain: an effect on one channel is not diluted by five
+        chan_gain = float(np.max(1.0 - after.chan_test / np.maximum(before.chan_test, 1e-300)))
+        improved = float(np.mean(d > 0)) if d.size else 0.0
+        # consistency: the mean block improvement is positive beyond its spread (t) or most
+        # held-out blocks improve (an effect concentrated in a few blocks fails the first)
+        consistent = t_stat > self.s.t_min or improved >= self.s.min_blocks_improved
+        ok = d_bic < -self.s.bic_margin and consistent and chan_gain > self.s.min_gain and gain > 0.0
+        return ok, {"delta_bic_eff": d_bic, "heldout_t": t_stat, "heldout_gain": gain, "heldout_channel_gain": chan_gain,
+                    "heldout_blocks_improved": improved}
+
+    def run(self) -> dict:
+        """The whole diagnosis; returns the findings (JSON-ready)."""
+        out: dict[str, Any] = {"model": _opts_str(self.opts)}
+        out["imu"] = self.imu
+        recal = self.fit(self.opts)
+        out["recalibration"] = self._params_report(recal, self.opts)
+        out["plausibility"] = self._plausibility(recal)
+        opts, cur = self.opts, recal
+        extras: list = []
+        named: list[dict] = []
+        tested: list[dict] = []
+        used_families: set[str] = set()
+        for _round in range(self.s.max_terms):
+            results = []
+            for cand in self.library:
+                if cand.family in used_families:
+                    continue
+                why = cand.reason_not_applicable(opts, self._ctx_for(opts))
+                if why is not None:
+                    if _round == 0:
+                        tested.append({"candidate": cand.name, "status": "not tested", "why": why})
+                    continue
+                o2, ex2, f2 = self.fit_candidate(opts, extras, cand)
+                ok, score = self.passes(cur, f2)
+                if cand.nonlinear is not None and abs(ex2[-1][1]) < self.data.dt:
+                    ok = False  # below the time resolution of the mocap grid: not distinguishable
+                results.append((cand, o2, ex2, f2, ok, score))
+                if _round == 0:
+                    tested.append({"candidate": cand.name, "status": "passes" if ok else "rejected",
+                                   **{k: round(v, 4) for k, v in score.items()}})
+            passing = [r for r in results if r[4]]
+            if not passing:
+                break
+            passing.sort(key=lambda r: -r[5]["heldout_gain"])
+            best = passing[0]
+            entry = {"candidate": best[0].name, "family": best[0].family, "label": best[0].label,
+                     "formula": best[0].formula, "signature": best[0].signature,
+                     **{k: round(v, 4) for k, v in best[5].items()}}
+            rivals = [r for r in passing[1:] if r[5]["heldout_gain"] >= self.s.ambiguity_ratio * best[5]["heldout_gain"]]
+            ambiguous = []
+            for r in rivals:
+                _o3, _e3, f3 = self.fit_candidate(best[1], best[2], r[0]) if r[0].family != best[0].family else (
+                    None, None, None)
+                if f3 is None or not self.passes(best[3], f3)[0]:
+                    ambiguous.append(r[0].name)
+            if ambiguous:
+                same = all(self._family(a) == best[0].family for a in ambiguous)
+                entry["ambiguous_with"] = ambiguous
+                entry["ambiguity"] = ("form ambiguous between " if same else "ambiguous between ") + ", ".join(
+                    [best[0].name] + ambiguous)
+            named.append(entry)
+            used_families.add(best[0].family)
+            for a in ambiguous:
+                used_families.add(self._family(a))
+            opts, extras, cur = best[1], best[2], best[3]
+        out["tested"] = tested
+        out["named"] = named
+        # an effect active only for a while: where the fallback finds a structured residual,
+        # try the extra candidates restricted to the time span where it lives
+        unexplained = self.fallback(cur)
+        if unexplained and len(named) < self.s.max_terms:
+            found = self._windowed(opts, extras, cur, unexplained, used_families)
+            if found is not None:
+                entry, extras, cur = found
+                named.append(entry)
+                unexplained = self.fallback(cur)
+        out["final_model"] = _opts_str(opts)
+        out["final_parameters"] = self._params_report(cur, opts)
+        out["eqn_error_gain_heldout"] = 1.0 - cur.sse_test / recal.sse_test
+        out["unexplained"] = unexplained
+        out["location"] = self.locate(recal)
+        self.final = (opts, extras, cur)
+        self.recal_fit = recal
+        if not named and not out["unexplained"] and not out["imu"]["named"]:
+            out["verdict"] = "nothing missing: no candidate improves the held-out fit beyond the noise"
+        else:
+            parts = []
+            for e in named:
+                parts.append(e.get("ambiguity", e["label"]))
+            if out["imu"]["named"]:
+                parts.append("IMU bias")
+            for u in out["unexplained"]:
+                parts.append(f"unexplained {u['channel']} residual correlated with {u['variable']}")
+            out["verdict"] = "missing: " + "; ".join(parts)
+        if any(e["family"] == "ground_effect" for e in named):
+            radius = self.p.geometry.wing_tip_radius_m
+            below = int(np.count_nonzero(self.data.valid & (self.data.position[:, 2] < 0.5 * radius)))
+            self.notes.append(
+                f"c_ge (Eq. 25) acts only below z = R/2 = {0.5 * radius:.3f} m: {below} usable samples there; "
+                + ("it does not enter the Cheeseman-Bennett form named here" if any(
+                    e["candidate"] == "ground_effect_cheeseman_bennett" for e in named) else
+                   "fitted with the printed form" if below >= 50 else "kept at its table value"))
+        out["notes"] = list(self.notes)
+        return out
+
+    def _windowed(self, opts: ModelOptions, extras: list, cur: Fit, unexplained: list[dict],
+                  used: set[str]) -> tuple[dict, list, Fit] | None:
+        """The best extra candidate active only over the span of an unexplained residual."""
+        results: list = []
+        k = max(3, int(round(1.0 / self.data.dt)))
+        ok = self.data.valid
+        for u in unexplained:
+            c = CHANNELS.index(u["channel"])
+            slow = np.abs(smooth(np.where(ok, cur.residual[:, c], 0.0)[:, None], np.ones(k) / k)[:, 0])
+            hot = ok & (slow > 0.5 * float(np.max(slow[ok])))
+            # the longest run of samples where the slow residual is above half its peak
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], hot.astype(int), [0]])))
+            runs = list(zip(edges[::2], edges[1::2]))
+            if not runs:
+                continue
+            i0, i1 = max(runs, key=lambda r: r[1] - r[0])
+            t0, t1 = float(self.data.t[i0]) - 1.0, float(self.data.t[i1 - 1]) + 1.0
+            if t1 - t0 > 0.6 * float(self.data.t[-1]):
+                continue  # not brief: the whole-flight candidates were the test
+            mask = ((self.data.t >= t0) & (self.data.t <= t1)).astype(float)
+            for cand in self.library:
+                if cand.kind != "extra" or cand.family in used or cand.nonlinear is not None:
+                    continue
+                if cand.reason_not_applicable(opts, self._ctx_for(opts)) is not None:
+                    continue
+                inner = cand.columns
+                assert inner is not None
+
+                def cols(ctx: Any, nl: float, inner: Any = inner, mask: np.ndarray = mask) -> tuple:
+                    off, c = inner(ctx, nl)
+                    return (None if off is None else off * mask[:, None]), c * mask[:, None, None]
+
+                wc = dataclasses.replace(cand, label=f"{cand.label}, active only {t0:.1f}-{t1:.1f} s", columns=cols)
+                _o, ex2, f2 = self.fit_candidate(opts, extras, wc)
+                passed, score = self.passes(cur, f2)
+                if passed:
+                    results.append((wc, ex2, f2, score, (t0, t1)))
+        if not results:
+            return None
+        results.sort(key=lambda r: -r[3]["heldout_gain"])
+        wc, ex2, f2, score, (t0, t1) = results[0]
+        entry = {"candidate": wc.name, "family": wc.family, "label": wc.label, "formula": wc.formula,
+                 "signature": wc.signature, "window_s": [round(t0, 2), round(t1, 2)],
+                 **{k: round(v, 4) for k, v in score.items()}}
+        rivals = [r[0].name for r in results[1:] if r[0].family != wc.family
+                  and r[3]["heldout_gain"] >= self.s.ambiguity_ratio * score["heldout_gain"]]
+        if rivals:
+            entry["ambiguous_with"] = rivals
+            entry["ambiguity"] = "ambiguous between " + ", ".join([wc.name] + rivals) + f" (active {t0:.1f}-{t1:.1f} s)"
+        return entry, ex2, f2
+
+    def _ctx_for(self, opts: ModelOptions) -> Context:
+        return self.problem(opts).ctx
+
+    def _family(self, name: str) -> str:
+        for c in self.library:
+            if c.name == name:
+                return c.family
+        return name
+
+    def _params_report(self, f: Fit, opts: ModelOptions) -> list[dict]:
+        out = []
+        pr = self.problem(opts)
+        for i, nm in enumerate(f.names):
+            nominal = float(pr.theta0[i]) if i < pr.theta0.size else None
+            out.append({"name": nm, "value": float(f.values[i]),
+                        "sigma": None if not np.isfinite(f.sigma[i]) else float(f.sigma[i]),
+                        "nominal": nominal, "fitted": bool(np.isfinite(f.sigma[i]))})
+        for k, v in f.nonlinear.items():
+            out.append({"name": k, "value": v, "sigma": None, "nominal": None, "fitted": True})
+        return out
+
+    def _plausibility(self, f: Fit) -> dict:
+        bad = []
+        pr = self.problem(self.opts)
+        for i, nm in enumerate(f.names[: pr.theta0.size]):
+            if not np.isfinite(f.sigma[i]) or pr.theta0[i] == 0:
+                continue
+            ratio = f.values[i] / pr.theta0[i]
+            if not (1 / self.s.implausible_ratio <= ratio <= self.s.implausible_ratio):
+                bad.append(f"{nm} = {f.values[i]:.4g} is {ratio:.2f}x the vehicle's {pr.theta0[i]:.4g}")
+        rel = [f.sigma[i] / abs(f.values[i]) for i in range(pr.theta0.size)
+               if np.isfinite(f.sigma[i]) and f.values[i] != 0]
+        unident = [f.names[i] for i in range(pr.theta0.size) if np.isfinite(f.sigma[i]) and f.values[i] != 0
+                   and f.sigma[i] / abs(f.values[i]) > 0.5]
+        return {"implausible": bad, "not_identifiable": unident, "max_relative_sigma": float(max(rel)) if rel else None,
+                "message": ("fit implausible for this vehicle (" + "; ".join(bad) + "): the recording may be of "
+                            "another vehicle than the one given") if bad else ""}
+
+    # ------------------------------------------------------------------ IMU against mocap
+    def imu_consistency(self) -> dict:
+        """Gyro and accelerometer biases against the mocap (measurement candidate)."""
+        d = self.data
+        # one mocap interval: longer baselines suffer the coning (commutation) error of the
+        # nutating spin; the noise of consecutive differences telescopes in the mean
+        lag = 1
+        dq = quat_mul(quat_conj(d.quaternion[:-lag]), d.quaternion[lag:])
+        w_mocap = rotation_vector(dq) / (lag * d.dt)
+        # gyro averaged over the same interval
+        cs = np.cumsum(np.vstack([np.zeros(3), 0.5 * (d.rates[1:] + d.rates[:-1])]), axis=0)
+        w_gyro = (cs[lag:] - cs[:-lag]) / lag
+        ok = d.valid[:-lag] & d.valid[lag:]
+        db_g = (w_gyro - w_mocap)[ok]
+        # accelerometer against the mocap, in the world frame: a body-frame bias b shows as
+        # R(t) b, which the spin turns at omega_z; a short filter keeps that rotation
+        rot = rotations(d.quaternion)
+        g = self.p.environment.gravity_m_s2
+        w_short = 9
+        acc = np.column_stack([np.convolve(d.position[:, j], _sg(w_short, 2, 2, d.dt), mode="same") for j in range(3)])
+        k_short, _ = matched_kernels(w_short, d.dt)
+        sf_i = np.column_stack([np.interp(d.t, d.imu_t, d.imu_sf[:, j]) for j in range(3)])
+        f_world = smooth(np.einsum("nij,nj->ni", rot, sf_i), k_short)
+        diff = f_world - acc - np.array([0.0, 0.0, g])
+        cols = smooth(rot, k_short)  # (N, 3 world, 3 body): d diff / d b
+        ok_a = d.valid
+        a_mat = cols[ok_a].reshape(-1, 3)
+        est_a = np.linalg.lstsq(a_mat, diff[ok_a].reshape(-1), rcond=None)[0]
+        idx = np.flatnonzero(ok_a)
+        blocks_a = []
+        for part in np.array_split(idx, 10):
+            blocks_a.append(np.linalg.lstsq(cols[part].reshape(-1, 3), diff[part].reshape(-1), rcond=None)[0])
+        se_a = np.std(blocks_a, axis=0, ddof=1) / math.sqrt(10.0)
+        res: dict[str, Any] = {}
+        named = []
+        sens = self.p.sensors
+        est_g = np.mean(db_g, axis=0)
+        # standard error from the spread of 10 block means (the samples are correlated)
+        se_g = np.std([np.mean(c, axis=0) for c in np.array_split(db_g, 10)], axis=0, ddof=1) / math.sqrt(10.0)
+        for key, est, se, spec in (("gyro_bias_rad_s", est_g, se_g, sens.gyro_bias_sigma_rad_s),
+                                   ("accel_bias_m_s2", est_a, se_a, sens.accel_bias_sigma_m_s2)):
+            flag = (np.abs(est) > self.s.imu_bias_sigmas * spec) & (np.abs(est) > 4 * se)
+            res[key] = {"estimate": est.tolist(), "se": se.tolist(), "spec_sigma": spec, "axes_named": flag.tolist()}
+            if np.any(flag):
+                named.append(key)
+        res["named"] = named
+        return res
+
+    # ------------------------------------------------------------------ locate and fallback
+    def variables(self) -> dict[str, np.ndarray]:
+        d = self.data
+        return {"altitude": d.position[:, 2], "vel_z": d.velocity[:, 2], "omega_z": d.rates[:, 2],
+                "throttle": d.command[:, 0:2].mean(axis=1), "flap_collective": d.command[:, 2:4].mean(axis=1),
+                "tilt_rate": np.linalg.norm(d.rates[:, 0:2], axis=1),
+                "horizontal_speed": np.linalg.norm(d.velocity[:, 0:2], axis=1), "time": d.t}
+
+    def locate(self, f: Fit) -> dict:
+        """Where the residual of each channel lives, in time and in state space."""
+        out = {}
+        v = self.variables()
+        ok = self.data.valid
+        k = max(3, int(round(1.0 / self.data.dt)))
+        for c, name in enumerate(CHANNELS):
+            r = f.residual[:, c]
+            slow = np.convolve(np.where(ok, r, 0.0), np.ones(k), mode="same") / np.maximum(
+                np.convolve(ok.astype(float), np.ones(k), mode="same"), 1)
+            rms = float(np.sqrt(np.mean(r[ok] ** 2)))
+            # time: 1 s windows whose slow residual exceeds 3x its median level
+            level = np.abs(slow)
+            thr = 3.0 * float(np.median(level[ok])) + 1.0
+            spans = []
+            hot = ok & (level > thr)
+            i = 0
+            while i < hot.size:
+                if hot[i]:
+                    j = i
+                    while j + 1 < hot.size and hot[j + 1]:
+                        j += 1
+                    if self.data.t[j] - self.data.t[i] >= 0.3:
+                        spans.append([round(float(self.data.t[i]), 2), round(float(self.data.t[j]), 2)])
+                    i = j + 1
+                else:
+                    i += 1
+            assoc = sorted(((eta2(v[nm][ok], slow[ok]), nm) for nm in v), reverse=True)
+            out[name] = {"affects": CHANNEL_EFFECT[name], "rms_weighted": rms, "slow_rms_weighted": float(
+                np.sqrt(np.mean(slow[ok] ** 2))), "time_spans_s": spans[:8],
+                "correlates_with": [{"variable": nm, "eta2": round(float(e), 3)} for e, nm in assoc[:3]]}
+        return out
+
+    def fallback(self, f: Fit) -> list[dict]:
+        """Structured residual that no candidate explains, and what it correlates with."""
+        out = []
+        v = self.variables()
+        k = max(3, int(round(1.0 / self.data.dt)))
+        for c, name in enumerate(CHANNELS):
+            r = f.residual[:, c]
+            slow = smooth(np.where(self.data.valid, r, 0.0)[:, None], np.ones(k) / k)[:, 0]
+            # a slow residual above the noise level (weighted units: noise ~ 1 per sample)
+            tr, te = self.train, self.test
+            best = None
+            for nm, val in v.items():
+                if nm == "time":
+                    continue
+                e_tr = eta2(val[tr], slow[tr])
+                if best is None or e_tr > best[0]:
+                    best = (e_tr, nm)
+            if best is None or best[0] < 0.3:
+                continue
+            nm = best[1]
+            gain = _binned_gain(v[nm], r, tr, te)
+            slow_rms = float(np.sqrt(np.mean(slow[self.data.valid] ** 2)))
+            if gain > 0.05 and slow_rms > 0.5:
+                out.append({"channel": name, "affects": CHANNEL_EFFECT[name], "variable": nm,
+                            "eta2": round(float(best[0]), 3), "heldout_gain_of_binned_fit": round(gain, 3),
+                            "slow_rms_weighted": round(slow_rms, 3)})
+        return out
+
+
+def eta2(x: np.ndarray, y: np.ndarray, bins: int = 10) -> float:
+    """Correlation ratio: share of var(y) explained by the mean of y in quantile bins of x."""
+    if x.size < 5 * bins or np.std(y) == 0 or np.std(x) == 0:
+        return 0.0
+    edges = np.unique(np.quantile(x, np.linspace(0, 1, bins + 1)))
+    if edges.size < 3:
+        return 0.0
+    idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, edges.size - 2)
+    means = np.bincount(idx, weights=y) / np.maximum(np.bincount(idx), 1)
+    return float(np.var(means[idx]) / np.var(y))
+
+
+def _binned_gain(x: np.ndarray, r: np.ndarray, tr: np.ndarray, te: np.ndarray, bins: int = 10) -> float:
+    edges = np.unique(np.quantile(x[tr], np.linspace(0, 1, bins + 1)))
+    if edges.size < 3:
+        return 0.0
+    idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, edges.size - 2)
+    means = np.bincount(idx[tr], weights=r[tr], minlength=edges.size - 1) / np.maximum(
+        np.bincount(idx[tr], minlength=edges.size - 1), 1)
+    before = np.sum(r[te] ** 2)
+    after = np.sum((r[te] - means[idx[te]]) ** 2)
+    return float(1 - after / before) if before > 0 else 0.0
+
+
+def _lag1(res: np.ndarray, mask: np.ndarray) -> float:
+    """Lag-1 autocorrelation of the residual over contiguous masked samples (all channels)."""
+    pair = mask[1:] & mask[:-1]
+    a, b = res[1:][pair], res[:-1][pair]
+    den = float(np.sum(b * b))
+    return float(np.clip(np.sum(a * b) / den, 0.0, 0.999)) if den > 0 else 0.0
+
+
+def _opts_str(o: ModelOptions) -> str:
+    off = [k for k, v in o.__dict__.items() if v is False]
+    return f"ground_effect={o.ground_effect}; off: {', '.join(off) or 'none'}"

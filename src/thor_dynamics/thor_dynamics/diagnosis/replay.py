@@ -1,0 +1,214 @@
+"""Output error: the model driven by the recorded commands, as the paper compared it.
+
+* :func:`short_horizon` — 1 s predictions from *measured* states (mocap position,
+  attitude and differentiated velocity, gyro rates) on the held-out blocks, so that drift
+  does not hide where the mismatch is; RMSE per channel.
+* :func:`open_loop` — the whole recording from its first measured state (Figs. 10-11).
+* :func:`open_loop_scan` — the paper's way of fitting one parameter: the value with the
+  lowest open-loop RMSE of a channel (Sec. 2.4.2 fitted k_wl this way on vel_z).
+
+Rollouts run on the compiled model with the fitted parameters as run-time inputs
+(``theta``: no recompiling). Extra-force candidates enter as an extra wrench evaluated on
+the measured states (exact for the short horizons up to the state error; an approximation
+in the open loop, said so in the report).
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..model import ModelOptions
+from .analysis import Diagnoser, Fit
+from .candidates import Candidate
+from .data import quat_conj, quat_mul, rotation_vector
+from .predictor import ThorPredictor, rotations
+
+ROLLOUT_CHANNELS = ("omega_z", "vel_z", "pos_z", "horizontal_position", "attitude")
+UNITS = {"omega_z": "rad/s", "vel_z": "m/s", "pos_z": "m", "horizontal_position": "m", "attitude": "rad"}
+DT = 1e-3
+
+
+def model_parameters(fit: Fit) -> tuple[tuple[str, ...], np.ndarray]:
+    """The model's own fitted parameters (not nuisance, not candidate terms)."""
+    names, vals = [], []
+    for n, v in zip(fit.names, fit.values):
+        g = n.partition(".")[0]
+        if g in ("hover_aero", "motor", "rigid_body", "section", "geometry", "environment"):
+            names.append(n)
+            vals.append(float(v))
+    return tuple(names), np.array(vals)
+
+
+def extra_body_wrench(diag: Diagnoser, opts: ModelOptions, extras: list[tuple[Candidate, float | None]],
+                      fit: Fit) -> np.ndarray:
+    """Body wrench (N, 6) of the fitted extra candidates on the measured states."""
+    ctx = diag.problem(diag.opts).ctx  # as in the fit (Diagnoser.candidate_columns)
+    total = np.zeros((ctx.n, 6))
+    for cand, nl in extras:
+        assert cand.columns is not None
+        offset, cols = cand.columns(ctx, nl if nl is not None else 0.0)
+        if offset is not None:
+            total += offset
+        if cols.shape[2]:
+            idx = [fit.names.index(f"{cand.name}.{pn}") for pn in cand.params[: cols.shape[2]]]
+            total += np.einsum("nik,k->ni", cols, fit.values[idx])
+    return total
+
+
+def _fine_extra(diag: Diagnoser, extra: np.ndarray | None, t_fine: np.ndarray) -> np.ndarray | None:
+    if extra is None:
+        return None
+    d = diag.data
+    k = np.clip(np.floor((t_fine - d.t[0]) / d.dt).astype(int), 0, d.n - 1)
+    return extra[k]
+
+
+def _measured_state(diag: Diagnoser, i: int) -> np.ndarray:
+    d = diag.data
+    ctx = next(iter(diag._ctx.values()))
+    return np.concatenate([d.position[i], d.velocity[i], d.quaternion[i], d.rates[i], ctx.x[i, 13:15]])
+
+
+def _errors(diag: Diagnoser, xs: np.ndarray, idx: np.ndarray) -> dict[str, np.ndarray]:
+    d = diag.data
+    e: dict[str, np.ndarray] = {
+        "omega_z": xs[:, 12] - d.rates[idx, 2],
+        "vel_z": xs[:, 5] - d.velocity[idx, 2],
+        "pos_z": xs[:, 2] - d.position[idx, 2],
+        "horizontal_position": np.linalg.norm(xs[:, 0:2] - d.position[idx, 0:2], axis=1),
+    }
+    zp = rotations(xs[:, 6:10])[:, :, 2]
+    zm = rotations(d.quaternion[idx])[:, :, 2]
+    e["attitude"] = np.arccos(np.clip(np.sum(zp * zm, axis=1), -1.0, 1.0))
+    return e
+
+
+def short_horizon(diag: Diagnoser, opts: ModelOptions, fit: Fit, extra: np.ndarray | None = None,
+                  horizon_s: float = 1.0, mask: np.ndarray | None = None) -> dict[str, Any]:
+    """RMSE per channel of ``horizon_s`` predictions from measured states (held-out blocks)."""
+    d = diag.data
+    mask = diag.test if mask is None else mask
+    names, vals = model_parameters(fit)
+    pred = ThorPredictor(diag.p, opts, names)
+    ctx = diag.problem(opts).ctx
+    t_fine, u_fine = ctx.fine_command()
+    steps = int(round(horizon_s / DT))
+    per = int(round(horizon_s / d.dt))
+    starts = []
+    i = 0
+    while i + per < d.n:
+        if np.all(mask[i:i + per + 1]):
+            starts.append(i)
+            i += per
+        else:
+            i += 1
+    if not starts:
+        return {"segments": 0}
+    x0 = np.array([_measured_state(diag, i) for i in starts])
+    u = np.empty((len(starts), steps, 6))
+    ex = None if extra is None else np.empty((len(starts), steps, 6))
+    fine_extra = None
+    for b, i in enumerate(starts):
+        j0 = int(round((d.t[i] - t_fine[0]) / DT))
+        seg = u_fine[j0:j0 + steps]
+        if seg.shape[0] < steps:
+            seg = np.vstack([seg, np.repeat(seg[-1:], steps - seg.shape[0], axis=0)])
+        u[b] = seg
+        if ex is not None:
+            tf = d.t[i] + DT * np.arange(steps)
+            fine_extra = _fine_extra(diag, extra, tf)
+            ex[b] = fine_extra
+    xs = pred.rollout_batch(x0, u, DT, theta=vals if names else None, extra=ex)
+    errs: dict[str, list] = {c: [] for c in ROLLOUT_CHANNELS}
+    seg_err: dict[str, list] = {c: [] for c in ROLLOUT_CHANNELS}
+    for b, i in enumerate(starts):
+        idx = np.arange(i + 1, i + per + 1)
+        k = np.clip(np.round((d.t[idx] - d.t[i]) / DT).astype(int) - 1, 0, steps - 1)
+        e = _errors(diag, xs[b, k], idx)
+        for c in ROLLOUT_CHANNELS:
+            errs[c].append(e[c])
+            seg_err[c].append(float(np.sqrt(np.mean(e[c] ** 2))))
+    out: dict[str, Any] = {"segments": len(starts), "horizon_s": horizon_s,
+                           "segment_t0_s": [float(d.t[i]) for i in starts]}
+    for c in ROLLOUT_CHANNELS:
+        out[c] = float(np.sqrt(np.mean(np.concatenate(errs[c]) ** 2)))
+    out["per_segment"] = seg_err
+    return out
+
+
+def open_loop(diag: Diagnoser, opts: ModelOptions, names: tuple[str, ...], vals: np.ndarray,
+              extra: np.ndarray | None = None, batch_theta: np.ndarray | None = None,
+              window_s: float = 5.0) -> np.ndarray:
+    """Open-loop replay of the recorded commands in windows of ``window_s`` (s), each started
+    from the measured state: predicted states on the grid from the first valid sample,
+    (b, N', 15). The spinning craft is only neutrally stable in tilt (Sec. 2.4.3: an
+    uncorrected spin grows into a spiral within ~10 s), so one 40 s open loop measures the
+    spiral, not the model; windows keep the comparison of Fig. 11 meaningful.
+    """
+    d = diag.data
+    i0 = int(np.argmax(d.valid))
+    ctx = diag.problem(opts).ctx
+    t_fine, u_fine = ctx.fine_command()
+    per = max(1, int(round(window_s / d.dt)))
+    starts = list(range(i0, d.n - 1, per))
+    steps = int(round(window_s / DT))
+    pred = ThorPredictor(diag.p, opts, names)
+    thetas = np.atleast_2d(vals) if batch_theta is None else batch_theta
+    nb = thetas.shape[0]
+    nw = len(starts)
+    x0 = np.array([_measured_state(diag, i) for i in starts])
+    u = np.empty((nw, steps, 6))
+    ex = None if extra is None else np.empty((nw, steps, 6))
+    for w, i in enumerate(starts):
+        j0 = int(round((d.t[i] - t_fine[0]) / DT))
+        seg = u_fine[j0:j0 + steps]
+        if seg.shape[0] < steps:
+            seg = np.vstack([seg, np.repeat(seg[-1:], steps - seg.shape[0], axis=0)])
+        u[w] = seg
+        if ex is not None:
+            ex[w] = _fine_extra(diag, extra, d.t[i] + DT * np.arange(steps))
+    cm = pred.compiled()
+    out = np.empty((nb, d.n - i0, 15))
+    xs, _sf, _rc = cm.rollout_batch(np.tile(x0, (nb, 1)), np.tile(u, (nb, 1, 1)), DT,
+                                    extra=None if ex is None else np.tile(ex, (nb, 1, 1)), integrator="rk4-mid",
+                                    theta=np.repeat(thetas, nw, axis=0) if names else None)
+    xs = xs.reshape(nb, nw, steps, 15)
+    for w, i in enumerate(starts):
+        idx = np.arange(i, min(i + per, d.n))
+        k = np.clip(np.round((d.t[idx] - d.t[i]) / DT).astype(int) - 1, 0, steps - 1)
+        out[:, idx - i0] = xs[:, w, k]
+        out[:, i - i0] = x0[w]
+    return out
+
+
+def open_loop_rmse(diag: Diagnoser, xs: np.ndarray) -> dict[str, float]:
+    d = diag.data
+    i0 = int(np.argmax(d.valid))
+    idx = np.arange(i0, d.n)
+    ok = d.valid[idx]
+    e = _errors(diag, np.nan_to_num(xs, nan=1e3), idx)
+    return {c: float(np.sqrt(np.mean(e[c][ok] ** 2))) for c in ROLLOUT_CHANNELS}
+
+
+def open_loop_scan(diag: Diagnoser, opts: ModelOptions, fit: Fit, parameter: str = "hover_aero.k_wl",
+                   channel: str = "vel_z", factors: np.ndarray | None = None) -> dict[str, Any]:
+    """The paper's fit of one parameter: lowest open-loop RMSE of ``channel`` over a scan."""
+    names, vals = model_parameters(fit)
+    if parameter not in names:
+        return {}
+    j = names.index(parameter)
+    f = np.geomspace(0.2, 2.5, 8) if factors is None else factors
+    nominal = float(getattr(getattr(diag.p, parameter.split(".")[0]), parameter.split(".")[1]))
+    thetas = np.tile(vals, (f.size, 1))
+    thetas[:, j] = nominal * f
+    xs = open_loop(diag, opts, names, vals, batch_theta=thetas)
+    rm = [open_loop_rmse(diag, xs[b])[channel] for b in range(f.size)]
+    b = int(np.argmin(rm))
+    return {"parameter": parameter, "channel": channel, "best_value": float(thetas[b, j]), "nominal": nominal,
+            "best_rmse": float(rm[b]), "scan_values": thetas[:, j].tolist(), "scan_rmse": rm}
+
+
+def attitude_error(q_pred: np.ndarray, q_meas: np.ndarray) -> np.ndarray:
+    """Full rotation angle between two attitude series (rad)."""
+    return np.linalg.norm(rotation_vector(quat_mul(quat_conj(q_meas), q_pred)), axis=1)

@@ -1,0 +1,175 @@
+"""Hidden effects for the blind benchmark: simulator extra-physics plug-ins and recording edits.
+
+Written independently of :mod:`.candidates` (no shared code, different formulations:
+these work on the simulator's ``state`` view and the applied command mapping, per physics
+step, with their own state where an effect has memory). The benchmark draws from them,
+records, and asks the diagnosis what is missing without telling it.
+
+Each plug-in follows INTERFACES.md: ``force_body, torque_body = model(t, state, command)``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+from pathlib import Path
+
+import numpy as np
+
+from thor_msgs_py import cdr, names
+from thor_msgs_py.recording import RecordingWriter, iter_raw
+from thor_msgs_py.samples import ActuatorSample, ImuSample
+
+from ..params import VehicleParams
+
+
+def _body_from_world(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    w, x, y, z = q
+    # columns of R^T applied to v, written out (R: body -> world)
+    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return r.T @ v
+
+
+class Window:
+    """Active only for t0 <= t < t1 (an effect that is only briefly excited)."""
+
+    def __init__(self, inner: Any, t0: float, t1: float) -> None:
+        self.inner, self.t0, self.t1 = inner, t0, t1
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        if self.t0 <= t < self.t1:
+            return self.inner(t, state, command)
+        return np.zeros(3), np.zeros(3)
+
+
+@dataclass
+class SteadyWind:
+    """Bluff-body drag of a steady horizontal wind: F = c |w - v| (w - v), world, to body."""
+
+    wind_world_m_s: tuple[float, float]
+    drag_n_s2_m2: float = 0.05
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        rel = np.array([self.wind_world_m_s[0], self.wind_world_m_s[1], 0.0]) - np.array(state.velocity) * [1, 1, 0]
+        f_world = self.drag_n_s2_m2 * float(np.linalg.norm(rel)) * rel
+        return _body_from_world(np.array(state.quaternion), f_world), np.zeros(3)
+
+    def force_at_rest(self) -> np.ndarray:
+        w = np.array(self.wind_world_m_s)
+        return self.drag_n_s2_m2 * float(np.linalg.norm(w)) * w
+
+
+@dataclass
+class CentreOfMassShift:
+    """Lift acting at a point offset from the CoM: lift ~ m g (omega_z / omega_ref)^2."""
+
+    offset_m: tuple[float, float]
+    weight_n: float
+    omega_ref_rad_s: float
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        lift = self.weight_n * (float(state.angular_velocity[2]) / self.omega_ref_rad_s) ** 2
+        dx, dy = self.offset_m
+        return np.zeros(3), np.array([dy * lift, -dx * lift, 0.0])
+
+
+class MotorMismatch:
+    """The starboard motor makes eps more thrust per throttle, the port one eps less."""
+
+    def __init__(self, p: VehicleParams, eps: float) -> None:
+        m = p.motor
+        s = min(max(m.freestream_design_m_s / m.freestream_ref_m_s, 0.0), 1.5)
+        self.gain = m.thrust_gain_static_n + (m.thrust_gain_ref_n - m.thrust_gain_static_n) * s
+        self.tgain = m.torque_gain_nm
+        self.r = p.geometry.motor_radius_m
+        self.eps = eps
+        self.spins = (float(m.spin_port), float(m.spin_starboard))
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        f = np.zeros(3)
+        tq = np.zeros(3)
+        wings = state.wing_angles
+        for side, key, sign, k in ((-1.0, "motor_port", -1.0, 0), (1.0, "motor_starboard", 1.0, 1)):
+            th = float(wings[k])
+            axis = np.array([0.0, side * math.cos(th), math.sin(th)])
+            d_thrust = sign * self.eps * self.gain * float(command[key])
+            df = d_thrust * axis
+            f += df
+            tq += np.cross(np.array([side * self.r, 0.0, 0.0]), df)
+            tq -= self.spins[k] * sign * self.eps * self.tgain * float(command[key]) * axis
+        return f, tq
+
+
+class LaggingMotors:
+    """ESC/motor first-order lag: the wrench difference between lagged and applied throttle."""
+
+    def __init__(self, p: VehicleParams, tau_s: float, dt_s: float = 1e-3) -> None:
+        self.inner = MotorMismatch(p, 0.0)
+        self.tau = tau_s
+        self.dt = dt_s
+        self.state: np.ndarray | None = None
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        u = np.array([float(command["motor_port"]), float(command["motor_starboard"])])
+        if self.state is None:
+            self.state = u.copy()
+        lagged = self.state.copy()
+        self.state = self.state + (1.0 - math.exp(-self.dt / self.tau)) * (u - self.state)
+        f = np.zeros(3)
+        tq = np.zeros(3)
+        r = self.inner.r
+        for side, k in ((-1.0, 0), (1.0, 1)):
+            th = float(state.wing_angles[k])
+            axis = np.array([0.0, side * math.cos(th), math.sin(th)])
+            du = float(lagged[k] - u[k])
+            df = self.inner.gain * du * axis
+            f += df
+            tq += np.cross(np.array([side * r, 0.0, 0.0]), df)
+            tq -= self.inner.spins[k] * self.inner.tgain * du * axis
+        return f, tq
+
+
+@dataclass
+class RotorSpeedMismatch:
+    """The starboard rotor spins d_omega faster than the port one: gyroscopic -w x h."""
+
+    p: VehicleParams
+    d_omega_rad_s: float
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        th = float(state.wing_angles[1])
+        h = self.p.motor.rotor_inertia_kg_m2 * self.d_omega_rad_s * np.array([0.0, math.cos(th), math.sin(th)])
+        return np.zeros(3), -np.cross(np.array(state.angular_velocity), h)
+
+
+def rewrite_recording(src: str | Path, dst: str | Path, gyro_bias: tuple = (0.0, 0.0, 0.0),
+                      accel_bias: tuple = (0.0, 0.0, 0.0), actuator_delay_s: float = 0.0) -> None:
+    """Copy a recording, adding an IMU bias and/or delaying the actuator stamps.
+
+    A positive ``actuator_delay_s`` stamps each command that much *later* than it acted
+    (the log's clock for that topic lags).
+    """
+    gb = np.array(gyro_bias, dtype=float)
+    ab = np.array(accel_bias, dtype=float)
+    shift = int(round(actuator_delay_s * 1e9))
+    with RecordingWriter(dst) as w:
+        for topic, type_name, log_ns, payload in iter_raw(src):
+            if topic == names.TOPIC_IMU and (np.any(gb) or np.any(ab)):
+                s = cdr.decode_imu(payload)
+                g3 = np.array(s.gyro_rad_s) + gb
+                a3 = np.array(s.specific_force_m_s2) + ab
+                s2 = ImuSample(s.stamp_ns, (float(g3[0]), float(g3[1]), float(g3[2])),
+                               (float(a3[0]), float(a3[1]), float(a3[2])), s.orientation_wxyz)
+                w.write(topic, s2, log_time_ns=log_ns)
+            elif topic == names.TOPIC_ACTUATORS and shift:
+                js = cdr.decode_joint_state(payload)
+                row = [0.0] * 6
+                for nm, v in zip(js.name, js.position):
+                    row[names.ACTUATOR_NAMES.index(nm)] = float(v)
+                if js.stamp_ns + shift < 0 or log_ns + shift < 0:
+                    continue  # stamped before the recording began: lost, as a real log would
+                w.write(topic, ActuatorSample(js.stamp_ns + shift, tuple(row)), log_time_ns=log_ns + shift)
+            else:
+                w.write_raw(topic, type_name, log_ns, payload)

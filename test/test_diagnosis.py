@@ -1,0 +1,278 @@
+"""Model-mismatch diagnosis (issue 6): the paper's storyline, candidates, null cases, bad input."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from thor_dynamics.model import BASE_HOVER_OPTIONS, ModelOptions
+from thor_dynamics.scenarios import run_scenario
+from thor_dynamics.diagnosis import LIBRARY, DiagnosisInputError, Diagnoser, Settings, diagnose, load_flight
+from thor_dynamics.diagnosis.candidates import by_name
+from thor_dynamics.diagnosis import blind_benchmark as bb
+from thor_msgs_py import cdr, names
+from thor_msgs_py.recording import RecordingWriter, iter_raw
+from thor_msgs_py.samples import ImuSample
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def lift_recording(tmp_path_factory, spartan):
+    """A lift test whose truth has disc drag, ground effect (C-B) and climb inflow (ModelOptions())."""
+    out = tmp_path_factory.mktemp("diag") / "lift"
+    s = run_scenario(spartan, "lift_test", 4, out, duration_s=25.0, options=ModelOptions())
+    assert s.error is None
+    return out
+
+
+@pytest.fixture(scope="module")
+def storyline(lift_recording, spartan, tmp_path_factory):
+    out = tmp_path_factory.mktemp("diag_report")
+    return diagnose(lift_recording, spartan, "base", out=out), out
+
+
+def _param(findings, name):
+    return {r["name"]: r for r in findings["final_parameters"]}[name]
+
+
+def test_storyline_names_disc_drag_and_ground_effect_and_recovers_parameters(storyline, spartan):
+    res, out = storyline
+    f = res.findings
+    families = {e["family"] for e in f["named"]}
+    assert "ground_effect" in families and "disc_drag" in families
+    assert any(e["candidate"] == "ground_effect_cheeseman_bennett" for e in f["named"])
+    h = spartan.hover_aero
+    assert abs(_param(f, "hover_aero.k_wl")["value"] / h.k_wl - 1) < 0.10
+    assert abs(_param(f, "hover_aero.k_dd")["value"] / h.k_dd - 1) < 0.10
+    assert abs(_param(f, "hover_aero.k_wd")["value"] / h.k_wd - 1) < 0.10
+    # the base model alone absorbs the ground effect into k_wl (too high when flying in it)
+    recal = {r["name"]: r["value"] for r in f["recalibration"]}
+    assert recal["hover_aero.k_wl"] > 1.1 * h.k_wl
+    # c_ge: the flight never goes below z = R/2, and the report says so instead of fitting it
+    assert not any("c_ge" in r["name"] for r in f["final_parameters"])
+
+
+def test_storyline_fit_improves_on_held_out_segments_and_writes_the_report(storyline):
+    res, out = storyline
+    f = res.findings
+    sh = f["short_horizon_heldout"]
+    assert sh["segments"] >= 5
+    for c in ("vel_z", "pos_z", "omega_z"):
+        assert sh["after"][c] < 0.3 * sh["before"][c]
+    ol = f["open_loop_rmse"]
+    assert ol["augmented"]["vel_z"] < 0.5 * ol["base_nominal"]["vel_z"]
+    # the residual of the recalibrated base model lives in F_z, and with altitude / climb / spin
+    loc = f["location"]["force_z_world"]
+    assert loc["slow_rms_weighted"] > 3.0
+    assert {c["variable"] for c in loc["correlates_with"]} & {"altitude", "vel_z", "omega_z"}
+    assert json.loads((out / "findings.json").read_text())["verdict"] == f["verdict"]
+    md = (out / "report.md").read_text()
+    assert "ground effect" in md and "disc drag" in md
+    assert (out / "overlay.png").stat().st_size > 10000
+
+
+def test_null_recording_against_its_own_model_names_nothing(lift_recording, spartan):
+    res = diagnose(lift_recording, spartan, "full", rollouts=False)
+    f = res.findings
+    assert f["named"] == [] and f["unexplained"] == [] and f["imu"]["named"] == []
+    assert f["verdict"].startswith("nothing missing")
+    assert f["plausibility"]["message"] == ""
+
+
+@pytest.fixture(scope="module")
+def null_diagnoser(lift_recording, spartan):
+    data = load_flight(lift_recording, spartan.geometry.rest_height_m)
+    return Diagnoser(data, spartan, ModelOptions(), Settings())
+
+
+TRUE_VALUES = {
+    "precession_mismatch": [2.0], "thrust_asymmetry": [0.004], "com_offset": [8e-4, -5e-4],
+    "products_of_inertia": [2e-4, -1e-4], "constant_wind": [0.03, -0.02, 0.05],
+}
+TRUE_NONLINEAR = {"motor_lag": 0.05, "time_offset": 0.04}
+
+
+@pytest.mark.parametrize("name", list(TRUE_VALUES) + list(TRUE_NONLINEAR))
+def test_each_extra_candidate_recovers_its_parameters_on_clean_synthetic_data(null_diagnoser, name):
+    """Synthetic measurement = the model's prediction + the candidate's own term (+ small noise)."""
+    d = null_diagnoser
+    cand = by_name(name)
+    pr = d.problem(d.opts)
+    rng = np.random.default_rng(7)
+    base_y = pr.fixed + pr.cols @ pr.theta0
+    offset, cols = d.candidate_columns(cand, TRUE_NONLINEAR.get(name))
+    y = base_y.copy()
+    if offset is not None:
+        y += offset
+    if name in TRUE_VALUES:
+        y += cols @ np.array(TRUE_VALUES[name])
+    saved = pr.y
+    try:
+        pr.y = y + rng.normal(0.0, 0.3, y.shape) / d.weights
+        before = d.fit(d.opts)
+        _o, extras, fit = d.fit_candidate(d.opts, [], cand)
+    finally:
+        pr.y = saved
+    if name in TRUE_VALUES:
+        got = np.array([fit.values[fit.names.index(f"{name}.{p}")] for p in cand.params])
+        # the drag coefficient D is seen only through the small horizontal speeds of a hover: loose
+        rtol = [0.05, 0.05, 0.5] if name == "constant_wind" else [0.05] * len(got)
+        for g, t, r in zip(got, TRUE_VALUES[name], rtol):
+            assert g == pytest.approx(t, rel=r, abs=1e-3 * np.max(np.abs(TRUE_VALUES[name])))
+    else:
+        assert extras[-1][1] == pytest.approx(TRUE_NONLINEAR[name], rel=0.10)
+    ok, score = d.passes(before, fit)
+    if name == "precession_mismatch":
+        # body-x torque proportional to omega_z: the same shape as a residual gyro-y bias
+        # through w x I w (Eq. 3), so the held-out blocks cannot tell them apart; only the
+        # mocap's bound on the gyro bias (a prior, train side) does
+        assert score["delta_bic_eff"] < -d.s.bic_margin
+    else:
+        assert ok, score
+
+
+@pytest.mark.parametrize("name,key,true", [("disc_drag", "hover_aero.k_dd", 3.0)])
+def test_options_candidate_recovers_its_parameter_on_synthetic_data(lift_recording, spartan, name, key, true):
+    data = load_flight(lift_recording, spartan.geometry.rest_height_m)
+    d = Diagnoser(data, spartan, BASE_HOVER_OPTIONS, Settings())
+    cand = by_name(name)
+    variant = ModelOptions(**{**BASE_HOVER_OPTIONS.__dict__, **cand.options})
+    pv = d.problem(variant)
+    theta = pv.theta0.copy()
+    theta[list(pv.free).index(key)] = true
+    pb = d.problem(BASE_HOVER_OPTIONS)
+    pb.y = pv.fixed + pv.cols @ theta + np.random.default_rng(3).normal(0.0, 0.3, pb.y.shape) / d.weights
+    pv.y = pb.y
+    before = d.fit(BASE_HOVER_OPTIONS)
+    _o, _e, fit = d.fit_candidate(BASE_HOVER_OPTIONS, [], cand)
+    assert fit.values[fit.names.index(key)] == pytest.approx(true, rel=0.05)
+    assert d.passes(before, fit)[0]
+
+
+def test_library_covers_the_required_effects():
+    have = {c.name for c in LIBRARY}
+    need = {"ground_effect_cheeseman_bennett", "ground_effect_printed", "disc_drag", "climb_inflow",
+            "freestream_thrust_loss", "precession_mismatch", "flaps", "motor_lag", "servo_lag", "thrust_asymmetry",
+            "constant_wind", "com_offset", "products_of_inertia", "time_offset"}
+    assert need <= have
+    for c in LIBRARY:
+        assert c.formula and c.signature and c.label
+
+
+def test_blind_cases_wind_and_null(tmp_path, spartan):
+    cases = [{"id": "w", "style": "single", "kinds": ["wind"], "seed": 11, "factor": [2.5]},
+             {"id": "g", "style": "single", "kinds": ["imu_bias"], "seed": 12, "factor": [2.5]},
+             {"id": "n", "style": "null", "kinds": [], "seed": 13, "factor": []}]
+    res = [bb.run_case(c, spartan, tmp_path, 16.0, Settings()) for c in cases]
+    assert res[0]["hits"] == {"wind": True} and res[0]["false_named"] == []
+    assert res[0]["param_error"]["wind"] < 0.3
+    assert res[1]["hits"] == {"imu_bias": True}
+    assert res[2]["named"] == []
+    s = bb.summarise(res)
+    assert s["detection_rate"] == 1.0 and s["false_naming_rate_null"] == 0.0
+
+
+# --------------------------------------------------------------------------- bad input
+
+def _copy(src: Path, dst: Path, keep=None, edit=None) -> None:
+    with RecordingWriter(dst) as w:
+        for topic, type_name, log_ns, payload in iter_raw(src):
+            if keep is not None and not keep(topic, log_ns):
+                continue
+            if edit is not None:
+                payload = edit(topic, log_ns, payload)
+            w.write_raw(topic, type_name, log_ns, payload)
+
+
+def _cli(*args):
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "test"))
+    return subprocess.run([sys.executable, "-m", "thor_dynamics.diagnosis.cli", *args], capture_output=True,
+                          text=True, env=env, timeout=120)
+
+
+def test_missing_topics_are_listed_with_what_is_there(lift_recording, tmp_path):
+    bad = tmp_path / "no_mocap"
+    _copy(lift_recording, bad, keep=lambda t, _n: t in (names.TOPIC_IMU, names.TOPIC_MAG))
+    r = _cli(str(bad), "--no-rollouts")
+    assert r.returncode == 3
+    assert "missing topics /thor/mocap/pose, /thor/actuators" in r.stderr and "/thor/imu" in r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_short_recording_is_not_identifiable(lift_recording, tmp_path, spartan):
+    short = tmp_path / "short"
+    _copy(lift_recording, short, keep=lambda _t, n: n < 3_000_000_000)
+    with pytest.raises(DiagnosisInputError, match="not identifiable"):
+        diagnose(short, spartan, "base", rollouts=False)
+    r = _cli(str(short), "--no-rollouts")
+    assert r.returncode == 3 and "not identifiable" in r.stderr
+
+
+def test_gaps_and_nan_are_dropped_and_reported(lift_recording, tmp_path, spartan):
+    gappy = tmp_path / "gappy"
+
+    def edit(topic, log_ns, payload):
+        if topic == names.TOPIC_IMU and 20_000_000_000 <= log_ns < 20_050_000_000:
+            s = cdr.decode_imu(payload)
+            return cdr.encode_imu(ImuSample(s.stamp_ns, (math.nan, 0.0, 0.0), s.specific_force_m_s2, None))
+        return payload
+
+    _copy(lift_recording, gappy, keep=lambda t, n: not (t == names.TOPIC_MOCAP_POSE and 12e9 <= n < 13e9), edit=edit)
+    f = diagnose(gappy, spartan, "full", rollouts=False).findings
+    reasons = {d["reason"] for d in f["dropped_segments"]}
+    assert "mocap gap or non-finite pose" in reasons and "IMU gap or non-finite sample" in reasons
+    gap = [d for d in f["dropped_segments"] if d["reason"].startswith("mocap")][0]
+    assert 11.9 <= gap["t0_s"] <= 12.1 and 12.9 <= gap["t1_s"] <= 13.1
+    assert f["named"] == []
+
+
+def test_other_vehicle_is_flagged_as_implausible(lift_recording, spartan):
+    f = diagnose(lift_recording, "mini", "full", rollouts=False).findings
+    assert "another vehicle" in f["plausibility"]["message"]
+
+
+def test_cli_rejects_unknown_model_and_vehicle(lift_recording):
+    r = _cli(str(lift_recording), "--model", "nonsense")
+    assert r.returncode == 2 and "--model" in r.stderr and "Traceback" not in r.stderr
+    r = _cli(str(lift_recording), "--vehicle", "/nonexistent.yaml")
+    assert r.returncode == 2 and "--vehicle" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_diagnosis_core_imports_with_rclpy_unimportable():
+    mods = ["thor_dynamics.diagnosis", "thor_dynamics.diagnosis.cli", "thor_dynamics.diagnosis.blind_benchmark",
+            "thor_dynamics.diagnosis.truth_effects", "thor_dynamics.diagnosis.replay"]
+    code = (
+        "import sys\n"
+        "class Block:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'rclpy' or name.startswith('rclpy.'):\n"
+        "            raise ImportError('rclpy is blocked in this test')\n"
+        "sys.meta_path.insert(0, Block())\n"
+        f"for m in {mods!r}:\n"
+        "    __import__(m)\n"
+        "assert not any(k == 'rclpy' or k.startswith('rclpy.') for k in sys.modules)\n"
+        "print('ok')\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "ok"
+
+
+def test_printed_ground_effect_truth_is_told_apart_and_c_ge_reported_not_identifiable(tmp_path, spartan):
+    """Truth with Eq. (25) as printed: the printed form is named, not C-B; c_ge is not fitted
+    because the craft never flies below z = R/2 (below it the lift falls to c_ge = 15 %)."""
+    rec = tmp_path / "printed"
+    assert run_scenario(spartan, "lift_test", 4, rec, duration_s=20.0,
+                        options=ModelOptions(ground_effect="printed")).error is None
+    f = diagnose(rec, spartan, "base", rollouts=False).findings
+    names_ = {e["candidate"] for e in f["named"]}
+    assert "ground_effect_printed" in names_ and "ground_effect_cheeseman_bennett" not in names_
+    assert abs(_param(f, "hover_aero.k_wl")["value"] / spartan.hover_aero.k_wl - 1) < 0.10
+    assert any(n.startswith("c_ge not identifiable: 0 usable samples below z = R/2") for n in f["notes"])
