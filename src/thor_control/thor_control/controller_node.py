@@ -13,6 +13,15 @@ decides when to compute; :class:`ControllerNode` converts messages and publishes
 ``/thor/diagnostics`` (1 Hz of sim time); a message on ``/thor/command/transition`` calls
 ``controller.request_transition()`` where the controller has one (the FT sequencer).
 
+Following the sequencer node (``follow_sequencer:=true``, docs/nodes.md "The sequencer
+node"): the FT sequencer runs in its own node (``thor_transition.sequencer_node``), and this
+node follows the :class:`~thor_msgs_py.convert.PhaseSetpoint` it publishes on
+``/thor/sequencer/setpoint`` with :class:`PhaseFollower` (thor_control's hover, FT-a and
+cruise controllers, one per phase) or a factory's object with ``set_phase_setpoint``. The
+mode is then the sequencer's: this node does not publish ``/thor/mode``. In lockstep a tick
+is computed once the sequencer's setpoint for it is there too, and the tick is subscribed
+only once the sequencer publishes (so the simulator starts the flight with it up).
+
 Lockstep (docs/nodes.md): on a :class:`~thor_msgs_py.convert.SimTick` the loop waits until it
 holds the sensor samples the tick names (at most ``sensor_wait_s`` of wall time, then it
 computes with what it has and counts a late tick), so that the same seed gives the same
@@ -38,7 +47,7 @@ from thor_dynamics.params import VehicleParams, load_vehicle
 from thor_dynamics.scenarios import Controller, OmegaLockController, SensorSnapshot
 from thor_dynamics.sim_node import find_scenario, scenario_start
 from thor_msgs_py import convert, names, qos, topics_ext
-from thor_msgs_py.convert import BodyRateSetpoint, SimTick
+from thor_msgs_py.convert import BodyRateSetpoint, PhaseSetpoint, SimTick
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
 from thor_msgs_py.samples import ActuatorSample, ImuSample, MagSample, ModeSample, PoseSample
 
@@ -55,6 +64,10 @@ PARAMS: tuple[ParamSpec, ...] = (
               choices=("best_effort", "reliable")),
     ParamSpec("sensor_wait_s", 0.5, "lockstep: wall time to wait for a tick's sensor samples, s", 0.0, 60.0),
     ParamSpec("summary_file", "", "write a JSON summary (messages published) here at exit"),
+    ParamSpec("follow_sequencer", False, "follow the sequencer node's /thor/sequencer/setpoint (PhaseFollower, "
+              "or the 'controller' factory's object with set_phase_setpoint) instead of running a sequencer here"),
+    ParamSpec("sequencer_min_subscribers", 1, "follow_sequencer: subscribers besides this node (the recorders) "
+              "/thor/sequencer/setpoint needs before this node listens to the tick", 0, 100),
 )
 
 
@@ -71,6 +84,8 @@ class ControllerNodeConfig:
     sensor_qos: str = "best_effort"
     sensor_wait_s: float = 0.5
     summary_file: str = ""
+    follow_sequencer: bool = False
+    sequencer_min_subscribers: int = 1
 
     def __post_init__(self) -> None:
         for spec in PARAMS:
@@ -113,7 +128,12 @@ def build_controller(cfg: ControllerNodeConfig, p: VehicleParams | None = None) 
     sc = find_scenario(cfg.scenario)
     opts = cfg.model_options()
     x0, preload = scenario_start(p, sc, opts)
-    if cfg.controller:
+    if cfg.follow_sequencer:
+        ctrl = load_factory(cfg.controller)(p, opts, x0) if cfg.controller else PhaseFollower.build(p, opts, x0)
+        if not callable(getattr(ctrl, "set_phase_setpoint", None)):
+            raise ValueError(f"controller {cfg.controller!r}: follow_sequencer needs an object with "
+                             "set_phase_setpoint(PhaseSetpoint)")
+    elif cfg.controller:
         ctrl = load_factory(cfg.controller)(p, opts, x0)
     elif sc.controller is not None:
         ctrl = sc.controller(p, opts, x0)
@@ -152,6 +172,129 @@ def body_rate_setpoint(controller: Any, t: float) -> tuple[float, float, float] 
     return None
 
 
+def _quat_mul(a: Any, b: Any) -> np.ndarray:
+    aw, ax, ay, az = (float(v) for v in a)
+    bw, bx, by, bz = (float(v) for v in b)
+    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+
+
+class PhaseFollower:
+    """Follows the FT sequencer's :class:`PhaseSetpoint` with thor_control's controllers.
+
+    A :class:`~thor_dynamics.scenarios.Controller` (``mode`` = the phase of the newest
+    setpoint, ``update``) with ``set_phase_setpoint``. One pure controller per phase, handed
+    over as :class:`thor_control.ft_a.HoverThenFtA` does:
+
+    * HOVER: the hover controller (omega lock of Eq. (22), position hold, collective);
+    * FT_A (Sec. 3.2): :class:`~thor_control.ft_a.FtAController` (body z up, yaw rate 0,
+      wings to the cruise angle, the altitude of its start), from the hover's wing angle;
+    * FT_B (Sec. 3.3): the same FT-a cascade with its rate setpoint given: the table's
+      rates (feed-forward) plus ``k_attitude_per_s`` times the attitude error to the
+      sequencer's reference (``2 sign(e_w) e_xyz`` of ``e = q^* (x) q_sp``, body frame);
+    * CRUISE: a :class:`~thor_control.cruise.CruiseController` built at the hand-over,
+      course the target heading (ENU), altitude the one of the hand-over;
+    * ABORT: ``LEVEL`` (an attitude target, no spin): the FT-a cascade on its own upright
+      target; ``RESPIN`` (a yaw-rate target): the hover controller again.
+
+    Before the first setpoint it hovers.
+
+    Parameters
+    ----------
+    p : VehicleParams
+    hover : Controller
+        HOVER (and RESPIN) controller.
+    ft_a : thor_control.ft_a.FtAController
+    cruise_factory : callable (heading_enu_rad, altitude_m) -> Controller
+    k_attitude_per_s : float
+        FT-b attitude-error gain, 1/s.
+    """
+
+    def __init__(self, p: VehicleParams, hover: Controller, ft_a: Any,
+                 cruise_factory: Callable[[float, float], Controller], k_attitude_per_s: float = 4.0) -> None:
+        self.p = p
+        self.hover, self.ft_a, self.cruise_factory = hover, ft_a, cruise_factory
+        self.k_attitude_per_s = k_attitude_per_s
+        self.cruise: Controller | None = None
+        self.setpoint: PhaseSetpoint | None = None
+        self.active = "hover"
+        self._last_u: np.ndarray | None = None
+        self.handovers: list[tuple[float, str]] = []
+
+    @classmethod
+    def build(cls, p: VehicleParams, opts: ModelOptions, x0: np.ndarray) -> "PhaseFollower":
+        """The followers for ``p`` (THOR-Mini: FT-a needs the collective servo), from the start ``x0``."""
+        from thor_control.cruise import CruiseConfig, CruiseController
+        from thor_control.ft_a import FtAController
+        from thor_control.hover import hover_controller_factory
+
+        hover = hover_controller_factory(position_sp_m=(float(x0[0]), float(x0[1]), float(x0[2])))(p, opts, x0)
+
+        def cruise(heading_enu_rad: float, altitude_m: float) -> Controller:
+            return CruiseController(p, CruiseConfig(course_sp_rad=heading_enu_rad, altitude_sp_m=altitude_m))
+
+        return cls(p, hover, FtAController(p), cruise)
+
+    @property
+    def mode(self) -> str:
+        """The sequencer's phase (HOVER before its first setpoint)."""
+        return "HOVER" if self.setpoint is None else self.setpoint.phase
+
+    def set_phase_setpoint(self, sp: PhaseSetpoint) -> None:
+        """The setpoint to follow from now on."""
+        self.setpoint = sp
+
+    def _choose(self, t: float, sensors: Any) -> str:
+        sp = self.setpoint
+        if sp is None or sp.phase == "HOVER":
+            return "hover"
+        if sp.phase in ("FT_A", "FT_B"):
+            return "ft_a"
+        if sp.phase == "CRUISE":
+            return "cruise"
+        return "ft_a" if sp.attitude_wxyz is not None else "hover"  # ABORT: LEVEL / RESPIN
+
+    def update(self, t: float, sensors: Any, dt_s: float) -> np.ndarray:
+        """Command (6,) for ``[t, t + dt_s)`` following the newest setpoint."""
+        sp = self.setpoint
+        want = self._choose(t, sensors)
+        if want != self.active:
+            if want == "ft_a" and self.active == "hover" and self._last_u is not None:
+                self.ft_a.start_from_wing_angle(float(self._last_u[4]))
+            if want == "cruise":
+                z = float(sensors.pose.position_m[2]) if sensors.pose is not None else 0.0
+                heading = sp.cruise_heading_enu_rad if sp is not None and sp.cruise_heading_enu_rad is not None else 0.0
+                self.cruise = self.cruise_factory(heading, z)
+            self.active = want
+            self.handovers.append((t, want))
+        if want == "ft_a":
+            self.ft_a.set_rate_setpoint(self._ft_b_rates(sensors) if sp is not None and sp.phase == "FT_B" else None)
+            u = self.ft_a.update(t, sensors, dt_s)
+        elif want == "cruise":
+            assert self.cruise is not None
+            u = self.cruise.update(t, sensors, dt_s)
+        else:
+            u = self.hover.update(t, sensors, dt_s)
+        self._last_u = np.asarray(u, dtype=float)
+        return self._last_u
+
+    def _ft_b_rates(self, sensors: Any) -> np.ndarray | None:
+        sp = self.setpoint
+        assert sp is not None
+        w = np.zeros(3) if sp.body_rate_rad_s is None else np.nan_to_num(np.asarray(sp.body_rate_rad_s, dtype=float))
+        if sp.attitude_wxyz is not None and sensors.pose is not None:
+            q = np.asarray(sensors.pose.quaternion_wxyz, dtype=float)
+            e = _quat_mul((q[0], -q[1], -q[2], -q[3]), sp.attitude_wxyz)
+            w = w + self.k_attitude_per_s * 2.0 * math.copysign(1.0, float(e[0])) * e[1:]
+        return w if np.all(np.isfinite(w)) else None
+
+    @property
+    def status(self) -> Any:
+        """The active controller's status."""
+        ctrl = {"hover": self.hover, "ft_a": self.ft_a, "cruise": self.cruise}[self.active]
+        return getattr(ctrl, "status", None)
+
+
 class ControlLoop:
     """When and with what the controller runs (no ROS).
 
@@ -160,10 +303,15 @@ class ControlLoop:
     controller : Controller
     nominal_dt_s : float
         dt of the first tick, s (later ticks: the difference of the tick stamps).
+    follow_setpoint : bool
+        The controller follows the sequencer node (``set_phase_setpoint``): in lockstep a
+        tick also waits for the setpoint stamped with it (:meth:`on_phase_setpoint`).
     """
 
-    def __init__(self, controller: Controller, nominal_dt_s: float) -> None:
+    def __init__(self, controller: Controller, nominal_dt_s: float, follow_setpoint: bool = False) -> None:
         self.controller = controller
+        self.follow_setpoint = follow_setpoint
+        self.phase_setpoint: PhaseSetpoint | None = None
         self.snapshot = SensorSnapshot()
         self.nominal_dt_s = nominal_dt_s
         self.pending: SimTick | None = None
@@ -182,6 +330,11 @@ class ControlLoop:
     def on_pose(self, s: PoseSample) -> None:
         self.snapshot.pose = s
 
+    def on_phase_setpoint(self, s: PhaseSetpoint) -> None:
+        """The sequencer's setpoint; a newer one replaces it."""
+        if self.phase_setpoint is None or s.stamp_ns >= self.phase_setpoint.stamp_ns:
+            self.phase_setpoint = s
+
     def on_tick(self, tick: SimTick, now_s: float) -> None:
         """A new tick; a tick still pending is dropped (counted in ``skipped_ticks``)."""
         if self.pending is not None:
@@ -194,6 +347,8 @@ class ControlLoop:
         if t is None:
             return False
         snap = self.snapshot
+        if self.follow_setpoint and (self.phase_setpoint is None or self.phase_setpoint.stamp_ns < t.stamp_ns):
+            return False
         return all(want < 0 or (have is not None and have.stamp_ns >= want)
                    for want, have in ((t.imu_ns, snap.imu), (t.mag_ns, snap.mag), (t.pose_ns, snap.pose)))
 
@@ -226,6 +381,8 @@ class ControlLoop:
               else (tick.stamp_ns - self.last_tick_ns) / 1e9)
         self.last_tick_ns = tick.stamp_ns
         mode = self.controller.mode
+        if self.follow_setpoint and self.phase_setpoint is not None:
+            self.controller.set_phase_setpoint(self.phase_setpoint)  # type: ignore[attr-defined]
         u = np.asarray(self.controller.update(tick.stamp_ns * 1e-9, self.snapshot, dt), dtype=float)
         self.computed += 1
         return ActuatorSample(tick.stamp_ns, tuple(float(c) for c in u.reshape(-1))), self.controller.mode != mode
@@ -259,7 +416,7 @@ class ControllerNode(Node):
             cfg = ControllerNodeConfig(**declare_all(self, PARAMS))
         self.cfg = cfg
         ctrl = build_controller(cfg) if controller is None else controller
-        self.loop = ControlLoop(ctrl, 1.0 / cfg.control_rate_hz)
+        self.loop = ControlLoop(ctrl, 1.0 / cfg.control_rate_hz, follow_setpoint=cfg.follow_sequencer)
         self.published: dict[str, int] = {}
         self._wall0 = time.monotonic()
         self._pubs = {t: self.create_publisher(convert.topic_class(t), t, qos.publisher_qos(t))
@@ -273,16 +430,36 @@ class ControllerNode(Node):
             lambda m: self._on_sensor(self.loop.on_mag, convert.mag_from_msg(m)), sensor_qos)
         sub(convert.topic_class(names.TOPIC_MOCAP_POSE), names.TOPIC_MOCAP_POSE,
             lambda m: self._on_sensor(self.loop.on_pose, convert.pose_from_msg(m)), sensor_qos)
-        sub(convert.topic_class(topics_ext.TOPIC_SIM_TICK), topics_ext.TOPIC_SIM_TICK, self._on_tick, qos.COMMAND)
+        self._tick_sub: Any = None
+        if cfg.follow_sequencer:
+            self._setpoint_sub = sub(convert.topic_class(topics_ext.TOPIC_SEQUENCER_SETPOINT),
+                                     topics_ext.TOPIC_SEQUENCER_SETPOINT, self._on_phase_setpoint, qos.COMMAND)
+        else:
+            self._subscribe_tick()
         sub(convert.topic_class(topics_ext.TOPIC_TRANSITION_REQUEST), topics_ext.TOPIC_TRANSITION_REQUEST,
             self._on_transition_request, qos.COMMAND)
         self.transition_requests: list[bool] = []  # accepted or not, in order
         self._mode = ctrl.mode
-        self._publish(names.TOPIC_MODE, ModeSample(0, ctrl.mode))
+        if not cfg.follow_sequencer:  # else the sequencer node owns /thor/mode
+            self._publish(names.TOPIC_MODE, ModeSample(0, ctrl.mode))
         self._setpoint: tuple[float, ...] | None = None
         self._next_diag_ns = 0
         # A tick whose samples are late is computed when this timer sees the wait is over.
         self.create_timer(0.01, self._poll)
+
+    def _subscribe_tick(self) -> None:
+        self._tick_sub = self.create_subscription(convert.topic_class(topics_ext.TOPIC_SIM_TICK),
+                                                  topics_ext.TOPIC_SIM_TICK, self._on_tick, qos.COMMAND)
+
+    def _on_phase_setpoint(self, msg: Any) -> None:
+        self.loop.on_phase_setpoint(convert.phase_setpoint_from_msg(msg))
+        self._poll()
+
+    def _sequencer_up(self) -> bool:
+        """follow_sequencer: the sequencer publishes its setpoint and the recorders listen to it."""
+        topic = topics_ext.TOPIC_SEQUENCER_SETPOINT
+        return (self.count_publishers(topic) >= 1
+                and self.count_subscribers(topic) >= 1 + self.cfg.sequencer_min_subscribers)
 
     def _publish(self, topic: str, sample: Any) -> None:
         self._pubs[topic].publish(convert.to_msg(sample))
@@ -297,6 +474,8 @@ class ControllerNode(Node):
         self._poll()
 
     def _on_transition_request(self, _msg: Any) -> None:
+        if self.cfg.follow_sequencer:
+            return  # the sequencer node takes the request
         request = getattr(self.loop.controller, "request_transition", None)
         accepted = bool(request()) if callable(request) else False
         self.transition_requests.append(accepted)
@@ -307,12 +486,17 @@ class ControllerNode(Node):
             self.get_logger().warning("transition request ignored: the controller has no request_transition()")
 
     def _poll(self) -> None:
+        if self._tick_sub is None:
+            if not self._sequencer_up():
+                return
+            self._subscribe_tick()
         if not self.loop.ready(time.monotonic(), self.cfg.sensor_wait_s):
             return
         command, mode_changed = self.loop.compute()
         if mode_changed:
             self._mode = self.loop.controller.mode
-            self._publish(names.TOPIC_MODE, ModeSample(command.stamp_ns, self._mode))
+            if not self.cfg.follow_sequencer:
+                self._publish(names.TOPIC_MODE, ModeSample(command.stamp_ns, self._mode))
         self._publish(names.TOPIC_ACTUATORS, command)
         sp = body_rate_setpoint(self.loop.controller, command.stamp_ns * 1e-9)
         if sp is not None and (self._setpoint is None or not np.array_equal(sp, self._setpoint, equal_nan=True)):

@@ -13,8 +13,9 @@ node publishes serialises to the same values the headless recorder writes (teste
 * ``std_msgs/String`` (mode) has no header: the sample's stamp is given by the caller.
 
 Project types (:mod:`thor_msgs_py.topics_ext`): :class:`SimTick` (lockstep tick,
-``std_msgs/Int64MultiArray``), :class:`BodyRateSetpoint` (``geometry_msgs/Vector3Stamped``)
-and :class:`Diagnostic` (``diagnostic_msgs/DiagnosticArray``).
+``std_msgs/Int64MultiArray``), :class:`BodyRateSetpoint` (``geometry_msgs/Vector3Stamped``),
+:class:`Diagnostic` (``diagnostic_msgs/DiagnosticArray``) and :class:`PhaseSetpoint` (the
+FT sequencer's output, ``sensor_msgs/JointState`` of named values).
 """
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ from sensor_msgs.msg import Imu, JointState, MagneticField
 from std_msgs.msg import Int64MultiArray, String
 
 from thor_msgs_py import cdr
-from thor_msgs_py.names import ACTUATOR_NAMES, BODY_FRAME, WORLD_FRAME
+from thor_msgs_py.names import ACTUATOR_NAMES, BODY_FRAME, FLIGHT_MODES, WORLD_FRAME
 from thor_msgs_py.samples import (
     ActuatorSample,
     ClockSample,
@@ -105,6 +106,63 @@ class BodyRateSetpoint:
 
     stamp_ns: int
     rate_rad_s: tuple[float, float, float]
+
+
+PHASE_SETPOINT_NAMES: Final = (
+    "phase", "attitude_w", "attitude_x", "attitude_y", "attitude_z",
+    "body_rate_x", "body_rate_y", "body_rate_z", "yaw_rate", "wing_angle", "altitude",
+    "cruise_heading", "cruise_heading_enu",
+)
+"""``name`` of a ``/thor/sequencer/setpoint`` message, in order (see :class:`PhaseSetpoint`)."""
+
+
+@dataclass(frozen=True, slots=True)
+class PhaseSetpoint:
+    """The FT sequencer's phase and setpoint for one tick (``/thor/sequencer/setpoint``).
+
+    The message-level twin of ``thor_transition.sequencer.FtSetpoint``, so that a follower
+    (the controller node) needs nothing of thor_transition. On the wire a
+    ``sensor_msgs/JointState``: ``header.stamp`` = ``stamp_ns``, ``name`` =
+    :data:`PHASE_SETPOINT_NAMES`, ``position`` = the values, NaN where there is no demand;
+    ``phase`` is sent as its index in ``thor_msgs_py.names.FLIGHT_MODES``. One message
+    carries everything, so that phase and setpoint arrive together (DDS orders nothing
+    across topics).
+
+    Attributes
+    ----------
+    stamp_ns : int
+        Time of the tick the setpoint is for (sim time), ns.
+    phase : str
+        One of ``FLIGHT_MODES``.
+    attitude_wxyz : tuple of 4 float or None
+        Attitude target (w, x, y, z), body -> world (ENU).
+    body_rate_rad_s : tuple of 3 float or None
+        Body-rate setpoint (FT-b feed-forward), body frame ``thor/base_link``, rad/s.
+    yaw_rate_rad_s : float or None
+        Spin (omega_z) target, rad/s.
+    wing_angle_rad : float
+        Collective (wing-angle) command for both wings, rad.
+    altitude_m : float or None
+        Altitude to hold (world z), m.
+    cruise_heading_rad : float or None
+        CRUISE: target heading, paper convention (0 = north, clockwise), rad.
+    cruise_heading_enu_rad : float or None
+        The same direction as an ENU yaw (from east, counter-clockwise), rad.
+    """
+
+    stamp_ns: int
+    phase: str
+    attitude_wxyz: tuple[float, float, float, float] | None = None
+    body_rate_rad_s: tuple[float, float, float] | None = None
+    yaw_rate_rad_s: float | None = None
+    wing_angle_rad: float = 0.0
+    altitude_m: float | None = None
+    cruise_heading_rad: float | None = None
+    cruise_heading_enu_rad: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.phase not in FLIGHT_MODES:
+            raise ValueError(f"PhaseSetpoint.phase: {self.phase!r} is not one of {', '.join(FLIGHT_MODES)}")
 
 
 DIAGNOSTIC_LEVELS: Final = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
@@ -228,6 +286,25 @@ def setpoint_to_msg(s: BodyRateSetpoint) -> Vector3Stamped:
     return m
 
 
+def _nan_if_none(values: Sequence[float] | None, n: int) -> list[float]:
+    return [math.nan] * n if values is None else [float(v) for v in values]
+
+
+def phase_setpoint_to_msg(s: PhaseSetpoint) -> JointState:
+    """``sensor_msgs/JointState`` of a :class:`PhaseSetpoint` (layout in its docstring)."""
+    m = JointState()
+    m.header.stamp = time_msg(s.stamp_ns)
+    m.name = list(PHASE_SETPOINT_NAMES)
+    m.position = [float(FLIGHT_MODES.index(s.phase)), *_nan_if_none(s.attitude_wxyz, 4),
+                  *_nan_if_none(s.body_rate_rad_s, 3),
+                  *_nan_if_none(None if s.yaw_rate_rad_s is None else (s.yaw_rate_rad_s,), 1),
+                  float(s.wing_angle_rad),
+                  *_nan_if_none(None if s.altitude_m is None else (s.altitude_m,), 1),
+                  *_nan_if_none(None if s.cruise_heading_rad is None else (s.cruise_heading_rad,), 1),
+                  *_nan_if_none(None if s.cruise_heading_enu_rad is None else (s.cruise_heading_enu_rad,), 1)]
+    return m
+
+
 def diagnostic_to_msg(d: Diagnostic) -> DiagnosticArray:
     """``diagnostic_msgs/DiagnosticArray`` holding one status for ``d``."""
     if d.level not in DIAGNOSTIC_LEVELS:
@@ -322,6 +399,40 @@ def setpoint_from_msg(m: Vector3Stamped) -> BodyRateSetpoint:
     return BodyRateSetpoint(stamp_ns(m.header.stamp), _xyz(m.vector))
 
 
+def phase_setpoint_from_msg(m: JointState) -> PhaseSetpoint:
+    """:class:`PhaseSetpoint` of a ``sensor_msgs/JointState`` (values looked up by name).
+
+    Raises
+    ------
+    ValueError
+        If a name of :data:`PHASE_SETPOINT_NAMES` is missing, the phase index is not one
+        of ``FLIGHT_MODES`` or the wing angle is not finite.
+    """
+    values = dict(zip(m.name, m.position))
+    missing = [n for n in PHASE_SETPOINT_NAMES if n not in values]
+    if missing:
+        raise ValueError(f"PhaseSetpoint: the message lacks {', '.join(missing)}")
+    phase = values["phase"]
+    if not (math.isfinite(phase) and float(phase).is_integer() and 0 <= int(phase) < len(FLIGHT_MODES)):
+        raise ValueError(f"PhaseSetpoint: phase index {phase!r} is not one of 0..{len(FLIGHT_MODES) - 1}")
+    if not math.isfinite(values["wing_angle"]):
+        raise ValueError(f"PhaseSetpoint: wing_angle {values['wing_angle']!r} is not finite")
+
+    def vec(*keys: str) -> Any:
+        v = tuple(float(values[k]) for k in keys)
+        return None if all(math.isnan(x) for x in v) else v
+
+    def one(key: str) -> float | None:
+        v = float(values[key])
+        return None if math.isnan(v) else v
+
+    return PhaseSetpoint(stamp_ns(m.header.stamp), FLIGHT_MODES[int(phase)],
+                         vec("attitude_w", "attitude_x", "attitude_y", "attitude_z"),
+                         vec("body_rate_x", "body_rate_y", "body_rate_z"), one("yaw_rate"),
+                         float(values["wing_angle"]), one("altitude"), one("cruise_heading"),
+                         one("cruise_heading_enu"))
+
+
 def diagnostics_from_msg(m: DiagnosticArray) -> list[Diagnostic]:
     """One :class:`Diagnostic` per status of a ``diagnostic_msgs/DiagnosticArray``."""
     level_names = {int.from_bytes(v, "little") if isinstance(v, bytes) else int(v): k
@@ -343,11 +454,11 @@ _TO_MSG: Final = {
     ImuSample: imu_to_msg, MagSample: mag_to_msg, PoseSample: pose_to_msg,
     ActuatorSample: actuators_to_msg, OdomSample: odom_to_msg, ModeSample: mode_to_msg,
     ClockSample: clock_to_msg, SimTick: tick_to_msg, BodyRateSetpoint: setpoint_to_msg,
-    Diagnostic: diagnostic_to_msg,
+    Diagnostic: diagnostic_to_msg, PhaseSetpoint: phase_setpoint_to_msg,
 }
 
 
-def to_msg(sample: Sample | SimTick | BodyRateSetpoint | Diagnostic) -> Any:
+def to_msg(sample: Sample | SimTick | BodyRateSetpoint | Diagnostic | PhaseSetpoint) -> Any:
     """The rclpy message of any sample or project type.
 
     Raises

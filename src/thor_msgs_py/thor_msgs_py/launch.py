@@ -6,6 +6,11 @@
 2. the simulator node (``thor_dynamics.sim_node``),
 3. the controller node (``thor_control.controller_node``),
 
+and with ``--sequencer`` also
+
+4. the FT sequencer node (``thor_transition.sequencer_node``), the controller following its
+   setpoints (``follow_sequencer:=true``),
+
 each in its own process and session (a Ctrl-C on the terminal reaches the launcher only,
 which decides the order), with the DDS environment of :mod:`thor_msgs_py.env`
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) and ``--domain-id`` as ``ROS_DOMAIN_ID``.
@@ -14,8 +19,8 @@ The simulator starts its flight once the recorder and the controller are matched
 Supervision: a node that dies is reported with its exit code (``thor_controller exited
 with code -9``); the flight goes on without it (the simulator holds the last command, the
 recorder keeps recording). The flight is over when the simulator exits (its duration) or
-on SIGINT/SIGTERM to the launcher. Shutdown order: simulator, controller, then, after
-``--drain`` s, the recorder (last, so that it loses nothing); each gets SIGINT, then
+on SIGINT/SIGTERM to the launcher. Shutdown order: simulator, controller, sequencer, then,
+after ``--drain`` s, the recorder (last, so that it loses nothing); each gets SIGINT, then
 SIGKILL after ``--kill-after`` s.
 
 Logs and summaries go to ``<out>.logs/`` (``*.log``, ``*_summary.json``, ``pids.json``);
@@ -28,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import subprocess
@@ -39,7 +45,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from thor_msgs_py.env import apply_ros_env
-from thor_msgs_py.topics_ext import NODE_CONTROLLER, NODE_RECORDER, NODE_SIM
+from thor_msgs_py.topics_ext import NODE_CONTROLLER, NODE_RECORDER, NODE_SEQUENCER, NODE_SIM
 
 
 @dataclass
@@ -103,7 +109,7 @@ def _ros_args(params: dict[str, Any]) -> list[str]:
 
 
 def build_children(args: argparse.Namespace) -> list[Child]:
-    """The processes of a flight, in start order (recorder, simulator, controller)."""
+    """The processes of a flight, in start order (recorder, simulator, [sequencer,] controller)."""
     out = Path(args.out)
     logs = Path(str(out) + ".logs")
     logs.mkdir(parents=True, exist_ok=True)
@@ -118,6 +124,14 @@ def build_children(args: argparse.Namespace) -> list[Child]:
     ctl_params = {**common_model, "controller": args.controller,
                   "sensor_qos": "reliable" if args.mode == "lockstep" else "best_effort",
                   "summary_file": str(logs / "controller_summary.json")}
+    if args.sequencer:
+        ctl_params.update(follow_sequencer=True, sequencer_min_subscribers=0 if args.no_record else 1)
+    seq_params = {"vehicle": args.vehicle, "target_heading_rad": float(args.target_heading),
+                  "request_transition_at_s": float(args.request_transition_at),
+                  "sensor_qos": "reliable" if args.mode == "lockstep" else "best_effort",
+                  "summary_file": str(logs / "sequencer_summary.json")}
+    if args.ft_table:
+        seq_params["table"] = args.ft_table
     rec_params = {"out": str(out), "chunk_size": args.chunk_size, "summary_file": str(logs / "recorder_summary.json")}
     if args.topics:
         rec_params["topics"] = args.topics
@@ -127,6 +141,9 @@ def build_children(args: argparse.Namespace) -> list[Child]:
                                               *_ros_args(rec_params)], logs / "recorder.log"))
     children.append(Child(NODE_SIM, [py, "-m", "thor_dynamics.sim_node", "--ros-args", *extra_file,
                                      *_ros_args(sim_params)], logs / "sim.log"))
+    if args.sequencer:
+        children.append(Child(NODE_SEQUENCER, [py, "-m", "thor_transition.sequencer_node", "--ros-args",
+                                               *extra_file, *_ros_args(seq_params)], logs / "sequencer.log"))
     children.append(Child(NODE_CONTROLLER, [py, "-m", "thor_control.controller_node", "--ros-args",
                                             *extra_file, *_ros_args(ctl_params)], logs / "controller.log"))
     return children
@@ -199,8 +216,9 @@ def run_flight(args: argparse.Namespace) -> int:
             time.sleep(0.05)
     finally:
         # Stop in an order that loses nothing: the producers first, the recorder last.
-        for name in (NODE_SIM, NODE_CONTROLLER):
-            by_name[name].stop(args.kill_after)
+        for name in (NODE_SIM, NODE_CONTROLLER, NODE_SEQUENCER):
+            if name in by_name:
+                by_name[name].stop(args.kill_after)
         rec = by_name.get(NODE_RECORDER)
         if rec is not None:
             drain_end = time.monotonic() + args.drain
@@ -218,7 +236,8 @@ def run_flight(args: argparse.Namespace) -> int:
         "events": {c.name: c.events for c in children if c.events},
         "wall_time_s": time.monotonic() - t0,
         "nodes": {name: _read_json(logs / f"{stem}_summary.json")
-                  for name, stem in ((NODE_SIM, "sim"), (NODE_CONTROLLER, "controller"), (NODE_RECORDER, "recorder"))
+                  for name, stem in ((NODE_SIM, "sim"), (NODE_CONTROLLER, "controller"),
+                                     (NODE_SEQUENCER, "sequencer"), (NODE_RECORDER, "recorder"))
                   if name in by_name},
         "logs": str(logs),
     }
@@ -239,6 +258,13 @@ def _non_negative(text: str) -> float:
     v = float(text)
     if not v >= 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return v
+
+
+def _finite(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
     return v
 
 
@@ -273,6 +299,13 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--drain", type=_non_negative, default=0.5, help="s between stopping the controller and the recorder")
     f.add_argument("--kill-after", type=_positive, default=10.0, help="s from SIGINT to SIGKILL of a node")
     f.add_argument("--timeout", type=_non_negative, default=0.0, help="end the flight after this wall time, s (0: none)")
+    f.add_argument("--sequencer", action="store_true",
+                   help="also start the FT sequencer node; the controller follows its setpoints")
+    f.add_argument("--target-heading", type=_finite, default=math.pi / 2,
+                   help="--sequencer: cruise heading, rad, paper convention (0 = north, clockwise)")
+    f.add_argument("--request-transition-at", type=_finite, default=-1.0,
+                   help="--sequencer: request the transition at this sim time, s (< 0: never)")
+    f.add_argument("--ft-table", default="", help="--sequencer: FT-b table .npz ('' = the vehicle's shipped one)")
     return p
 
 
@@ -281,6 +314,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(None if argv is None else list(argv))
     if args.params_file and not Path(args.params_file).is_file():
         print(f"thor-launch: --params-file {args.params_file}: no such file", file=sys.stderr)
+        return 2
+    if not args.sequencer and (args.ft_table or args.request_transition_at >= 0):
+        print("thor-launch: --ft-table / --request-transition-at: only with --sequencer", file=sys.stderr)
+        return 2
+    if abs(args.target_heading) > 2 * math.pi:
+        print(f"thor-launch: --target-heading {args.target_heading}: must be within [-2 pi, 2 pi] rad",
+              file=sys.stderr)
+        return 2
+    if args.ft_table and not Path(args.ft_table).is_file():
+        print(f"thor-launch: --ft-table {args.ft_table}: no such file", file=sys.stderr)
         return 2
     if args.chunk_size < 1024:
         print(f"thor-launch: --chunk-size {args.chunk_size}: must be at least 1024 bytes", file=sys.stderr)

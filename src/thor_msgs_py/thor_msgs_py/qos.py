@@ -10,7 +10,7 @@ The rule (docs/nodes.md, "QoS"):
   readers too, and lets a reliable reader (the recorder, a lockstep controller) lose
   nothing.
 * **Commands and the lockstep tick** (``/thor/actuators``, ``/thor/sim/tick``,
-  ``/thor/command/transition``):
+  ``/thor/command/transition``, the sequencer's ``/thor/sequencer/setpoint``):
   :data:`COMMAND` (reliable, keep last 10). A lost command is a control error, not noise.
 * **Mode** (``/thor/mode``): :data:`LATCHED` (reliable, transient local, keep last 1), so
   a node that starts late still learns the current mode.
@@ -72,6 +72,7 @@ PUBLISHER_QOS: Final = {
     topics_ext.TOPIC_SIM_TICK: COMMAND,
     topics_ext.TOPIC_SETPOINT_BODY_RATE: COMMAND,
     topics_ext.TOPIC_TRANSITION_REQUEST: COMMAND,
+    topics_ext.TOPIC_SEQUENCER_SETPOINT: COMMAND,
     names.TOPIC_MODE: LATCHED,
     names.TOPIC_CLOCK: CLOCK_PUB,
     topics_ext.TOPIC_DIAGNOSTICS: DIAGNOSTICS,

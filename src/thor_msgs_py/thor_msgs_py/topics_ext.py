@@ -13,8 +13,15 @@ topic                      type                                content
                                                                NaN on an axis not controlled
 ``/thor/diagnostics``      ``diagnostic_msgs/msg/DiagnosticArray`` 1 Hz health of each node
 ``/thor/command/transition`` ``std_msgs/msg/Empty``            request the forward transition
-                                                               (``controller.request_transition()``)
+                                                               (``controller.request_transition()``,
+                                                               or the sequencer node's)
+``/thor/sequencer/setpoint`` ``sensor_msgs/msg/JointState``    the FT sequencer's phase and
+                                                               setpoint, one per tick, see
+                                                               :class:`thor_msgs_py.convert.PhaseSetpoint`
 =========================  ==================================  ==============================
+
+Service ``/thor/sequencer/request_transition`` (``std_srvs/srv/Trigger``): the same request as
+``/thor/command/transition``, answered with accepted/refused and the reason.
 """
 from __future__ import annotations
 
@@ -26,12 +33,16 @@ TOPIC_SIM_TICK: Final = "/thor/sim/tick"
 TOPIC_SETPOINT_BODY_RATE: Final = "/thor/setpoint/body_rate"
 TOPIC_DIAGNOSTICS: Final = "/thor/diagnostics"
 TOPIC_TRANSITION_REQUEST: Final = "/thor/command/transition"
+TOPIC_SEQUENCER_SETPOINT: Final = "/thor/sequencer/setpoint"
+SERVICE_REQUEST_TRANSITION: Final = "/thor/sequencer/request_transition"
+SERVICE_REQUEST_TRANSITION_TYPE: Final = "std_srvs/srv/Trigger"
 
 EXT_TOPIC_TYPES: Final = {
     TOPIC_SIM_TICK: "std_msgs/msg/Int64MultiArray",
     TOPIC_SETPOINT_BODY_RATE: "geometry_msgs/msg/Vector3Stamped",
     TOPIC_DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
     TOPIC_TRANSITION_REQUEST: "std_msgs/msg/Empty",
+    TOPIC_SEQUENCER_SETPOINT: "sensor_msgs/msg/JointState",
 }
 
 ALL_TOPIC_TYPES: Final = {**TOPIC_TYPES, **EXT_TOPIC_TYPES}
@@ -42,3 +53,4 @@ NODE_SIM: Final = "thor_sim"
 NODE_CONTROLLER: Final = "thor_controller"
 NODE_RECORDER: Final = "thor_recorder"
 NODE_PLAYER: Final = "thor_player"
+NODE_SEQUENCER: Final = "thor_sequencer"
