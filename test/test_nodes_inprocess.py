@@ -65,6 +65,7 @@ def _fly(ctx, out, sim_cfg, ctl_cfg=ControllerNodeConfig(sensor_qos="reliable"),
     finally:
         for n in nodes:
             n.destroy_node()
+        ex.shutdown()  # release the DDS endpoints (a latched /thor/mode would outlive the test)
 
 
 def test_lockstep_graph_reproduces_the_headless_scenario(ctx, tmp_path, spartan):
@@ -123,6 +124,7 @@ def test_a_silent_controller_costs_timeouts_and_the_sim_runs_on(ctx, tmp_path):
     finally:
         sim.destroy_node()
         mute.destroy_node()
+        ex.shutdown()
     assert sim.core.sim.t == pytest.approx(0.2)
     assert sim.timeouts == 50  # every tick
     assert wall < 50 * 0.05  # it stopped waiting after the first few
@@ -303,6 +305,7 @@ def test_a_transition_request_reaches_the_controller(ctx):
     finally:
         for n in (sim, ctl, requester):
             n.destroy_node()
+        ex.shutdown()
     assert sent and ctl.transition_requests == [True]
     assert ctl.loop.controller.mode == "FT_A" and modes[-1] == "FT_A"
     assert ctl.summary()["published"][names.TOPIC_MODE] == 2
