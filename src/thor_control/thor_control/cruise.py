@@ -30,7 +30,7 @@ from thor_dynamics.params import VehicleParams
 
 from .azimuth import wrap_angle
 from .ft_a import (AttitudeController, AttitudeGains, AllocationWeights, ControlAllocator, EffectivenessTable,
-                   RateController, RateGains, quat_integrate)
+                   RateController, RateGains, quat_integrate, quat_rotate)
 
 
 def quat_from_matrix(r: np.ndarray) -> np.ndarray:
@@ -87,6 +87,23 @@ class CruiseConfig:
     k_climb_rad_s_per_m: float = 0.08
     max_pitch_rad: float = 1.2
     min_pitch_rad: float = -0.3
+    #: Scale the pitch trim by (airspeed_sp / airspeed)^2 (clamped to 0.5..2): the wings' lift
+    #: grows as V^2 at a given angle of attack, so the trim angle falls as 1/V^2. Off keeps the
+    #: fixed trim of the 8 m/s orbit; on damps the climb after FT-b, which ends faster or
+    #: slower than the cruise speed with the nose level.
+    speed_scaled_trim: bool = False
+    #: Lower bound of the thrust demand, N. The flaps sit in the motors' slipstream: with
+    #: the throttle cut (a speed loop braking from 15 m/s) the elevator loses its authority
+    #: and the nose drops (seen in simulation after FT-b). 0 keeps the orbit's law.
+    min_thrust_n: float = 0.0
+    #: Pitch added per m/s above the airspeed setpoint, rad s/m. With the thrust at its
+    #: floor the speed can only be shed by drag: more angle of attack (the height gained is
+    #: then taken back by the altitude loop). 0 keeps the orbit's law.
+    k_overspeed_pitch_rad_s_per_m: float = 0.0
+    #: Largest pitch (rad) the altitude integral may add or take (inf: unbounded, the orbit's
+    #: law). After FT-b the craft may stay above the setpoint for seconds, and the unbounded
+    #: integral then held the nose level while it accelerated past 30 m/s.
+    alt_integral_limit_rad: float = math.inf
     k_speed_n_s_per_m: float = 0.6
     ki_speed_n_per_m: float = 0.3
     attitude: AttitudeGains = field(default_factory=lambda: AttitudeGains(kp=(5.0, 5.0, 4.0), yaw_weight=1.0,
@@ -97,6 +114,11 @@ class CruiseConfig:
     rate: RateGains = field(default_factory=lambda: RateGains(kp=(30.0, 30.0, 30.0), ki=(30.0, 30.0, 30.0),
                                                               integral_limit=(200.0, 200.0, 200.0)))
     allocation: AllocationWeights = field(default_factory=lambda: AllocationWeights((1.0, 30.0, 30.0, 30.0)))
+    #: Airspeeds (m/s, increasing) of effectiveness tables to interpolate in the measured
+    #: speed along body z (:class:`~thor_control.ft_b.SpeedScheduledAllocation`); None: the
+    #: one table at ``airspeed_sp_m_s``. The flaps' authority grows as V^2: after FT-b the
+    #: craft may fly at 13 m/s, where the one 8 m/s table nearly triples the loop gain.
+    scheduled_airspeeds_m_s: tuple[float, ...] | None = None
 
 
 @dataclass
@@ -118,7 +140,7 @@ class CruiseController:
     mode = "CRUISE"
 
     def __init__(self, p: VehicleParams, config: CruiseConfig | None = None,
-                 table: EffectivenessTable | None = None) -> None:
+                 table: EffectivenessTable | None = None, scheduled_allocation: Any = None) -> None:
         if not p.actuators.has_collective_servo:
             raise ValueError(f"{p.name}: cruise needs the transformed wings (THOR-Mini)")
         self.p = p
@@ -130,6 +152,12 @@ class CruiseController:
         self.attitude = AttitudeController(c.attitude)
         self.rates = RateController(c.rate)
         self.allocator = ControlAllocator(self.table, p.actuators.flap_limit_rad, c.allocation)
+        self.scheduled: Any = None
+        if c.scheduled_airspeeds_m_s is not None:
+            from .ft_b import SpeedScheduledAllocation
+
+            self.scheduled = (SpeedScheduledAllocation(p, c.scheduled_airspeeds_m_s, c.allocation)
+                              if scheduled_allocation is None else scheduled_allocation)
         self.status = CruiseStatus()
         self._pose_ns: int | None = None
         self._q: np.ndarray | None = None
@@ -138,6 +166,22 @@ class CruiseController:
         self._i_alt = 0.0
         self._i_speed = 0.0
         self._wing = wing
+
+    def prime(self, position_m: Any, velocity_world_m_s: Any, pose_stamp_ns: int, quaternion_wxyz: Any) -> None:
+        """Start from another controller's estimates (the FT-b -> cruise hand-over).
+
+        Parameters
+        ----------
+        position_m, velocity_world_m_s : (3,) world ENU, m and m/s.
+        pose_stamp_ns : stamp of the mocap pose that gave them, ns.
+        quaternion_wxyz : (4,) that pose's attitude, body -> world.
+        """
+        pos = np.asarray(position_m, float).reshape(3)
+        vel = np.asarray(velocity_world_m_s, float).reshape(3)
+        q = np.asarray(quaternion_wxyz, float).reshape(4)
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)) and np.all(np.isfinite(q))):
+            raise ValueError("prime: position, velocity and quaternion must be finite")
+        self._pos, self._vel, self._q, self._pose_ns = pos, vel, q, int(pose_stamp_ns)
 
     def update(self, t: float, sensors: Any, dt_s: float) -> np.ndarray:
         c, st, p = self.config, self.status, self.p
@@ -172,21 +216,33 @@ class CruiseController:
         # altitude -> pitch (PI, climb-rate damping)
         e_h = c.altitude_sp_m - float(self._pos[2])
         # in a bank the wings' lift tilts away from the vertical: more pitch by 1/cos(bank) - 1
-        bank_comp = c.pitch_trim_rad * (1.0 / math.cos(bank) - 1.0)
-        pitch_raw = c.pitch_trim_rad + bank_comp + c.k_alt_rad_per_m * e_h + c.ki_alt_rad_per_m_s * self._i_alt - c.k_climb_rad_s_per_m * v[2]
+        trim = c.pitch_trim_rad
+        if c.speed_scaled_trim:
+            trim *= min(max((c.airspeed_sp_m_s / max(speed, 1e-3)) ** 2, 0.5), 2.0)
+        bank_comp = trim * (1.0 / math.cos(bank) - 1.0)
+        pitch_raw = trim + bank_comp + c.k_overspeed_pitch_rad_s_per_m * max(0.0, speed - c.airspeed_sp_m_s) + c.k_alt_rad_per_m * e_h + c.ki_alt_rad_per_m_s * self._i_alt - c.k_climb_rad_s_per_m * v[2]
         pitch = min(max(pitch_raw, c.min_pitch_rad), c.max_pitch_rad)
         if pitch == pitch_raw:
             self._i_alt += e_h * dt
+            if c.ki_alt_rad_per_m_s > 0:
+                lim = c.alt_integral_limit_rad / c.ki_alt_rad_per_m_s
+                self._i_alt = min(max(self._i_alt, -lim), lim)
         q_sp = cruise_attitude(course, pitch, bank)  # forward axis on the ground track; the bank turns it
         rate_sp = self.attitude.update(q, q_sp, dt)
-        al = self.allocator.status
+        al = self.allocator.status if self.scheduled is None else self.scheduled
         acc = self.rates.update(gyro, rate_sp, dt, al.saturated_pos[1:], al.saturated_neg[1:])
         torque = np.array(p.rigid_body.inertia_kg_m2, float) @ acc
         e_v = c.airspeed_sp_m_s - speed
         thrust = p.rigid_body.mass_kg * g * math.sin(pitch) + c.k_speed_n_s_per_m * e_v + c.ki_speed_n_per_m * self._i_speed
-        if not (al.saturated_pos[0] and e_v > 0) and not (al.saturated_neg[0] and e_v < 0):
+        clamped = thrust < c.min_thrust_n
+        thrust = max(thrust, c.min_thrust_n)
+        if not (al.saturated_pos[0] and e_v > 0) and not ((al.saturated_neg[0] or clamped) and e_v < 0):
             self._i_speed += e_v * dt
-        u4 = self.allocator.update(np.array([thrust, *torque]), self._wing, float(gyro[2]))
+        if self.scheduled is None:
+            u4 = self.allocator.update(np.array([thrust, *torque]), self._wing, float(gyro[2]))
+        else:
+            along = float(v @ quat_rotate(q, np.array([0.0, 0.0, 1.0])))
+            u4 = self.scheduled.update(np.array([thrust, *torque]), self._wing, float(gyro[2]), along)
         st.airspeed_m_s, st.course_rad, st.course_sp_rad = speed, course, chi_sp
         st.bank_sp_rad, st.pitch_sp_rad, st.thrust_n = bank, pitch, thrust
         return np.array([u4[0], u4[1], u4[2], u4[3], self._wing, self._wing])

@@ -10,6 +10,9 @@ of the controllers here, so it runs with ``run_scenario(p, CONTROL_SCENARIOS[nam
 * ``hover_box_motor_cyclic`` — the same with the differential-throttle cyclic behind the
   flaps (docs/control.md: what the flaps alone cannot hold).
 * ``ft_a`` — THOR-Mini only: 5 s of hover at 2 m, then FT-a (Sec. 3.2).
+* ``full_flight`` — THOR-Mini only: hand-launched hover at 10 m for 5 s, the forward
+  transition (FT-a, FT-b from the heading at that moment, :mod:`thor_control.flight`) to
+  the east, 5 s of straight cruise at 8 m/s, then a 25 m orbit (40 s in all).
 * ``cruise_orbit`` — THOR-Mini only, transformed: starts in cruise at 8 m/s and 8 m and
   flies a 25 m orbit (Sec. 3.5: 7.9 m/s average at about 8 m).
 
@@ -17,6 +20,9 @@ A gust is not part of a scenario (a Scenario has no physics); pass
 ``extra_physics=[("gust", GustModel(np.random.default_rng(seed)))]`` to ``run_scenario``.
 """
 from __future__ import annotations
+
+import math
+from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
@@ -88,6 +94,32 @@ def _cruise_orbit_controller(p: VehicleParams, opts: ModelOptions, x0: np.ndarra
     return CruiseController(p, CruiseConfig(orbit_center_m=CRUISE_ORBIT_CENTER_M, orbit_radius_m=CRUISE_ORBIT_RADIUS_M))
 
 
+#: Full flight (THOR-Mini): hand-launched hover height (m), cruise heading (paper convention:
+#: 0 north, clockwise; pi/2 = east, as Fig. 23), straight cruise before the orbit (s), orbit radius (m).
+FULL_FLIGHT_HEIGHT_M = 10.0
+#: Initial ENU yaw of the hand launch, rad: FT-a then stops the spin near paper heading 0.6,
+#: so FT-b starts about 1 rad from the target (the campaign's failures are at |yaw_init| ~ pi).
+FULL_FLIGHT_YAW_RAD = -2.0
+FULL_FLIGHT_HEADING_RAD = math.pi / 2
+FULL_FLIGHT_ORBIT_AFTER_S = 5.0
+FULL_FLIGHT_ORBIT_RADIUS_M = 25.0
+
+
+def _full_flight_start(p: VehicleParams) -> np.ndarray:
+    return initial_state(p, position=(0.0, 0.0, FULL_FLIGHT_HEIGHT_M), yaw_rad=FULL_FLIGHT_YAW_RAD,
+                         omega_z_rad_s=p.control.omega_z_target_rad_s)
+
+
+def _full_flight_controller(p: VehicleParams, opts: ModelOptions, x0: np.ndarray) -> Any:
+    if not p.actuators.has_collective_servo:
+        raise ValueError(f"scenario full_flight: {p.name} has no collective servo, it cannot transform (use THOR-Mini)")
+    from .flight import CruisePlan, build_transition_flight  # imports thor_transition (the sequencer)
+
+    return build_transition_flight(p, x0, FULL_FLIGHT_HEADING_RAD,
+                                   CruisePlan(orbit_after_s=FULL_FLIGHT_ORBIT_AFTER_S,
+                                              orbit_radius_m=FULL_FLIGHT_ORBIT_RADIUS_M), opts=opts)
+
+
 def _hold(t: float, p: VehicleParams) -> Setpoints:
     return Setpoints(omega_z_rad_s=p.control.omega_z_target_rad_s)
 
@@ -101,6 +133,9 @@ CONTROL_SCENARIOS: dict[str, Scenario] = {
                  _hold, controller=hover_controller_factory(motor_cyclic=True), initial_state=_hover_start),
         Scenario("ft_a", "Mini: 5 s hover at 2 m, then FT-a (spin to 0, wings to pi/2, body z up; Sec. 3.2)", 8.0,
                  _hold, controller=_ft_a_controller, initial_state=_ft_a_start),
+        Scenario("full_flight", "Mini: 5 s hover at 10 m, FT-a + FT-b from the heading at that moment to east, "
+                 "cruise 8 m/s, orbit of 25 m radius after 5 s (Secs. 3.2-3.5)", 40.0, _hold,
+                 controller=_full_flight_controller, initial_state=_full_flight_start),
         Scenario("cruise_orbit", "Mini in cruise: 8 m/s, 8 m, counter-clockwise orbit of 25 m radius (Sec. 3.5)", 40.0,
                  _hold, controller=_cruise_orbit_controller, initial_state=_cruise_start),
     )

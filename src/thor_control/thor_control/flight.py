@@ -1,0 +1,291 @@
+"""The whole flight: hover -> FT-a -> FT-b -> cruise, thor_control's laws behind the FT sequencer.
+
+:func:`build_transition_flight` wires one follower per phase of
+:class:`thor_transition.sequencer.FtFlightController` (the sequencer decides the phase and
+the setpoint, the followers turn it into commands; docs/transition.md):
+
+==========  ===================================================================
+HOVER       :class:`~thor_control.hover.HoverController` (omega_z lock, cyclic position hold, collective)
+FT_A        :class:`~thor_control.ft_a.FtAController` (Sec. 3.2: spin to 0, body z up, wings to pi/2)
+FT_B        :class:`~thor_control.ft_b.FtBRateFollower` on the table rates + the reference attitude (Sec. 3.3)
+CRUISE      :class:`~thor_control.cruise.CruiseController` on the target heading, then an orbit (Sec. 3.5)
+ABORT       LEVEL: the FT-b follower holding the sequencer's upright target (a tailsitter hover);
+            RESPIN: a fresh HoverController at the position where RESPIN began (``respin_enabled``)
+==========  ===================================================================
+
+The transition is requested at construction; the sequencer holds the request until the
+craft has hovered for 5 s (Sec. 3.4.2) and starts FT-b from the heading FT-a leaves.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from thor_dynamics.params import VehicleParams
+from thor_dynamics.scenarios import trim_throttle
+from thor_transition.attitude import angle_between, nearest_upright
+from thor_transition.sequencer import FtFlightController, FtPhase, FtSequencer, FtSetpoint, SequencerConfig
+from thor_transition.tables import FtTable, default_table_path
+
+from .cruise import CruiseConfig, CruiseController, cruise_attitude
+from .ft_a import EffectivenessTable, FtAController
+from .ft_b import FtBConfig, FtBRateFollower, SpeedScheduledAllocation
+from .hover import HoverController, default_hover_config
+
+
+#: Airspeeds of the cruise law's effectiveness tables (m/s): FT-b ends at 7-14 m/s.
+CRUISE_AIRSPEEDS_M_S = (4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0)
+
+
+@dataclass(frozen=True)
+class CruisePlan:
+    """What to fly once in cruise.
+
+    Attributes
+    ----------
+    airspeed_m_s : cruise airspeed setpoint, m/s.
+    altitude_m : cruise altitude, m; None: the altitude at the start of the transition.
+    orbit_after_s : after this long in cruise, orbit (None: keep the target heading).
+    orbit_radius_m : orbit radius, m; the centre is put on the left of the track at the
+        switch (counter-clockwise orbit entered tangentially).
+    capture_rate_rad_s, capture_attitude_rad, capture_max_s : at the start of CRUISE the FT-b
+        follower turns the craft from q_f to the cruise trim attitude until |omega| <
+        capture_rate (rad/s) and the attitude is within capture_attitude (rad) of it, for at
+        most capture_max (s).
+    course_rate_rad_s : rate at which the course setpoint turns from the track at the start
+        of the cruise law to the target heading, rad/s.
+    gains : the cruise law's gains (its airspeed, altitude and course are set from the above).
+    """
+
+    airspeed_m_s: float = 8.0
+    altitude_m: float | None = None
+    orbit_after_s: float | None = None
+    orbit_radius_m: float = 25.0
+    capture_rate_rad_s: float = 0.3
+    capture_attitude_rad: float = 0.15
+    capture_max_s: float = 1.5
+    course_rate_rad_s: float = 0.2
+    #: Tuned on the FT-b hand-over (docs/control.md): the trim scaled by 1/V^2, 2.5x the
+    #: climb damping and 2.5x the speed gain of the orbit's defaults (with the defaults the craft,
+    #: leaving FT-b nose-level at 7-12 m/s, swung 5-10 m in height: a phugoid).
+    gains: CruiseConfig = CruiseConfig(k_climb_rad_s_per_m=0.2, k_speed_n_s_per_m=1.5, min_thrust_n=1.0,
+                                       k_overspeed_pitch_rad_s_per_m=0.1, alt_integral_limit_rad=0.25,
+                                       scheduled_airspeeds_m_s=CRUISE_AIRSPEEDS_M_S)
+
+
+class _Hover:
+    def __init__(self, hover: HoverController) -> None:
+        self.hover = hover
+        self.last: np.ndarray | None = None
+
+    def update(self, t: float, sensors: Any, sp: FtSetpoint, dt_s: float) -> np.ndarray:
+        self.last = self.hover.update(t, sensors, dt_s)
+        return self.last
+
+
+class _FtA:
+    def __init__(self, ft_a: FtAController, hover: _Hover) -> None:
+        self.ft_a, self.hover, self.started = ft_a, hover, False
+
+    def update(self, t: float, sensors: Any, sp: FtSetpoint, dt_s: float) -> np.ndarray:
+        if not self.started:
+            self.started = True
+            if self.hover.last is not None:
+                self.ft_a.start_from_wing_angle(float(self.hover.last[4]))
+            if sp.altitude_m is not None:
+                self.ft_a._height_sp = float(sp.altitude_m)
+        return self.ft_a.update(t, sensors, dt_s)
+
+
+class _Late:
+    """Follower of FT_B, CRUISE and ABORT (the flight's own methods)."""
+
+    def __init__(self, flight: "TransitionFlight") -> None:
+        self.flight = flight
+
+    def update(self, t: float, sensors: Any, sp: FtSetpoint, dt_s: float) -> np.ndarray:
+        return self.flight._follow(t, sensors, sp, dt_s)
+
+
+class TransitionFlight(FtFlightController):
+    """:class:`FtFlightController` with thor_control's followers; a ``scenarios.Controller``.
+
+    Attributes (besides the base class's)
+    ----------
+    ft_b : FtBRateFollower  (also LEVEL / RESPIN of the abort)
+    cruise : CruiseController or None (built at the start of CRUISE)
+    respin_enabled : RESPIN flies a fresh HoverController (default); False holds the craft
+        upright as a tailsitter instead and sets ``respin_unavailable``.
+    """
+
+    def __init__(self, p: VehicleParams, sequencer: FtSequencer, hover: HoverController, ft_a: FtAController,
+                 ft_b: FtBRateFollower, plan: CruisePlan, cruise_table: EffectivenessTable | None = None,
+                 cruise_allocation: SpeedScheduledAllocation | None = None) -> None:
+        self.p = p
+        self.plan = plan
+        self.ft_b = ft_b
+        self.cruise: CruiseController | None = None
+        self.cruise_since_s: float | None = None
+        self.respin_unavailable = False
+        #: RESPIN of the abort flies a fresh HoverController (False: keep the tailsitter hold).
+        self.respin_enabled = True
+        self._respin: HoverController | None = None
+        self._cruise_table = cruise_table
+        self._cruise_allocation = cruise_allocation
+        self._orbiting = False
+        self._capture_until: float | None = None
+        self._course_sp: float | None = None
+        self._hover = _Hover(hover)
+        self._ft_a = _FtA(ft_a, self._hover)
+        late = _Late(self)
+        super().__init__(sequencer, {FtPhase.HOVER: self._hover, FtPhase.FT_A: self._ft_a,
+                                     FtPhase.FT_B: late, FtPhase.CRUISE: late, FtPhase.ABORT: late})
+
+    def update(self, t: float, sensors: Any, dt_s: float) -> np.ndarray:
+        """As :meth:`FtFlightController.update`; the FT-b follower sees every pose (estimates stay warm)."""
+        self.ft_b.observe(sensors)
+        return super().update(t, sensors, dt_s)
+
+    def _follow(self, t: float, sensors: Any, sp: FtSetpoint, dt_s: float) -> np.ndarray:
+        if sp.phase == FtPhase.CRUISE:
+            return self._cruise(t, sensors, sp, dt_s)
+        if sp.phase == FtPhase.ABORT and sp.attitude_wxyz is None:
+            if self.respin_enabled:
+                return self._respin_update(t, sensors, dt_s)
+            # RESPIN asked with the re-spin off: hold the tailsitter upright at the cruise wing angle
+            self.respin_unavailable = True
+            q = self.ft_b.quaternion_wxyz
+            target = None if q is None else nearest_upright(q)
+            return self.ft_b.update(t, sensors, target, None, dt_s, self.p.actuators.cruise_wing_angle_rad,
+                                    sp.altitude_m)
+        return self.ft_b.update(t, sensors, sp.attitude_wxyz, sp.body_rate_rad_s, dt_s, sp.wing_angle_rad,
+                                sp.altitude_m)
+
+    def _respin_update(self, t: float, sensors: Any, dt_s: float) -> np.ndarray:
+        """RESPIN: a fresh :class:`HoverController` holding the position where RESPIN began.
+
+        From the LEVEL stage (upright, still, wings at pi/2) its omega_z PI (Eq. 22) saturates
+        both motors while its collective brings the wings back to the hover angle at the servo
+        rate; the chord-wise thrust spins the craft up (measured: 35 rad/s 1.5 s later, a 6 m
+        climb on the way, back at the height 10 s later; docs/control.md).
+        """
+        if self._respin is None:
+            pos = self.ft_b.position_world_m
+            pos = np.zeros(3) if pos is None else pos
+            h = max(float(pos[2]), self.p.geometry.rest_height_m)
+            self._respin = HoverController(self.p, default_hover_config(self.p, (float(pos[0]), float(pos[1]), h)),
+                                           trim_throttle(self.p, self.p.control.omega_z_target_rad_s, h))
+        return self._respin.update(t, sensors, dt_s)
+
+    def _cruise(self, t: float, sensors: Any, sp: FtSetpoint, dt_s: float) -> np.ndarray:
+        plan = self.plan
+        if self._capture_until is None:
+            self._capture_until = t + plan.capture_max_s
+        if self.cruise is None and t < self._capture_until:
+            # Eq. (41) leaves the end rates free: FT-b ends turning at up to ~1.5 rad/s. The
+            # FT-b follower (whose rate loop works at those rates) brings them to zero on the
+            # level attitude q_f before the cruise law, tuned for small rates, takes over.
+            # It aims at the cruise trim attitude (q_f has no angle of attack) with the cruise
+            # trim thrust, not FT-b's, which would keep accelerating the now level craft at ~1 g.
+            imu = sensors.imu
+            w = np.zeros(3) if imu is None else np.asarray(imu.gyro_rad_s, dtype=float)
+            assert sp.cruise is not None
+            g = plan.gains
+            # along the track the craft flies (FT-b may end with 20 deg of sideslip); the cruise
+            # law then turns the course to the target at course_rate_rad_s
+            v = self.ft_b.velocity_world_m_s
+            track = (math.atan2(float(v[1]), float(v[0])) if math.hypot(float(v[0]), float(v[1])) > 1.0
+                     else float(sp.cruise.heading_enu_rad))
+            q_trim = cruise_attitude(track, g.pitch_trim_rad, 0.0)
+            q = self.ft_b.quaternion_wxyz
+            near = q is not None and angle_between(q, q_trim) < plan.capture_attitude_rad
+            if float(np.linalg.norm(w)) > plan.capture_rate_rad_s or not near:
+                # the trim thrust, not less: the flaps that pitch the nose up sit in the slipstream
+                thrust = self.p.rigid_body.mass_kg * self.p.environment.gravity_m_s2 * math.sin(g.pitch_trim_rad)
+                return self.ft_b.update(t, sensors, q_trim, None, dt_s, sp.wing_angle_rad, None, thrust_n=thrust)
+        if self.cruise is None:
+            assert sp.cruise is not None
+            alt = plan.altitude_m
+            if alt is None:
+                alt = self.sequencer._ft_start_altitude
+            if alt is None:
+                pos = self.ft_b.position_world_m
+                alt = 0.0 if pos is None else float(pos[2])
+            cfg = replace(plan.gains, airspeed_sp_m_s=plan.airspeed_m_s, altitude_sp_m=float(alt),
+                          course_sp_rad=float(sp.cruise.heading_enu_rad), orbit_center_m=None)
+            self.cruise = CruiseController(self.p, cfg, table=self._cruise_table,
+                                           scheduled_allocation=self._cruise_allocation)
+            pos, q, stamp = self.ft_b.position_world_m, self.ft_b.quaternion_wxyz, self.ft_b.pose_stamp_ns
+            if pos is not None and q is not None and stamp is not None:
+                self.cruise.prime(pos, self.ft_b.velocity_world_m_s, stamp, q)
+            self.cruise_since_s = t
+            v = self.ft_b.velocity_world_m_s
+            self._course_sp = (math.atan2(float(v[1]), float(v[0])) if math.hypot(float(v[0]), float(v[1])) > 1.0
+                               else float(sp.cruise.heading_enu_rad))
+        if not self._orbiting and self._course_sp is not None and sp.cruise is not None:
+            # the course setpoint turns from the track FT-b leaves to the target heading at a
+            # bounded rate: a step of 20-30 deg banked the craft hard while it was still sinking
+            step = plan.course_rate_rad_s * (dt_s if math.isfinite(dt_s) and dt_s > 0 else 0.004)
+            err = math.remainder(float(sp.cruise.heading_enu_rad) - self._course_sp, 2.0 * math.pi)
+            self._course_sp = math.remainder(self._course_sp + max(-step, min(step, err)), 2.0 * math.pi)
+            self.cruise.config = replace(self.cruise.config, course_sp_rad=self._course_sp)
+        if (plan.orbit_after_s is not None and not self._orbiting and self.cruise_since_s is not None
+                and t - self.cruise_since_s >= plan.orbit_after_s):
+            self._orbiting = True
+            pos = self.ft_b.position_world_m
+            v = self.ft_b.velocity_world_m_s
+            chi = math.atan2(float(v[1]), float(v[0])) if math.hypot(float(v[0]), float(v[1])) > 1.0 \
+                else self.cruise.config.course_sp_rad
+            left = np.array([-math.sin(chi), math.cos(chi)])
+            centre = (np.zeros(2) if pos is None else pos[:2]) + plan.orbit_radius_m * left
+            self.cruise.config = replace(self.cruise.config, orbit_center_m=(float(centre[0]), float(centre[1])),
+                                         orbit_radius_m=plan.orbit_radius_m)
+        return self.cruise.update(t, sensors, dt_s)
+
+
+def build_transition_flight(p: VehicleParams, x0: np.ndarray, target_heading_rad: float = math.pi / 2,
+                            plan: CruisePlan = CruisePlan(), table: FtTable | None = None,
+                            table_path: str | Path | None = None, opts: Any = None,
+                            ft_b_config: FtBConfig | None = None,
+                            ft_a_table: EffectivenessTable | None = None,
+                            ft_b_allocation: SpeedScheduledAllocation | None = None,
+                            cruise_table: EffectivenessTable | None = None,
+                            cruise_allocation: SpeedScheduledAllocation | None = None,
+                            sequencer_config: SequencerConfig | None = None) -> TransitionFlight:
+    """The whole-flight controller for the THOR-Mini, hovering at the start position ``x0[0:3]``.
+
+    Parameters
+    ----------
+    p : VehicleParams (THOR-Mini)
+    x0 : (15,) initial state (hand-launched spinning hover); the hover setpoint is its position.
+    target_heading_rad : cruise heading, the paper's convention (0 north, clockwise).
+    plan : what to fly in cruise.
+    table, table_path : FT-b tables (default: the shipped one of ``p``). A missing or stale
+        table gives a flight that stays in HOVER (the sequencer refuses the request).
+    ft_b_config : gains of the FT-b follower.
+    ft_a_table, ft_b_allocation, cruise_table, cruise_allocation : prebuilt parts to share between flights (campaigns).
+    sequencer_config : thresholds of the sequencer (its target heading is replaced).
+    """
+    from thor_dynamics.model import ModelOptions
+
+    opts = ModelOptions() if opts is None else opts
+    scfg = SequencerConfig(target_heading_rad=target_heading_rad) if sequencer_config is None \
+        else replace(sequencer_config, target_heading_rad=target_heading_rad)
+    if table is not None:
+        seq = FtSequencer(p, table, scfg)
+    else:
+        path = default_table_path("mini") if table_path is None else table_path
+        seq = FtSequencer.from_table_file(p, path, scfg)
+    h = float(x0[2])
+    w = float(x0[12]) if float(x0[12]) > 1.0 else p.control.omega_z_target_rad_s
+    hover = HoverController(p, default_hover_config(p, (float(x0[0]), float(x0[1]), h)),
+                            trim_throttle(p, w, h, opts))
+    ft_a = FtAController(p, table=ft_a_table)
+    follower = FtBRateFollower(p, ft_b_config, allocation=ft_b_allocation)
+    flight = TransitionFlight(p, seq, hover, ft_a, follower, plan, cruise_table, cruise_allocation)
+    flight.request_transition()
+    return flight

@@ -1,0 +1,247 @@
+"""FT-b (Sec. 3.3): follow the optimised body rates of the transition tables.
+
+In FT-b the wings are at the cruise angle (pi/2) and the craft is a tailsitter on its two
+motors: both thrust lines along body z, the flaps in the slipstream. The three body axes
+are actuated by different means (docs/transition.md, "Body-rate bounds"):
+
+* x (the FT-b pitch): opposite flaps (the flap moment, Eq. 38);
+* y (normal to the wing plane): differential throttle;
+* z (roll in cruise): equal flaps.
+
+FT-a's allocation (:class:`~thor_control.ft_a.ControlAllocator` with weights tilt first,
+yaw last, and a rate gain of 1 /s on z) is made for stopping the spin; here all three axes
+matter equally, since the table's rates about y and z are as large as about x (up to
+1.3 rad/s at ``yaw_init`` = pi). :class:`FtBRateFollower`:
+
+* rate setpoint = table rate (feed-forward) + ``k_attitude`` x the attitude error to the
+  sequencer's reference (``2 Im(q^-1 q_ref)``, canonical: q and -q agree), clamped;
+* a body-rate PI (:class:`~thor_control.ft_a.RateController`) with the same gain on the
+  three axes -> angular acceleration; torque = I alpha + omega x I omega (Eq. 3: at the
+  FT-b rates the gyroscopic term is small and in the right direction, unlike at the FT-a
+  spin);
+* allocation over [F_z, tau_x, tau_y, tau_z] with equal torque weights, its effectiveness
+  tabulated at the cruise wing angle for several speeds of the air along body z (the flight
+  direction the craft turns into), interpolated in the measured speed along body z;
+* thrust along body z: the weight plus an altitude PD, divided by the tilt cosine clamped
+  at ``min_cos_tilt`` (so the thrust grows to 1/``min_cos_tilt`` of the weight as the nose
+  comes down and the airspeed builds for the wings).
+
+The follower sees the sensors only: mocap pose (attitude propagated with the gyro between
+samples; position; velocity from differenced positions) and the gyro.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from thor_dynamics.params import VehicleParams
+
+from .ft_a import (AllocationWeights, ControlAllocator, EffectivenessTable, RateController, RateGains,
+                   quat_canonical, quat_conj, quat_integrate, quat_mul, quat_rotate)
+
+
+@dataclass(frozen=True)
+class FtBConfig:
+    """Gains of :class:`FtBRateFollower` (tuned in simulation, docs/control.md).
+
+    Attributes
+    ----------
+    k_attitude_per_s : P gain on the attitude error to the reference, per body axis, 1/s.
+    max_rate_rad_s : clamp of the total rate setpoint, rad/s.
+    rate : body-rate PI (angular acceleration demand, rad/s^2).
+    allocation : weights of [F_z, tau_x, tau_y, tau_z].
+    airspeeds_m_s : speeds of the air along body z at which the effectiveness is tabulated, m/s.
+    kp_z_per_s2, kd_z_per_s : altitude PD on the thrust, 1/s^2 and 1/s.
+    min_cos_tilt : lower clamp of the tilt cosine dividing the thrust.
+    velocity_filter_s : time constant of the differenced-mocap velocity, s.
+    """
+
+    k_attitude_per_s: tuple[float, float, float] = (4.0, 4.0, 4.0)
+    max_rate_rad_s: tuple[float, float, float] = (4.0, 6.0, 6.0)
+    rate: RateGains = field(default_factory=lambda: RateGains(kp=(25.0, 25.0, 25.0), ki=(10.0, 10.0, 10.0),
+                                                              integral_limit=(30.0, 30.0, 30.0)))
+    allocation: AllocationWeights = field(default_factory=lambda: AllocationWeights((1.0, 100.0, 100.0, 100.0)))
+    airspeeds_m_s: tuple[float, ...] = (0.0, 3.0, 6.0, 9.0, 12.0, 15.0)
+    kp_z_per_s2: float = 2.0
+    kd_z_per_s: float = 2.0
+    min_cos_tilt: float = 0.85
+    velocity_filter_s: float = 0.08
+
+
+@dataclass
+class FtBStatus:
+    """For logging (body frame, rad/s; m/s)."""
+
+    t_s: float = 0.0
+    rate_sp: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    attitude_error: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    airspeed_body_z_m_s: float = 0.0
+    thrust_n: float = 0.0
+    have_pose: bool = False
+
+
+class SpeedScheduledAllocation:
+    """One :class:`ControlAllocator` per tabulated airspeed; the commands blended linearly in speed.
+
+    Parameters
+    ----------
+    p : VehicleParams
+    airspeeds_m_s : increasing speeds of the air along body z (m/s) of the tables.
+    weights : allocation weights.
+    """
+
+    def __init__(self, p: VehicleParams, airspeeds_m_s: tuple[float, ...], weights: AllocationWeights) -> None:
+        speeds = np.asarray(airspeeds_m_s, dtype=float)
+        if speeds.ndim != 1 or speeds.size < 1 or np.any(np.diff(speeds) <= 0):
+            raise ValueError(f"airspeeds_m_s must be increasing, got {list(airspeeds_m_s)}")
+        wing = p.actuators.cruise_wing_angle_rad
+        self.speeds = speeds
+        self.allocators = [
+            ControlAllocator(EffectivenessTable.build(p, wing_angles_rad=[wing - 0.05, wing + 0.05],
+                                                      omegas_rad_s=[0.0, 3.0], airspeed_m_s=float(v)),
+                             p.actuators.flap_limit_rad, weights)
+            for v in speeds]
+        self.saturated_pos = (False, False, False, False)
+        self.saturated_neg = (False, False, False, False)
+
+    def update(self, demand: np.ndarray, wing_angle_rad: float, omega_z_rad_s: float, airspeed_m_s: float) -> np.ndarray:
+        """Commands (motor_port, motor_starboard, flap_port, flap_starboard) for the demand at that speed."""
+        v = min(max(airspeed_m_s, float(self.speeds[0])), float(self.speeds[-1])) if math.isfinite(airspeed_m_s) \
+            else float(self.speeds[0])
+        k = int(np.clip(np.searchsorted(self.speeds, v) - 1, 0, max(len(self.speeds) - 2, 0)))
+        if len(self.speeds) == 1:
+            pairs = [(self.allocators[0], 1.0)]
+        else:
+            a = (v - self.speeds[k]) / (self.speeds[k + 1] - self.speeds[k])
+            pairs = [(self.allocators[k], 1.0 - a), (self.allocators[k + 1], a)]
+        u = np.zeros(4)
+        sp = [False] * 4
+        sn = [False] * 4
+        for alloc, wgt in pairs:
+            u += wgt * alloc.update(demand, wing_angle_rad, omega_z_rad_s)
+            if wgt > 0.0:
+                sp = [s or b for s, b in zip(sp, alloc.status.saturated_pos)]
+                sn = [s or b for s, b in zip(sn, alloc.status.saturated_neg)]
+        self.saturated_pos = tuple(sp)  # type: ignore[assignment]
+        self.saturated_neg = tuple(sn)  # type: ignore[assignment]
+        return u
+
+
+class FtBRateFollower:
+    """Body-rate follower of FT-b (and of the tailsitter LEVEL stage of the abort), THOR-Mini.
+
+    ``update(t, sensors, q_ref, rate_ff, dt_s, wing_angle_rad, altitude_sp_m) -> command (6,)``:
+    ``q_ref`` (w, x, y, z) body -> world, the reference attitude (None: rates only);
+    ``rate_ff`` (3,) body rates, rad/s (None: 0).
+
+    Parameters
+    ----------
+    p : VehicleParams
+        Needs a collective servo (the Mini).
+    config : FtBConfig or None
+    allocation : SpeedScheduledAllocation or None
+        Built from ``p`` when None (~0.1 s); pass one to share it.
+    """
+
+    mode = "FT_B"
+
+    def __init__(self, p: VehicleParams, config: FtBConfig | None = None,
+                 allocation: SpeedScheduledAllocation | None = None) -> None:
+        if not p.actuators.has_collective_servo:
+            raise ValueError(f"{p.name}: FT-b needs the wings at the cruise angle (a collective servo, THOR-Mini)")
+        self.p = p
+        self.config = FtBConfig() if config is None else config
+        c = self.config
+        self.allocation = SpeedScheduledAllocation(p, c.airspeeds_m_s, c.allocation) if allocation is None else allocation
+        self.rates = RateController(c.rate)
+        self.inertia = np.array(p.rigid_body.inertia_kg_m2, dtype=float)
+        self.status = FtBStatus()
+        self._q: np.ndarray | None = None
+        self._pose_ns: int | None = None
+        self._pos: np.ndarray | None = None
+        self._vel = np.zeros(3)
+        self._altitude_sp: float | None = None
+
+    def reset(self) -> None:
+        """Forget the rate integrator and the held altitude (the estimates are kept)."""
+        self.rates.reset()
+        self._altitude_sp = None
+
+    @property
+    def velocity_world_m_s(self) -> np.ndarray:
+        """Velocity estimate (world ENU, m/s) from differenced mocap positions."""
+        return self._vel.copy()
+
+    @property
+    def position_world_m(self) -> np.ndarray | None:
+        """Last mocap position (world ENU, m), None before the first."""
+        return None if self._pos is None else self._pos.copy()
+
+    @property
+    def pose_stamp_ns(self) -> int | None:
+        """Stamp of the last mocap pose taken in, ns."""
+        return self._pose_ns
+
+    @property
+    def quaternion_wxyz(self) -> np.ndarray | None:
+        """Attitude of the last mocap pose (w, x, y, z), body -> world."""
+        return None if self._q is None else self._q.copy()
+
+    def observe(self, sensors: Any) -> None:
+        """Take a new mocap pose into the attitude/velocity estimates (call every tick, any phase)."""
+        pose = sensors.pose
+        if pose is None or pose.stamp_ns == self._pose_ns:
+            return
+        pos = np.asarray(pose.position_m, dtype=float)
+        if self._pos is not None and self._pose_ns is not None:
+            dtp = (pose.stamp_ns - self._pose_ns) * 1e-9
+            if dtp > 0:
+                a = dtp / (self.config.velocity_filter_s + dtp)
+                self._vel = self._vel + a * ((pos - self._pos) / dtp - self._vel)
+        self._pos, self._pose_ns = pos, pose.stamp_ns
+        self._q = np.asarray(pose.quaternion_wxyz, dtype=float)
+
+    def update(self, t: float, sensors: Any, q_ref: Any, rate_ff: Any, dt_s: float,
+               wing_angle_rad: float, altitude_sp_m: float | None = None,
+               thrust_n: float | None = None) -> np.ndarray:
+        """Command (6,) in ACTUATOR_NAMES order for [t, t + dt_s).
+
+        ``thrust_n``: thrust demand along body z (N) instead of the altitude law.
+        """
+        c, st, p = self.config, self.status, self.p
+        dt = min(max(dt_s, 1e-4), 0.05) if math.isfinite(dt_s) else 0.004
+        self.observe(sensors)
+        imu = sensors.imu
+        gyro = np.zeros(3) if imu is None else np.asarray(imu.gyro_rad_s, dtype=float)
+        ff = np.zeros(3) if rate_ff is None else np.asarray(rate_ff, dtype=float).reshape(3)
+        st.t_s, st.have_pose = t, self._q is not None
+        if self._q is None or self._pos is None or self._pose_ns is None:
+            u0 = 0.5
+            return np.array([u0, u0, 0.0, 0.0, wing_angle_rad, wing_angle_rad])
+        q = quat_integrate(self._q, gyro, max(0.0, t - self._pose_ns * 1e-9))
+        err = np.zeros(3)
+        if q_ref is not None:
+            qe = quat_canonical(quat_mul(quat_conj(q), np.asarray(q_ref, dtype=float)))
+            err = 2.0 * qe[1:]
+        lim = np.array(c.max_rate_rad_s)
+        rate_sp = np.clip(ff + np.array(c.k_attitude_per_s) * err, -lim, lim)
+        al = self.allocation
+        acc = self.rates.update(gyro, rate_sp, dt, al.saturated_pos[1:], al.saturated_neg[1:])
+        torque = self.inertia @ acc + np.cross(gyro, self.inertia @ gyro)  # Eq. (3) solved for the torque
+        if self._altitude_sp is None or altitude_sp_m is not None:
+            self._altitude_sp = float(self._pos[2]) if altitude_sp_m is None else float(altitude_sp_m)
+        cos_tilt = max(c.min_cos_tilt, float(quat_rotate(q, np.array([0.0, 0.0, 1.0]))[2]))
+        g = p.environment.gravity_m_s2
+        thrust = p.rigid_body.mass_kg * (g + c.kp_z_per_s2 * (self._altitude_sp - float(self._pos[2]))
+                                         - c.kd_z_per_s * float(self._vel[2])) / cos_tilt
+        if thrust_n is not None and math.isfinite(thrust_n):
+            thrust = float(thrust_n)
+        airspeed = float(self._vel @ quat_rotate(q, np.array([0.0, 0.0, 1.0])))
+        u4 = al.update(np.array([thrust, *torque]), wing_angle_rad, float(gyro[2]), airspeed)
+        st.rate_sp = (float(rate_sp[0]), float(rate_sp[1]), float(rate_sp[2]))
+        st.attitude_error = (float(err[0]), float(err[1]), float(err[2]))
+        st.airspeed_body_z_m_s, st.thrust_n = airspeed, thrust
+        return np.array([u4[0], u4[1], u4[2], u4[3], wing_angle_rad, wing_angle_rad])
