@@ -64,6 +64,7 @@ def test_plot_writes_pngs(tmp_path):
     (["--disable", "warp_drive"], "unknown effect 'warp_drive'"),
     (["--extra-physics", "no_such_mod:f"], "cannot import module 'no_such_mod'"),
     (["--duration", "-3"], "--duration -3.0: must be > 0"),
+    (["--scenario", "full_flight", "--vehicle", "spartan"], "--scenario full_flight --vehicle spartan:"),
 ])
 def test_sim_bad_input(tmp_path, args, words):
     proc = run("thor-sim", "run", "--out", str(tmp_path / "x"), *args)

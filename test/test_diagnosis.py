@@ -48,6 +48,11 @@ def test_storyline_names_disc_drag_and_ground_effect_and_recovers_parameters(sto
     families = {e["family"] for e in f["named"]}
     assert "ground_effect" in families and "disc_drag" in families
     assert any(e["candidate"] == "ground_effect_cheeseman_bennett" for e in f["named"])
+    # each named candidate improved the held-out 1 s rollouts in its own channels (the gate)
+    for e in f["named"]:
+        oe = e["output_error"]
+        assert oe["ok"] and oe["own_channels"]
+        assert all(oe["heldout_rmse_after"][c] < oe["heldout_rmse_before"][c] for c in oe["own_channels"])
     h = spartan.hover_aero
     assert abs(_param(f, "hover_aero.k_wl")["value"] / h.k_wl - 1) < 0.10
     assert abs(_param(f, "hover_aero.k_dd")["value"] / h.k_dd - 1) < 0.10
@@ -276,3 +281,80 @@ def test_printed_ground_effect_truth_is_told_apart_and_c_ge_reported_not_identif
     assert "ground_effect_printed" in names_ and "ground_effect_cheeseman_bennett" not in names_
     assert abs(_param(f, "hover_aero.k_wl")["value"] / spartan.hover_aero.k_wl - 1) < 0.10
     assert any(n.startswith("c_ge not identifiable: 0 usable samples below z = R/2") for n in f["notes"])
+
+
+# --------------------------------------------------------------------------- steady cyclic hover (issue 6 finding)
+
+@pytest.fixture(scope="module")
+def cyclic_hover(tmp_path_factory, spartan):
+    """12 s of hover_box (electronic-swashplate cyclic, flaps once per revolution), truth ModelOptions().
+
+    Seed 8 is one on which the diagnosis before the fix named "motor (ESC) lag" against the
+    base model (as on the demo recording), although the truth has no motor lag.
+    """
+    from thor_control.scenarios import CONTROL_SCENARIOS
+
+    out = tmp_path_factory.mktemp("diag_cyclic") / "hover_box"
+    s = run_scenario(spartan, CONTROL_SCENARIOS["hover_box"], 8, out, duration_s=12.0)
+    assert s.error is None
+    return out
+
+
+def test_cyclic_hover_against_the_base_model_names_no_physics_and_says_ground_effect_is_not_identifiable(
+        cyclic_hover, spartan):
+    f = diagnose(cyclic_hover, spartan, "base", rollouts=False).findings
+    # what the base model lacks (disc drag, ground effect, blade inflow) is unexcited in a
+    # steady hover at one height; nothing else is missing: no name at all
+    assert f["named"] == [] and f["unexplained"] == [] and f["imu"]["named"] == []
+    assert f["verdict"].startswith("nothing missing")
+    assert not any(t["candidate"] == "motor_lag" and t["status"] == "passes" for t in f["tested"])
+    # the ground effect is there but absorbed: k_wl recalibrates to the C-B ratio at the height
+    assert f["not_identifiable"] == ["ground effect (constant height: absorbed into k_wl)"]
+    assert "not identifiable from this flight: ground effect" in f["verdict"]
+    recal = {r["name"]: r["value"] for r in f["recalibration"]}
+    from thor_dynamics.model import ground_effect_ratio
+    z = float(np.median(load_flight(cyclic_hover, spartan.geometry.rest_height_m).position[:, 2]))
+    ratio = float(ground_effect_ratio(z, spartan, "cheeseman_bennett"))
+    assert ratio > 1.1
+    assert recal["hover_aero.k_wl"] / spartan.hover_aero.k_wl == pytest.approx(ratio, rel=0.02)
+
+
+def test_cyclic_hover_against_its_own_model_names_nothing(cyclic_hover, spartan):
+    f = diagnose(cyclic_hover, spartan, "full", rollouts=False).findings
+    assert f["named"] == [] and f["unexplained"] == [] and f["imu"]["named"] == []
+    assert f["verdict"] == "nothing missing: no candidate improves the held-out fit beyond the noise"
+    assert f["not_identifiable"] == []  # the full model has the ground effect
+
+
+def test_output_error_gate_rejects_a_lag_that_fits_closed_loop_noise(cyclic_hover, spartan):
+    """The motor lag fitted by equation error lowers the torque_z equation error on the held-out
+    blocks (gyro noise fed into the throttle by the rate loop) but predicts omega_z worse."""
+    d = Diagnoser(load_flight(cyclic_hover, spartan.geometry.rest_height_m), spartan, BASE_HOVER_OPTIONS, Settings())
+    before = d.fit(d.opts)
+    o, ex, f = d.fit_candidate(d.opts, [], by_name("motor_lag"))
+    assert f.chan_test[5] < before.chan_test[5]  # equation error alone would favour it
+    chk = d.output_error_check((d.opts, [], before), (o, ex, f))
+    assert chk["own_channels"] == ["omega_z"]
+    assert chk["heldout_rmse_after"]["omega_z"] >= chk["heldout_rmse_before"]["omega_z"]
+    assert chk["ok"] is False
+    # with the equation-error thresholds relaxed so that noise passes them, the gate still
+    # names nothing whose held-out rollouts do not improve in its own channels
+    res = diagnose(cyclic_hover, spartan, "base", settings=Settings(bic_margin=-100.0, t_min=-100.0,
+                                                                    min_gain=0.0), rollouts=False)
+    for e in res.findings["named"]:
+        oe = e["output_error"]
+        assert oe["ok"] and all(oe["heldout_rmse_after"][c] < oe["heldout_rmse_before"][c] for c in oe["own_channels"])
+    assert "motor_lag" not in {e["candidate"] for e in res.findings["named"]}
+
+
+def test_commands_are_averaged_over_the_grid_interval_and_candidates_agree_at_zero(null_diagnoser):
+    from thor_dynamics.diagnosis.candidates import lagged_command, shifted_command
+
+    ctx = null_diagnoser.problem(null_diagnoser.opts).ctx
+    tf, uf = ctx.fine_command()
+    i = ctx.n // 2
+    sel = (tf >= ctx.t[i] - 0.5 * ctx.data.dt - 1e-9) & (tf < ctx.t[i] + 0.5 * ctx.data.dt - 1e-9)
+    assert np.allclose(ctx.u[i], uf[sel].mean(axis=0))
+    # a zero delay and a vanishing lag reproduce the command the fit uses (no spurious offset)
+    assert np.allclose(shifted_command(ctx, 0.0), ctx.u)
+    assert np.allclose(lagged_command(ctx, [0, 1], 1e-7), ctx.u[:, 0:2], atol=1e-9)

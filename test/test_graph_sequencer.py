@@ -393,18 +393,28 @@ def _fly_headless(mini, tmp_path, target, duration_s):
     return seq, read_recording(tmp_path / "headless.mcap")
 
 
-def test_with_a_yawing_ft_b_the_current_followers_leave_the_reference_and_the_sequencer_aborts(mini, tmp_path):
-    """Target east (Fig. 23) from where FT-a stops: yaw_init ~ -3.05 rad. The FT-a cascade
-    of thor_control does not track w_z at the cruise wing angle: the sequencer aborts on
-    the attitude error within 0.5 s and levels the craft (docs/nodes.md). When FT-b
-    tracking is in thor_control, this test is to become HOVER -> ... -> CRUISE."""
-    seq, r = _fly_headless(mini, tmp_path, math.pi / 2, 7.6)
+def test_the_node_followers_fly_a_yawing_ft_b_to_cruise(mini, tmp_path):
+    """Target north from where FT-a stops (yaw_init ~ -1.48 rad: FT-b pitches and yaws).
+
+    The controller node's FT_B follower is thor_control's FtBRateFollower, the one the
+    headless transition flight uses: the sequencer goes on to CRUISE.
+    """
+    seq, r = _fly_headless(mini, tmp_path, 0.0, 9.0)
+    st = seq.status
+    assert r.mode.mode == ["HOVER", "FT_A", "FT_B", "CRUISE"]
+    assert abs(st.yaw_init_rad) > 1.2
+    assert 0.9 < r.mode.t[3] - r.mode.t[2] < 2.0  # FT-b lasts about t_f
+
+
+def test_a_transition_from_near_pi_aborts_safely(mini, tmp_path):
+    """Target east: yaw_init ~ -3.05 rad, the hardest case (docs/transition.md: the campaign's
+    failures start within ~0.5 rad of pi). The craft loses more than the allowed altitude in
+    FT-b, and the sequencer aborts to its LEVEL safe stage instead of flying on."""
+    seq, r = _fly_headless(mini, tmp_path, math.pi / 2, 9.0)
     st = seq.status
     assert r.mode.mode == ["HOVER", "FT_A", "FT_B", "ABORT"]
-    t_b, t_abort = r.mode.t[2], r.mode.t[3]
-    assert abs(st.yaw_init_rad) > 2.5 and st.abort_reason.value == "attitude_error"
-    assert 0.0 < t_abort - t_b < 0.6 and st.safe_stage == "LEVEL"
-    print(f"target east: yaw_init {st.yaw_init_rad:+.3f} rad, FT_B at {t_b:.3f} s, ABORT at {t_abort:.3f} s")
+    assert abs(st.yaw_init_rad) > 2.5 and st.abort_reason.value == "altitude_loss"
+    assert st.safe_stage == "LEVEL"
 
 
 # -- the graph in separate processes, through the launcher --------------------------------------

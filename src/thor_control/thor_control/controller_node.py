@@ -189,9 +189,10 @@ class PhaseFollower:
     * HOVER: the hover controller (omega lock of Eq. (22), position hold, collective);
     * FT_A (Sec. 3.2): :class:`~thor_control.ft_a.FtAController` (body z up, yaw rate 0,
       wings to the cruise angle, the altitude of its start), from the hover's wing angle;
-    * FT_B (Sec. 3.3): the same FT-a cascade with its rate setpoint given: the table's
-      rates (feed-forward) plus ``k_attitude_per_s`` times the attitude error to the
-      sequencer's reference (``2 sign(e_w) e_xyz`` of ``e = q^* (x) q_sp``, body frame);
+    * FT_B (Sec. 3.3): :class:`~thor_control.ft_b.FtBRateFollower` on the table's rates
+      (feed-forward) and the sequencer's reference attitude (the follower the headless
+      transition flight uses, ``thor_control.flight``); without one, the FT-a cascade with
+      the rates plus ``k_attitude_per_s`` times the attitude error;
     * CRUISE: a :class:`~thor_control.cruise.CruiseController` built at the hand-over,
       course the target heading (ENU), altitude the one of the hand-over;
     * ABORT: ``LEVEL`` (an attitude target, no spin): the FT-a cascade on its own upright
@@ -211,9 +212,11 @@ class PhaseFollower:
     """
 
     def __init__(self, p: VehicleParams, hover: Controller, ft_a: Any,
-                 cruise_factory: Callable[[float, float], Controller], k_attitude_per_s: float = 4.0) -> None:
+                 cruise_factory: Callable[[float, float], Controller], k_attitude_per_s: float = 4.0,
+                 ft_b: Any = None) -> None:
         self.p = p
         self.hover, self.ft_a, self.cruise_factory = hover, ft_a, cruise_factory
+        self.ft_b = ft_b
         self.k_attitude_per_s = k_attitude_per_s
         self.cruise: Controller | None = None
         self.setpoint: PhaseSetpoint | None = None
@@ -226,6 +229,7 @@ class PhaseFollower:
         """The followers for ``p`` (THOR-Mini: FT-a needs the collective servo), from the start ``x0``."""
         from thor_control.cruise import CruiseConfig, CruiseController
         from thor_control.ft_a import FtAController
+        from thor_control.ft_b import FtBRateFollower
         from thor_control.hover import hover_controller_factory
 
         hover = hover_controller_factory(position_sp_m=(float(x0[0]), float(x0[1]), float(x0[2])))(p, opts, x0)
@@ -233,7 +237,7 @@ class PhaseFollower:
         def cruise(heading_enu_rad: float, altitude_m: float) -> Controller:
             return CruiseController(p, CruiseConfig(course_sp_rad=heading_enu_rad, altitude_sp_m=altitude_m))
 
-        return cls(p, hover, FtAController(p), cruise)
+        return cls(p, hover, FtAController(p), cruise, ft_b=FtBRateFollower(p))
 
     @property
     def mode(self) -> str:
@@ -248,6 +252,8 @@ class PhaseFollower:
         sp = self.setpoint
         if sp is None or sp.phase == "HOVER":
             return "hover"
+        if sp.phase == "FT_B" and self.ft_b is not None:
+            return "ft_b"
         if sp.phase in ("FT_A", "FT_B"):
             return "ft_a"
         if sp.phase == "CRUISE":
@@ -257,6 +263,8 @@ class PhaseFollower:
     def update(self, t: float, sensors: Any, dt_s: float) -> np.ndarray:
         """Command (6,) for ``[t, t + dt_s)`` following the newest setpoint."""
         sp = self.setpoint
+        if self.ft_b is not None:
+            self.ft_b.observe(sensors)  # its attitude/velocity estimates stay warm in every phase
         want = self._choose(t, sensors)
         if want != self.active:
             if want == "ft_a" and self.active == "hover" and self._last_u is not None:
@@ -267,7 +275,11 @@ class PhaseFollower:
                 self.cruise = self.cruise_factory(heading, z)
             self.active = want
             self.handovers.append((t, want))
-        if want == "ft_a":
+        if want == "ft_b":
+            assert sp is not None
+            rates = None if sp.body_rate_rad_s is None else np.nan_to_num(np.asarray(sp.body_rate_rad_s, dtype=float))
+            u = self.ft_b.update(t, sensors, sp.attitude_wxyz, rates, dt_s, sp.wing_angle_rad, sp.altitude_m)
+        elif want == "ft_a":
             self.ft_a.set_rate_setpoint(self._ft_b_rates(sensors) if sp is not None and sp.phase == "FT_B" else None)
             u = self.ft_a.update(t, sensors, dt_s)
         elif want == "cruise":
@@ -291,7 +303,7 @@ class PhaseFollower:
     @property
     def status(self) -> Any:
         """The active controller's status."""
-        ctrl = {"hover": self.hover, "ft_a": self.ft_a, "cruise": self.cruise}[self.active]
+        ctrl = {"hover": self.hover, "ft_a": self.ft_a, "ft_b": self.ft_b, "cruise": self.cruise}[self.active]
         return getattr(ctrl, "status", None)
 
 

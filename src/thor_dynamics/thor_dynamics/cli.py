@@ -71,8 +71,8 @@ def sim_main(argv: Sequence[str] | None = None) -> int:
     try:
         summary = run_scenario(p, args.scenario, args.seed, out, args.duration, opts, cfg, tuple(args.extra_physics),
                                sensor_noise=not args.no_noise)
-    except ExtraPhysicsError as exc:
-        return _fail(str(exc))
+    except (ExtraPhysicsError, ValueError) as exc:  # e.g. a scenario that needs another vehicle
+        return _fail(f"--scenario {args.scenario} --vehicle {args.vehicle}: {exc}")
     print(json.dumps(asdict(summary), indent=1))
     if summary.error:
         return _fail(f"run stopped at t = {summary.duration_s:.3f} s: {summary.error}; "

@@ -22,6 +22,8 @@ Selection (forward, one candidate per round):
   autocorrelation, by more than ``bic_margin``, and improves the held-out blocks
   consistently (t statistic of the per-block improvements > ``t_min``) by a relative
   amount > ``min_gain``;
+* a candidate that passes is confirmed by output error (:meth:`Diagnoser.output_error_check`:
+  its 1 s held-out rollouts must improve in its own flight channels), or not named;
 * the best passing candidate is named; another one from a different family whose held-out
   gain is within ``ambiguity_ratio`` of it and which no longer passes once the best is in
   is reported as "ambiguous between ...";
@@ -41,13 +43,19 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from ..model import ModelOptions
+from ..model import ModelOptions, ground_effect_ratio
 from ..params import VehicleParams
 from .candidates import IMU_BIAS, LIBRARY, Candidate
 from .data import FlightData, _sg, matched_kernels, quat_conj, quat_mul, rotation_vector, smooth
 from .predictor import ThorPredictor, rotations
 
 CHANNELS = ("force_x_world", "force_y_world", "force_z_world", "torque_x_body", "torque_y_body", "torque_z_body")
+#: The flight channels (short-horizon rollouts) that each wrench channel drives.
+FLIGHT_CHANNELS = {
+    "force_x_world": ("horizontal_position",), "force_y_world": ("horizontal_position",),
+    "force_z_world": ("vel_z", "pos_z"), "torque_x_body": ("attitude",), "torque_y_body": ("attitude",),
+    "torque_z_body": ("omega_z",),
+}
 #: Which flight channel each wrench channel drives (for the report).
 CHANNEL_EFFECT = {
     "force_x_world": "horizontal position", "force_y_world": "horizontal position", "force_z_world": "vel_z, pos_z",
@@ -70,6 +78,13 @@ class Settings:
     imu_bias_sigmas: float = 4.0
     #: Fit what is left of the gyro bias (after the mocap check) as nuisance parameters.
     gyro_nuisance: bool = True
+    #: Name a candidate only if its 1 s held-out rollouts (output error, compiled model)
+    #: improve in every flight channel its wrench channels drive (see output_error_check).
+    output_error_gate: bool = True
+    #: Own channels: wrench channels with at least this share of the best channel's gain.
+    own_channel_share: float = 0.5
+    #: Side channels may get this much worse in the rollouts (relative RMSE).
+    side_channel_tolerance: float = 0.10
 
 
 class Context:
@@ -82,14 +97,19 @@ class Context:
         self.t = data.t
         self.n = data.n
         self.valid = data.valid
-        self.u = predictor.clamp_commands(data.command)
+        self._fine: tuple[np.ndarray, np.ndarray] | None = None
+        # the command is averaged over each mocap interval, not sampled at the grid stamps:
+        # the 250 Hz command (gyro noise through the PI gains, the once-per-revolution
+        # cyclic) changes within an 8.3 ms interval, the measured motion integrates it, and
+        # a point sample aliases the fast part into a spurious residual that a lag or a delay
+        # of the command then "explains" (issue 6: motor lag named on a steady hover)
+        self.u = self.grid_average(self.fine_command()[1])
         self.x = data.state(predictor.wing_angles(data.t, data.command))
         self.rates = data.rates
         self.rates_dot = data.rates_dot
         self.rot = rotations(data.quaternion)
         self.lin = predictor.linearise(self.x, self.u, command_jacobians=command_jacobians)
         self.k_force, self.k_torque = matched_kernels(data.sg_window, data.dt)
-        self._fine: tuple[np.ndarray, np.ndarray] | None = None
 
     def fine_command(self) -> tuple[np.ndarray, np.ndarray]:
         """The clamped command, zero-order hold on a 1 ms grid (t, (M, 6))."""
@@ -99,6 +119,17 @@ class Context:
             k = np.clip(np.searchsorted(d.raw_command_t, tf, side="right") - 1, 0, d.raw_command_t.size - 1)
             self._fine = (tf, self.pred.clamp_commands(d.raw_command[k]))
         return self._fine
+
+    def grid_average(self, fine: np.ndarray) -> np.ndarray:
+        """Mean of a 1 ms-grid signal (M, k) (:meth:`fine_command`'s grid) over each analysis
+        interval [t - dt/2, t + dt/2) centred on the samples, (N, k)."""
+        tf, _u = self.fine_command()
+        cs = np.vstack([np.zeros((1, fine.shape[1])), np.cumsum(fine, axis=0)])
+        half = 0.5 * self.data.dt
+        lo = np.clip(np.searchsorted(tf, self.t - half - 1e-9), 0, tf.size - 1)
+        hi = np.clip(np.searchsorted(tf, self.t + half - 1e-9), 1, tf.size)
+        hi = np.maximum(hi, lo + 1)
+        return (cs[hi] - cs[lo]) / (hi - lo)[:, None]
 
     def observe(self, w_body: np.ndarray) -> np.ndarray:
         """Body wrench(es) (N, 6[, k]) -> observation space: world force, body torque, smoothed."""
@@ -171,6 +202,7 @@ class Diagnoser:
         self.weights: np.ndarray | None = None
         self.tau_int: float | None = None
         self._cols: dict[Any, tuple[np.ndarray | None, np.ndarray]] = {}
+        self._sh_cache: dict[int, tuple[Fit, dict]] = {}
 
     # ------------------------------------------------------------------ variants
     def recal_free(self, opts: ModelOptions, ctx: Context | None = None) -> tuple[str, ...]:
@@ -404,6 +436,63 @@ class Diagnoser:
         return ok, {"delta_bic_eff": d_bic, "heldout_t": t_stat, "heldout_gain": gain, "heldout_channel_gain": chan_gain,
                     "heldout_blocks_improved": improved}
 
+    def output_error_check(self, before: tuple, after: tuple) -> dict:
+        """Output error on the held-out blocks: does the candidate improve the rollouts?
+
+        ``before`` and ``after`` are (opts, extras, fit). The candidate's own channels are
+        the flight channels (:data:`FLIGHT_CHANNELS`) of the wrench channels whose held-out
+        equation error it lowers the most (by more than ``min_gain`` and at least
+        ``own_channel_share`` of its best channel's gain); its side channels those of the
+        other wrench channels it lowers by more than ``min_gain``. It passes when the RMSE
+        of 1 s predictions from measured states (:func:`.replay.short_horizon`, the
+        compiled model with the fitted values, the recorded command through the
+        candidate's actuator transform) is lower in every own channel and not more than
+        ``side_channel_tolerance`` higher in a side channel (a small force seen in the
+        equation error hides in the 1 s rollouts behind the initial-state noise: a 17 %
+        F_z equation-error gain of a true 30 ms delay came with a 3 % worse vel_z). The equation error can be fooled where
+        the output error is not: a command-derived regressor correlates with the
+        measurement noise that the closed loop feeds into the command (gyro noise through
+        the rate gains into the throttle), so a lag of the command "explains" that noise
+        consistently on every held-out block while it predicts the motion worse.
+        """
+        from .replay import extra_body_wrench, short_horizon  # replay builds on this module
+
+        f0, f1 = before[2], after[2]
+        gain = 1.0 - f1.chan_test / np.maximum(f0.chan_test, 1e-300)
+        top = float(np.max(gain))
+        chans = [c for c, g in zip(CHANNELS, gain) if g > self.s.min_gain and g >= self.s.own_channel_share * top] or [
+            CHANNELS[int(np.argmax(gain))]]
+        own = sorted({fc for c in chans for fc in FLIGHT_CHANNELS[c]})
+        side = sorted({fc for c, g in zip(CHANNELS, gain) if g > self.s.min_gain for fc in FLIGHT_CHANNELS[c]} - set(own))
+        key = id(f0)
+        if key not in self._sh_cache:
+            ex0 = extra_body_wrench(self, before[0], before[1], f0) if before[1] else None
+            self._sh_cache[key] = (f0, short_horizon(self, before[0], f0, ex0, extras=before[1]))
+        sh0 = self._sh_cache[key][1]
+        ex1 = extra_body_wrench(self, after[0], after[1], f1) if after[1] else None
+        sh1 = short_horizon(self, after[0], f1, ex1, extras=after[1])
+        if not sh0.get("segments"):
+            return {"own_channels": own, "ok": False, "why": "no held-out segment for the rollouts"}
+        b = {c: float(sh0[c]) for c in own + side}
+        a = {c: float(sh1[c]) for c in own + side}
+        worse_own = [c for c in own if a[c] >= b[c]]
+        worse_side = [c for c in side if a[c] > (1.0 + self.s.side_channel_tolerance) * b[c]]
+        ok = not worse_own and not worse_side
+        why = []
+        if worse_own:
+            why.append("held-out rollout RMSE does not improve in " + ", ".join(worse_own))
+        if worse_side:
+            why.append(f"held-out rollout RMSE worse by more than {100 * self.s.side_channel_tolerance:.0f} % in "
+                       + ", ".join(worse_side))
+        return {"own_channels": own, "side_channels": side,
+                "wrench_gain": {c: round(float(g), 4) for c, g in zip(CHANNELS, gain)},
+                "heldout_rmse_before": b, "heldout_rmse_after": a, "ok": ok, **({"why": "; ".join(why)} if why else {})}
+
+    def _gate(self, before: tuple, after: tuple) -> dict:
+        if not self.s.output_error_gate:
+            return {"ok": True, "own_channels": [], "why": "gate off"}
+        return self.output_error_check(before, after)
+
     def run(self) -> dict:
         """The whole diagnosis; returns the findings (JSON-ready)."""
         out: dict[str, Any] = {"model": _opts_str(self.opts)}
@@ -435,13 +524,28 @@ class Diagnoser:
                     tested.append({"candidate": cand.name, "status": "passes" if ok else "rejected",
                                    **{k: round(v, 4) for k, v in score.items()}})
             passing = [r for r in results if r[4]]
+            passing.sort(key=lambda r: -r[5]["heldout_gain"])
+            # the output-error gate: equation error proposes, the held-out rollouts confirm
+            gated = []
+            for r in passing:
+                chk = self._gate((opts, extras, cur), (r[1], r[2], r[3]))
+                r[5]["output_error"] = chk
+                if chk["ok"]:
+                    gated.append(r)
+                else:
+                    self._note_gated(r[0].name, chk)
+                if _round == 0:
+                    for t in tested:
+                        if t["candidate"] == r[0].name:
+                            t["status"] = "passes" if chk["ok"] else "rejected by output error"
+                            t["output_error"] = chk
+            passing = gated
             if not passing:
                 break
-            passing.sort(key=lambda r: -r[5]["heldout_gain"])
             best = passing[0]
             entry = {"candidate": best[0].name, "family": best[0].family, "label": best[0].label,
                      "formula": best[0].formula, "signature": best[0].signature,
-                     **{k: round(v, 4) for k, v in best[5].items()}}
+                     **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in best[5].items()}}
             rivals = [r for r in passing[1:] if r[5]["heldout_gain"] >= self.s.ambiguity_ratio * best[5]["heldout_gain"]]
             ambiguous = []
             for r in rivals:
@@ -496,8 +600,41 @@ class Diagnoser:
                 + ("it does not enter the Cheeseman-Bennett form named here" if any(
                     e["candidate"] == "ground_effect_cheeseman_bennett" for e in named) else
                    "fitted with the printed form" if below >= 50 else "kept at its table value"))
+        note = self._ground_effect_excitation(named, recal)
+        out["not_identifiable"] = []
+        if note:
+            self.notes.append(note)
+            out["not_identifiable"].append("ground effect (constant height: absorbed into k_wl)")
+            out["verdict"] += "; not identifiable from this flight: " + ", ".join(out["not_identifiable"])
         out["notes"] = list(self.notes)
         return out
+
+    def _ground_effect_excitation(self, named: list[dict], recal: Fit) -> str | None:
+        """Why a ground effect left out of the model cannot be named from a flight at one height.
+
+        At near-constant height the ground-effect ratio (Eq. 25 / Cheeseman-Bennett) is a
+        constant factor on the lift, the same column as k_wl: recalibration absorbs it
+        (k_wl comes out high by that factor) and no residual is left to name. Said when the
+        model under test has no ground effect, none was named, the craft flew where the
+        effect is not negligible (ratio > 1.02 at the median height) and the ratio varied by
+        less than 5 % over the flight (5-95 % of the heights).
+        """
+        if self.opts.ground_effect != "off" or any(e["family"] == "ground_effect" for e in named):
+            return None
+        z = self.data.position[self.data.valid, 2]
+        if z.size == 0:
+            return None
+        z5, z50, z95 = (float(v) for v in np.quantile(z, [0.05, 0.5, 0.95]))
+        ratio = [float(ground_effect_ratio(v, self.p, "cheeseman_bennett")) for v in (z5, z50, z95)]
+        if ratio[1] < 1.02 or ratio[0] / ratio[2] - 1.0 > 0.05:
+            return None
+        kwl = {n: v for n, v in zip(recal.names, recal.values)}.get("hover_aero.k_wl")
+        absorbed = (f"; the recalibrated k_wl is {kwl / self.p.hover_aero.k_wl:.3f}x the vehicle's"
+                    if kwl is not None and self.p.hover_aero.k_wl else "")
+        return (f"ground effect not identifiable from this flight: the height stayed within {z5:.3f}-{z95:.3f} m, "
+                f"where the Cheeseman-Bennett lift ratio is {ratio[1]:.3f} (Eq. 25 variant) and varies by "
+                f"{100 * (ratio[0] / ratio[2] - 1):.1f} %{absorbed}: a constant factor on the lift is the k_wl column, "
+                "so the two cannot be separated; climbs and descents near the ground (lift_test) would separate them")
 
     def _windowed(self, opts: ModelOptions, extras: list, cur: Fit, unexplained: list[dict],
                   used: set[str]) -> tuple[dict, list, Fit] | None:
@@ -536,19 +673,35 @@ class Diagnoser:
                 passed, score = self.passes(cur, f2)
                 if passed:
                     results.append((wc, ex2, f2, score, (t0, t1)))
+        results.sort(key=lambda r: -r[3]["heldout_gain"])
+        gated = []
+        for r in results:
+            chk = self._gate((opts, extras, cur), (opts, r[1], r[2]))
+            r[3]["output_error"] = chk
+            if chk["ok"]:
+                gated.append(r)
+            else:
+                self._note_gated(r[0].name + " (windowed)", chk)
+        results = gated
         if not results:
             return None
-        results.sort(key=lambda r: -r[3]["heldout_gain"])
         wc, ex2, f2, score, (t0, t1) = results[0]
         entry = {"candidate": wc.name, "family": wc.family, "label": wc.label, "formula": wc.formula,
                  "signature": wc.signature, "window_s": [round(t0, 2), round(t1, 2)],
-                 **{k: round(v, 4) for k, v in score.items()}}
+                 **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in score.items()}}
         rivals = [r[0].name for r in results[1:] if r[0].family != wc.family
                   and r[3]["heldout_gain"] >= self.s.ambiguity_ratio * score["heldout_gain"]]
         if rivals:
             entry["ambiguous_with"] = rivals
             entry["ambiguity"] = "ambiguous between " + ", ".join([wc.name] + rivals) + f" (active {t0:.1f}-{t1:.1f} s)"
         return entry, ex2, f2
+
+    def _note_gated(self, name: str, chk: dict) -> None:
+        note = (f"{name} passes the equation-error tests but is not named: {chk.get('why', '')}"
+                + (" (" + ", ".join(f"{c} {chk['heldout_rmse_before'][c]:.3g} -> {chk['heldout_rmse_after'][c]:.3g}"
+                                    for c in chk["own_channels"]) + ")" if "heldout_rmse_before" in chk else ""))
+        if note not in self.notes:
+            self.notes.append(note)
 
     def _ctx_for(self, opts: ModelOptions) -> Context:
         return self.problem(opts).ctx

@@ -4,8 +4,11 @@ Each case simulates a ``lift_test`` (omega_z steps near the ground, hand-launche
 Spartan with the full model plus effects from :mod:`.truth_effects` (written apart from the
 candidate library), at magnitudes of 1.5-3x a level near the detection limit, some only
 briefly active (a 6 s window), some two at once, and parameter-error decoys (the truth's
-k_wd, k_wl, k_dd off by up to 15 %, nothing missing). The diagnosis gets the recording and
-the nominal vehicle only, and the full model as the model under test.
+k_wd, k_wl, k_dd off by up to 15 %, nothing missing), and cyclic-hover null cases
+(``hover_box`` of thor_control: the position hold with the once-per-revolution flap
+cyclic, nothing hidden; diagnosed against the full model and also the base model, which
+may name only physics the truth has and the base lacks). The diagnosis gets the recording
+and the nominal vehicle only, and the full model as the model under test.
 
 Prints: detection rate, false naming on null and decoy cases, the confusion matrix,
 median parameter error of the named effects, equation-error gain on held-out blocks,
@@ -101,7 +104,15 @@ def draw_effect(kind: str, p: VehicleParams, rng: np.random.Generator, factor: f
     raise ValueError(kind)
 
 
-def make_cases(n_effect: int, n_null: int, n_decoy: int, seed: int) -> list[dict]:
+#: Candidates that name physics the truth (``ModelOptions()``) has and the base model lacks:
+#: on a cyclic-hover null case diagnosed against the base model, only these are not false.
+BASE_MISSING_TRUTH = {"ground_effect_cheeseman_bennett", "disc_drag", "climb_inflow"}
+
+
+def make_cases(n_effect: int, n_null: int, n_decoy: int, seed: int, n_cyclic: int = 0) -> list[dict]:
+    """The case list; the cyclic-hover null cases (``hover_box``: position hold with the
+    electronic-swashplate cyclic, the common real-flight case) are drawn last, so that the
+    other cases do not change with ``n_cyclic``."""
     rng = np.random.default_rng(seed)
     cases: list[dict] = []
     for i in range(n_effect):
@@ -120,6 +131,9 @@ def make_cases(n_effect: int, n_null: int, n_decoy: int, seed: int) -> list[dict
         cases.append({"id": f"decoy{i:02d}", "style": "decoy", "kinds": [], "seed": int(rng.integers(1, 10**6)),
                       "factor": [], "decoy": {"k_wd": float(rng.uniform(0.85, 1.15)), "k_wl": float(rng.uniform(0.9, 1.1)),
                                                "k_dd": float(rng.uniform(0.8, 1.2))}})
+    for i in range(n_cyclic):
+        cases.append({"id": f"cyclic{i:02d}", "style": "cyclic_null", "kinds": [], "seed": int(rng.integers(1, 10**6)),
+                      "factor": []})
     return cases
 
 
@@ -146,7 +160,9 @@ def run_case(case: dict, p: VehicleParams, workdir: Path, duration_s: float, set
         d = case["decoy"]
         truth_p = replace(p, hover_aero=replace(h, k_wd=h.k_wd * d["k_wd"], k_wl=h.k_wl * d["k_wl"], k_dd=h.k_dd * d["k_dd"]))
     rec = workdir / case["id"]
-    summ = run_scenario(truth_p, "lift_test", case["seed"], rec, duration_s=duration_s, options=ModelOptions(),
+    # hover_box comes from thor_control (all_scenarios() merges it in when installed)
+    scenario = "hover_box" if case["style"] == "cyclic_null" else "lift_test"
+    summ = run_scenario(truth_p, scenario, case["seed"], rec, duration_s=duration_s, options=ModelOptions(),
                         extra_physics=tuple(plugins))
     if summ.error:
         return {**_public(case), "error": summ.error}
@@ -156,6 +172,13 @@ def run_case(case: dict, p: VehicleParams, workdir: Path, duration_s: float, set
         shutil.rmtree(rec, ignore_errors=True)
         rec = rec2
     res = diagnose(rec, p, "full", settings=settings, rollouts=False)
+    base_named: list[str] = []
+    if case["style"] == "cyclic_null":
+        # the demo's question (issue 6): the base model on a steady cyclic hover may name
+        # only physics the truth has and the base lacks, or nothing
+        fb = diagnose(rec, p, "base", settings=settings, rollouts=False).findings
+        base_named = sorted({e["candidate"] for e in fb["named"]} | {a for e in fb["named"]
+                                                                     for a in e.get("ambiguous_with", [])})
     shutil.rmtree(rec, ignore_errors=True)
     f = res.findings
     named: set[str] = set()
@@ -201,7 +224,8 @@ def run_case(case: dict, p: VehicleParams, workdir: Path, duration_s: float, set
             ev = np.array([params[k] for k in keys])
             perr[e["kind"]] = float(np.linalg.norm(ev - tv) / np.linalg.norm(tv))
     return {**_public(case), "truth": truth_kinds, "named": sorted(named), "hits": hits, "clear": clear,
-            "false_named": false_named,
+            "false_named": false_named, "base_named": base_named,
+            "base_false_named": sorted(set(base_named) - BASE_MISSING_TRUTH),
             "unexplained": unexplained, "param_error": perr, "gain": f["eqn_error_gain_heldout"],
             "verdict": f["verdict"], "time_s": f["analysis_time_s"]}
 
@@ -212,11 +236,12 @@ def _public(case: dict) -> dict:
 
 def summarise(results: list[dict]) -> dict:
     eff = [r for r in results if r.get("truth") and "error" not in r]
-    null = [r for r in results if r["style"] in ("null", "decoy") and "error" not in r]
+    null = [r for r in results if r["style"] in ("null", "decoy", "cyclic_null") and "error" not in r]
+    cyclic = [r for r in null if r["style"] == "cyclic_null"]
     n_truth = sum(len(r["truth"]) for r in eff)
     n_hit = sum(sum(r["hits"].values()) for r in eff)
     n_clear = sum(sum(r.get("clear", {}).values()) for r in eff)
-    false_null = [r["id"] for r in null if r["named"]]
+    false_null = [r["id"] for r in null if r["named"] or r.get("base_false_named")]
     labels = list(EFFECTS)
     cols = sorted({n for r in results if "named" in r for n in r["named"]} | {"(nothing)"})
     conf = {k: {c: 0 for c in cols} for k in labels + ["(null)"]}
@@ -240,6 +265,8 @@ def summarise(results: list[dict]) -> dict:
         "named_unambiguously": n_clear,
         "named_or_located_rate": (n_hit + located) / n_truth if n_truth else float("nan"),
         "false_naming_rate_null": len(false_null) / len(null) if null else float("nan"), "false_null_ids": false_null,
+        "cyclic_null_cases": len(cyclic),
+        "cyclic_base_named": {r["id"]: r.get("base_named", []) for r in cyclic},
         "wrong_extra_names_in_effect_cases": extra_names,
         "median_param_error": float(np.median(perr)) if perr else float("nan"),
         "param_errors": sorted(round(v, 3) for v in perr),
@@ -253,16 +280,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--effects", type=int, default=40, help="recordings with hidden effects (default 40)")
     ap.add_argument("--null", type=int, default=10, help="recordings with nothing hidden (default 10)")
     ap.add_argument("--decoys", type=int, default=6, help="parameter-error decoys (default 6)")
+    ap.add_argument("--cyclic", type=int, default=3,
+                    help="cyclic-hover null cases (hover_box, diagnosed against the full and the base model; default 3)")
     ap.add_argument("--duration", type=float, default=20.0, help="seconds per recording (default 20)")
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--json", default=None, help="write all case results here")
     a = ap.parse_args(argv)
-    if a.effects < 0 or a.null < 0 or a.decoys < 0 or not (12.0 <= a.duration <= 120.0):
+    if a.effects < 0 or a.null < 0 or a.decoys < 0 or a.cyclic < 0 or not (12.0 <= a.duration <= 120.0):
         print("thor-blind-benchmark: counts must be >= 0 and --duration within 12..120 s", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
     p = load_vehicle("spartan")
-    cases = make_cases(a.effects, a.null, a.decoys, a.seed)
+    cases = make_cases(a.effects, a.null, a.decoys, a.seed, a.cyclic)
     results = []
     with tempfile.TemporaryDirectory(prefix="thor_blind_") as tmp:
         for c in cases:
@@ -272,7 +301,8 @@ def main(argv: list[str] | None = None) -> int:
                 r = {**_public(c), "error": f"{type(exc).__name__}: {exc}"}
             results.append(r)
             tag = "ERROR " + r["error"] if "error" in r else (
-                f"truth={r['truth'] or '-'} named={r['named'] or '-'} perr={ {k: round(v, 3) for k, v in r['param_error'].items()} }")
+                f"truth={r['truth'] or '-'} named={r['named'] or '-'} perr={ {k: round(v, 3) for k, v in r['param_error'].items()} }"
+                + (f" base-model named={r['base_named'] or '-'}" if r["style"] == "cyclic_null" else ""))
             print(f"{c['id']:>8} {c['style']:>6}  {tag}", flush=True)
     s = summarise(results)
     wall = time.perf_counter() - t0
@@ -281,8 +311,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  of which named unambiguously: {s['named_unambiguously']} (the rest within an 'ambiguous between ...')")
     print(f"not named but located by the fallback (unexplained residual in the effect's channel): "
           f"{s['located_not_named']}; named or located: {s['named_or_located_rate']:.1%}")
-    print(f"false naming on null + decoy cases: {len(s['false_null_ids'])}/{s['null_cases']} = "
+    print(f"false naming on null + decoy + cyclic-hover cases: {len(s['false_null_ids'])}/{s['null_cases']} = "
           f"{s['false_naming_rate_null']:.1%} {s['false_null_ids']}")
+    if s["cyclic_null_cases"]:
+        print(f"cyclic-hover null cases against the base model (only {sorted(BASE_MISSING_TRUTH)} are not false): "
+              f"{s['cyclic_base_named']}")
     print(f"wrong extra names in effect cases: {s['wrong_extra_names_in_effect_cases']}")
     print(f"median parameter error of named effects: {s['median_param_error']:.1%} (n = {len(s['param_errors'])})")
     print(f"median held-out equation-error gain (effect cases): {s['median_heldout_gain_effect_cases']:.3f}")

@@ -52,6 +52,13 @@ class Candidate:
         ``columns(ctx, nl) -> (offset (N, 6) or None, cols (N, 6, k))`` (``extra`` kind).
     nonlinear : tuple or None
         (name, low, high) of one nonlinear parameter searched on a bounded interval.
+    applicable : callable, optional
+        ``applicable(opts, ctx) -> None or why not``.
+    command_transform : callable, optional
+        ``command_transform(u_fine (M, 6), nl, dt) -> u_fine'``: what the actuators apply,
+        on the 1 ms grid of the rollouts (actuator-dynamics candidates). The rollouts drive
+        the model with it instead of adding the candidate's wrench offset, which is only
+        a first-order (command-Jacobian) form on the mocap grid.
     """
 
     name: str
@@ -66,6 +73,7 @@ class Candidate:
     columns: Callable[[Any, float], tuple[np.ndarray | None, np.ndarray]] | None = None
     nonlinear: tuple[str, float, float] | None = None
     applicable: Callable[[ModelOptions, Any], str | None] | None = None
+    command_transform: Callable[[np.ndarray, float, float], np.ndarray] | None = None
 
     def reason_not_applicable(self, opts: ModelOptions, ctx: Any) -> str | None:
         """None when the candidate can be tested, else why not."""
@@ -85,23 +93,38 @@ def _zero_cols(n: int, k: int) -> np.ndarray:
     return np.zeros((n, 6, k))
 
 
-def lagged_command(ctx: Any, channels: list[int], tau_s: float) -> np.ndarray:
-    """First-order lag of the recorded command (exact for a held command), on the grid."""
-    t_fine, u_fine = ctx.fine_command()
-    dt = t_fine[1] - t_fine[0]
+def lag_fine(u_fine: np.ndarray, channels: list[int], tau_s: float, dt: float) -> np.ndarray:
+    """First-order lag (time constant ``tau_s``, s) of ``channels`` of a command on a fine grid.
+
+    Exact for a zero-order-held command at the fine step ``dt`` (s); the other channels are
+    returned unchanged. Starts at rest on the first command (no transient).
+    """
     a = np.exp(-dt / max(tau_s, 1e-6))
-    out = np.empty((ctx.n, len(channels)))
-    for j, c in enumerate(channels):
-        y = lfilter([1 - a], [1, -a], u_fine[:, c], zi=[a * u_fine[0, c]])[0]
-        out[:, j] = np.interp(ctx.t, t_fine, y)
+    out = np.array(u_fine, dtype=float, copy=True)
+    for c in channels:
+        out[:, c] = lfilter([1 - a], [1, -a], u_fine[:, c], zi=[a * u_fine[0, c]])[0]
     return out
 
 
-def shifted_command(ctx: Any, delta_s: float) -> np.ndarray:
-    """The recorded command delayed by ``delta_s`` (s; negative: advanced), on the grid."""
+def shift_fine(u_fine: np.ndarray, channels: list[int], delta_s: float, dt: float) -> np.ndarray:
+    """``channels`` of a fine-grid command delayed by ``delta_s`` (s; negative: advanced)."""
+    idx = np.clip(np.arange(u_fine.shape[0]) - int(round(delta_s / dt)), 0, u_fine.shape[0] - 1)
+    out = np.array(u_fine, dtype=float, copy=True)
+    out[:, channels] = u_fine[idx][:, channels]
+    return out
+
+
+def lagged_command(ctx: Any, channels: list[int], tau_s: float) -> np.ndarray:
+    """First-order lag of the recorded command, averaged over each grid interval as
+    ``ctx.u`` is (:meth:`.analysis.Context.grid_average`), (N, len(channels))."""
     t_fine, u_fine = ctx.fine_command()
-    idx = np.clip(np.round((ctx.t - delta_s - t_fine[0]) / (t_fine[1] - t_fine[0])).astype(int), 0, t_fine.size - 1)
-    return u_fine[idx]
+    return ctx.grid_average(lag_fine(u_fine, channels, tau_s, t_fine[1] - t_fine[0]))[:, channels]
+
+
+def shifted_command(ctx: Any, delta_s: float) -> np.ndarray:
+    """The recorded command delayed by ``delta_s`` (s; negative: advanced), grid-averaged, (N, 6)."""
+    t_fine, u_fine = ctx.fine_command()
+    return ctx.grid_average(shift_fine(u_fine, list(range(6)), delta_s, t_fine[1] - t_fine[0]))
 
 
 def _command_change(ctx: Any, channels: list[int], new: np.ndarray) -> np.ndarray:
@@ -120,6 +143,18 @@ def _servo_lag(ctx: Any, tau: float) -> tuple[np.ndarray, np.ndarray]:
 def _time_offset(ctx: Any, delta: float) -> tuple[np.ndarray, np.ndarray]:
     chans = [0, 1, 2, 3]
     return _command_change(ctx, chans, shifted_command(ctx, delta)[:, chans]), _zero_cols(ctx.n, 0)
+
+
+def _motor_lag_command(u_fine: np.ndarray, tau: float, dt: float) -> np.ndarray:
+    return lag_fine(u_fine, [0, 1], tau, dt)
+
+
+def _servo_lag_command(u_fine: np.ndarray, tau: float, dt: float) -> np.ndarray:
+    return lag_fine(u_fine, [2, 3], tau, dt)
+
+
+def _time_offset_command(u_fine: np.ndarray, delta: float, dt: float) -> np.ndarray:
+    return shift_fine(u_fine, [0, 1, 2, 3], delta, dt)
 
 
 def _thrust_asymmetry(ctx: Any, _nl: float) -> tuple[None, np.ndarray]:
@@ -230,13 +265,14 @@ LIBRARY: tuple[Candidate, ...] = (
               "extra", ("f_x [N]", "f_y [N]", "D [N s/m]"), columns=_wind),
     Candidate("motor_lag", "actuator_dynamics", "motor (ESC) lag", "u_eff' = (u - u_eff) / tau",
               "omega_z responds late to throttle steps", "extra", ("tau_motor [s]",), columns=_motor_lag,
-              nonlinear=("tau_motor [s]", 0.003, 0.4)),
+              nonlinear=("tau_motor [s]", 0.003, 0.4), command_transform=_motor_lag_command),
     Candidate("servo_lag", "actuator_dynamics", "flap servo lag", "delta_eff' = (delta - delta_eff) / tau",
               "flap effects late after flap steps", "extra", ("tau_servo [s]",), columns=_servo_lag,
-              nonlinear=("tau_servo [s]", 0.003, 0.4), applicable=_needs_flap_motion),
+              nonlinear=("tau_servo [s]", 0.003, 0.4), applicable=_needs_flap_motion,
+              command_transform=_servo_lag_command),
     Candidate("time_offset", "actuator_dynamics", "actuator topic time offset", "u_true(t) = u_recorded(t - delta)",
               "responses early or late by a constant delay", "extra", ("delta [s]",), columns=_time_offset,
-              nonlinear=("delta [s]", -0.2, 0.2)),
+              nonlinear=("delta [s]", -0.2, 0.2), command_transform=_time_offset_command),
 )
 
 #: Not physics: checked against the mocap before the fit (analysis.imu_consistency).

@@ -4,9 +4,10 @@ The analysis grid is the motion-capture stamps (uniform, 120 Hz on THOR). On it:
 
 * position and attitude from ``/thor/mocap/pose``; world velocity and acceleration by
   Savitzky-Golay differentiation of the mocap position;
-* body rates from ``/thor/imu`` (gyro, averaged over each mocap interval); body angular
+* body rates from ``/thor/imu`` (gyro, interpolated at the mocap stamps); body angular
   acceleration by Savitzky-Golay differentiation of those rates;
-* commands from ``/thor/actuators`` (zero-order hold of the last command).
+* commands from ``/thor/actuators`` (zero-order hold of the last command; the analysis
+  averages the held command over each grid interval, :meth:`.analysis.Context.grid_average`).
 
 ``/thor/ground_truth/odom`` is never read: the loader asks the recording layer for the
 four required topics only (``iter_raw(..., topics=REQUIRED_TOPICS)``).
@@ -281,11 +282,15 @@ def flight_from_topics(raw: RawTopics, rest_height_m: float, window_s: float = 0
     for k in range(1, n):  # sign continuity
         if np.dot(q[k], q[k - 1]) < 0:
             q[k] = -q[k]
-    # --- IMU on the grid (interval averages), gaps and NaN
+    # --- IMU on the grid, gaps and NaN
     gi_ok = np.all(np.isfinite(raw.gyro), axis=1) & np.all(np.isfinite(raw.sf), axis=1)
     ti, gyro, sf = raw.imu_t[gi_ok], raw.gyro[gi_ok], raw.sf[gi_ok]
     if ti.size < 10:
         raise DiagnosisInputError("/thor/imu: fewer than 10 finite samples")
+    # interpolated at the grid stamps, not averaged over the interval: an interval mean
+    # lowers the gyro noise in the torque channels below the closed-loop part of it (the
+    # rate loop feeds the same noise into the throttle), which then stands out as a
+    # command-correlated residual (measured on the demo hover; docs/diagnosis.md)
     rates = np.column_stack([np.interp(t, ti, gyro[:, j]) for j in range(3)])
     idt = float(np.median(np.diff(ti)))
     ki = np.searchsorted(ti, t)

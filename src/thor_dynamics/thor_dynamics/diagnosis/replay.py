@@ -48,12 +48,24 @@ def extra_body_wrench(diag: Diagnoser, opts: ModelOptions, extras: list[tuple[Ca
     for cand, nl in extras:
         assert cand.columns is not None
         offset, cols = cand.columns(ctx, nl if nl is not None else 0.0)
-        if offset is not None:
-            total += offset
+        if offset is not None and cand.command_transform is None:
+            total += offset  # an actuator candidate acts on the command instead (actuated_command)
         if cols.shape[2]:
             idx = [fit.names.index(f"{cand.name}.{pn}") for pn in cand.params[: cols.shape[2]]]
             total += np.einsum("nik,k->ni", cols, fit.values[idx])
     return total
+
+
+def actuated_command(diag: Diagnoser, opts: ModelOptions,
+                     extras: list[tuple[Candidate, float | None]] | tuple = ()) -> tuple[np.ndarray, np.ndarray]:
+    """The 1 ms command the rollouts apply: the recorded one through the actuator
+    candidates among ``extras`` (lag, delay), (t (M,), u (M, 6))."""
+    ctx = diag.problem(opts).ctx
+    t_fine, u_fine = ctx.fine_command()
+    for cand, nl in extras:
+        if cand.command_transform is not None:
+            u_fine = cand.command_transform(u_fine, float(nl if nl is not None else 0.0), float(t_fine[1] - t_fine[0]))
+    return t_fine, u_fine
 
 
 def _fine_extra(diag: Diagnoser, extra: np.ndarray | None, t_fine: np.ndarray) -> np.ndarray | None:
@@ -85,14 +97,19 @@ def _errors(diag: Diagnoser, xs: np.ndarray, idx: np.ndarray) -> dict[str, np.nd
 
 
 def short_horizon(diag: Diagnoser, opts: ModelOptions, fit: Fit, extra: np.ndarray | None = None,
-                  horizon_s: float = 1.0, mask: np.ndarray | None = None) -> dict[str, Any]:
-    """RMSE per channel of ``horizon_s`` predictions from measured states (held-out blocks)."""
+                  horizon_s: float = 1.0, mask: np.ndarray | None = None,
+                  extras: list[tuple[Candidate, float | None]] | tuple = ()) -> dict[str, Any]:
+    """RMSE per channel of ``horizon_s`` predictions from measured states (held-out blocks).
+
+    ``extra``: body wrench (N, 6) of the extra candidates on the grid
+    (:func:`extra_body_wrench`); ``extras``: the candidates themselves, whose command
+    transforms (actuator lag, delay) are applied to the recorded command.
+    """
     d = diag.data
     mask = diag.test if mask is None else mask
     names, vals = model_parameters(fit)
     pred = ThorPredictor(diag.p, opts, names)
-    ctx = diag.problem(opts).ctx
-    t_fine, u_fine = ctx.fine_command()
+    t_fine, u_fine = actuated_command(diag, opts, extras)
     steps = int(round(horizon_s / DT))
     per = int(round(horizon_s / d.dt))
     starts = []
@@ -139,7 +156,7 @@ def short_horizon(diag: Diagnoser, opts: ModelOptions, fit: Fit, extra: np.ndarr
 
 def open_loop(diag: Diagnoser, opts: ModelOptions, names: tuple[str, ...], vals: np.ndarray,
               extra: np.ndarray | None = None, batch_theta: np.ndarray | None = None,
-              window_s: float = 5.0) -> np.ndarray:
+              window_s: float = 5.0, extras: list[tuple[Candidate, float | None]] | tuple = ()) -> np.ndarray:
     """Open-loop replay of the recorded commands in windows of ``window_s`` (s), each started
     from the measured state: predicted states on the grid from the first valid sample,
     (b, N', 15). The spinning craft is only neutrally stable in tilt (Sec. 2.4.3: an
@@ -148,8 +165,7 @@ def open_loop(diag: Diagnoser, opts: ModelOptions, names: tuple[str, ...], vals:
     """
     d = diag.data
     i0 = int(np.argmax(d.valid))
-    ctx = diag.problem(opts).ctx
-    t_fine, u_fine = ctx.fine_command()
+    t_fine, u_fine = actuated_command(diag, opts, extras)
     per = max(1, int(round(window_s / d.dt)))
     starts = list(range(i0, d.n - 1, per))
     steps = int(round(window_s / DT))

@@ -74,7 +74,7 @@ def diagnose(recording: str | Path | FlightData, vehicle: str | VehicleParams = 
         recal = diag.recal_fit
         extra = extra_body_wrench(diag, fopts, extras, fin) if extras else None
         sh_before = short_horizon(diag, opts, recal)
-        sh_after = short_horizon(diag, fopts, fin, extra)
+        sh_after = short_horizon(diag, fopts, fin, extra, extras=extras)
         f["short_horizon_heldout"] = {
             "before": {c: sh_before.get(c) for c in ROLLOUT_CHANNELS},
             "after": {c: sh_after.get(c) for c in ROLLOUT_CHANNELS},
@@ -85,7 +85,7 @@ def diagnose(recording: str | Path | FlightData, vehicle: str | VehicleParams = 
         nominal_vals = np.array([float(getattr(getattr(p, n.split(".")[0]), n.split(".")[1])) for n in nominal_names])
         ol = {"base_nominal": open_loop(diag, opts, nominal_names, nominal_vals)[0],
               "base_recalibrated": open_loop(diag, opts, *model_parameters(recal))[0],
-              "augmented": open_loop(diag, fopts, *model_parameters(fin), extra=extra)[0]}
+              "augmented": open_loop(diag, fopts, *model_parameters(fin), extra=extra, extras=extras)[0]}
         f["open_loop_rmse"] = {k: open_loop_rmse(diag, v) for k, v in ol.items()}
         series["open_loop"] = ol
         if paper_scan and "hover_aero.k_wl" in nominal_names:
