@@ -22,9 +22,9 @@ $(STAMP): requirements.txt requirements.lock $(foreach p,$(PKGS),$(p)/setup.py)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation $(foreach p,$(PKGS),-e $(p))
 	touch $(STAMP)
 
-DEMO_VEHICLE ?= spartan
-DEMO_SCENARIO ?= hover_box
-DEMO_DURATION ?= 20
+DEMO_VEHICLE ?= mini
+DEMO_SCENARIO ?= full_flight
+DEMO_DURATION ?= 40
 DEMO_OUT := bags/demo_flight
 
 demo: $(STAMP)

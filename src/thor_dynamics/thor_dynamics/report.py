@@ -74,7 +74,7 @@ def to_markdown(s: dict[str, Any]) -> str:
     lines += [f"| {p['mode']} | {p['start_s']:.2f} | {p['end_s']:.2f} | {p['duration_s']:.2f} |" for p in s["phases"]]
     if "hover" in s:
         h = s["hover"]
-        lines += ["", f"Hover (after the first 5 s): x-y extent {h['extent_x_m']:.3f} m x {h['extent_y_m']:.3f} m, "
+        lines += ["", f"Hover (settled part): x-y extent {h['extent_x_m']:.3f} m x {h['extent_y_m']:.3f} m, "
                       f"mean height {h['height_mean_m']:.3f} m"
                   + (f", mean omega_z {h['omega_z_mean_rad_s']:.2f} rad/s." if "omega_z_mean_rad_s" in h else ".")]
     if "transition" in s:
