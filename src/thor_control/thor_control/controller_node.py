@@ -545,42 +545,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Exit codes: 0 stopped, 2 bad parameter or controller factory.
     """
-    import rclpy
-    from rclpy.experimental import EventsExecutor
-    from rclpy.signals import SignalHandlerOptions
+    from thor_msgs_py.node_main import spin_until_signalled
 
-    args = list(sys.argv if argv is None else ["thor-controller-node", *argv])
-    stop = {"flag": False}
-
-    def _stop(_signum: int, _frame: Any) -> None:
-        stop["flag"] = True
-
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _stop)
-    signal.signal(signal.SIGTERM, _stop)
-    node: ControllerNode | None = None
-    try:
-        try:
-            node = ControllerNode()
-        except (ParameterError, ValueError, FileNotFoundError) as exc:
-            print(f"thor-controller-node: {exc}", file=sys.stderr)
-            return 2
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while not stop["flag"]:
-            executor.spin_once(timeout_sec=0.1)
-        summary = node.summary()
-        print("thor_controller summary " + json.dumps(summary), flush=True)
-        if node.cfg.summary_file:
-            with open(node.cfg.summary_file, "w", encoding="utf-8") as f:
-                json.dump(summary, f, indent=1)
-        return 0
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-
+    return spin_until_signalled("thor-controller-node", "thor_controller", ControllerNode, (ParameterError, ValueError, FileNotFoundError), argv)
 
 if __name__ == "__main__":
     sys.exit(main(sys.argv[1:]))

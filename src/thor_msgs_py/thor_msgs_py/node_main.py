@@ -1,0 +1,53 @@
+"""The ``main()`` shared by the nodes that spin until SIGINT/SIGTERM and print a summary."""
+from __future__ import annotations
+
+import json
+import signal
+import sys
+from typing import Any, Callable, Sequence
+
+
+def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], Any],
+                         startup_errors: tuple[type[BaseException], ...], argv: Sequence[str] | None = None) -> int:
+    """Init rclpy, build the node, spin it on an EventsExecutor until SIGINT/SIGTERM.
+
+    ``make_node`` raising one of ``startup_errors`` prints one line and returns 2. On a
+    clean stop the node's ``summary()`` is printed as ``"<summary_name> summary {json}"`` and
+    written to ``node.cfg.summary_file`` when set. Returns the exit code.
+    """
+    import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine)
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    args = list(sys.argv if argv is None else [prog, *argv])
+    stop = {"flag": False}
+
+    def _stop(_signum: int, _frame: Any) -> None:
+        stop["flag"] = True
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
+    node = None
+    try:
+        try:
+            node = make_node()
+        except startup_errors as exc:
+            print(f"{prog}: {exc}", file=sys.stderr)
+            return 2
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while not stop["flag"]:
+            executor.spin_once(timeout_sec=0.1)
+        summary = node.summary()
+        print(f"{summary_name} summary " + json.dumps(summary), flush=True)
+        if node.cfg.summary_file:
+            with open(node.cfg.summary_file, "w", encoding="utf-8") as f:
+                json.dump(summary, f, indent=1)
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
