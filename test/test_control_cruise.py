@@ -46,3 +46,28 @@ def test_cruise_orbit_at_8_m_s(mini, tmp_path):
     assert r.radius_error_m[1] < 1.5
     assert r.altitude_error_m < 1.0
     assert r.turned_rad > 2.5  # counter-clockwise, ~half an orbit in 10 s at 8 m/s on 25 m
+
+
+def test_cruise_hairpin_turn(mini, tmp_path):
+    """Fig. 25, manoeuvre 3: a course reversal at ~8 m/s, flown on the cruise law."""
+    import numpy as np
+
+    from thor_control.scenarios import CONTROL_SCENARIOS, HAIRPIN_AT_S
+    from thor_dynamics.scenarios import run_scenario
+    from thor_msgs_py.recording import read_recording
+
+    s = run_scenario(mini, CONTROL_SCENARIOS["cruise_hairpin"], 2, tmp_path / "hp", duration_s=24.0)
+    assert s.error is None
+    gt = read_recording(tmp_path / "hp").ground_truth
+    v, t, pos = gt.velocity_world, gt.t, gt.position
+    course = np.unwrap(np.arctan2(v[:, 1], v[:, 0]))
+    before = course[np.searchsorted(t, HAIRPIN_AT_S - 0.5)]
+    after = course[np.searchsorted(t, HAIRPIN_AT_S + 8.0)]
+    assert abs(after - before - np.pi) < 0.2  # reversed, to the left
+    late = t > HAIRPIN_AT_S + 8.0
+    assert np.all(np.abs(np.arctan2(np.sin(course[late] - after), np.cos(course[late] - after))) < 0.15)
+    speed = np.linalg.norm(v, axis=1)
+    assert 7.0 < speed[t > HAIRPIN_AT_S].mean() < 9.0
+    assert np.all(np.abs(pos[t > 10.0, 2] - 8.0) < 2.5)
+    width = np.ptp(pos[t > HAIRPIN_AT_S, 0])
+    assert 10.0 < width < 45.0  # the hairpin's width (m): a tight turn, not a wide orbit

@@ -22,6 +22,7 @@ A gust is not part of a scenario (a Scenario has no physics); pass
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -94,6 +95,36 @@ def _cruise_orbit_controller(p: VehicleParams, opts: ModelOptions, x0: np.ndarra
     return CruiseController(p, CruiseConfig(orbit_center_m=CRUISE_ORBIT_CENTER_M, orbit_radius_m=CRUISE_ORBIT_RADIUS_M))
 
 
+#: Hairpin (Fig. 25, manoeuvre 3): straight north for HAIRPIN_AT_S, then the course reversed.
+HAIRPIN_AT_S = 8.0
+
+
+class HairpinCruise:
+    """Cruise north, then a course reversal (a hairpin turn, Fig. 25) at ``turn_at_s``.
+
+    The course step is pi - 0.05 rad, so the turn is to the left (counter-clockwise) every time.
+    """
+
+    mode = "CRUISE"
+
+    def __init__(self, p: VehicleParams, turn_at_s: float = HAIRPIN_AT_S) -> None:
+        self.cruise = CruiseController(p, CruiseConfig())
+        self.course0 = self.cruise.config.course_sp_rad
+        self.turn_at_s = turn_at_s
+        self.turned = False
+
+    def update(self, t: float, sensors: Any, dt_s: float) -> np.ndarray:
+        if not self.turned and t >= self.turn_at_s:
+            self.turned = True
+            self.cruise.config = replace(self.cruise.config, course_sp_rad=math.remainder(self.course0 + math.pi - 0.05,
+                                                                                            2 * math.pi))
+        return self.cruise.update(t, sensors, dt_s)
+
+
+def _hairpin_controller(p: VehicleParams, opts: ModelOptions, x0: np.ndarray) -> HairpinCruise:
+    return HairpinCruise(p)
+
+
 #: Full flight (THOR-Mini): hand-launched hover height (m), cruise heading (paper convention:
 #: 0 north, clockwise; pi/2 = east, as Fig. 23), straight cruise before the orbit (s), orbit radius (m).
 FULL_FLIGHT_HEIGHT_M = 10.0
@@ -136,6 +167,8 @@ CONTROL_SCENARIOS: dict[str, Scenario] = {
         Scenario("full_flight", "Mini: 5 s hover at 10 m, FT-a + FT-b from the heading at that moment to east, "
                  "cruise 8 m/s, orbit of 25 m radius after 5 s (Secs. 3.2-3.5)", 40.0, _hold,
                  controller=_full_flight_controller, initial_state=_full_flight_start),
+        Scenario("cruise_hairpin", "Mini in cruise at 8 m/s: north, then a hairpin turn (Fig. 25, manoeuvre 3)", 30.0,
+                 _hold, controller=_hairpin_controller, initial_state=_cruise_start),
         Scenario("cruise_orbit", "Mini in cruise: 8 m/s, 8 m, counter-clockwise orbit of 25 m radius (Sec. 3.5)", 40.0,
                  _hold, controller=_cruise_orbit_controller, initial_state=_cruise_start),
     )
