@@ -43,7 +43,7 @@ blind-benchmark: $(STAMP)
 	$(VENV)/bin/thor-blind-benchmark
 
 typecheck: $(STAMP)
-	$(VENV)/bin/mypy --ignore-missing-imports src/thor_dynamics/thor_dynamics src/thor_msgs_py/thor_msgs_py src/thor_control/thor_control
+	$(VENV)/bin/mypy --ignore-missing-imports src/thor_dynamics/thor_dynamics src/thor_msgs_py/thor_msgs_py src/thor_control/thor_control src/thor_transition/thor_transition
 
 lock:
 	rm -rf /tmp/thor-lock-venv && $(PYTHON) -m venv /tmp/thor-lock-venv

@@ -29,7 +29,6 @@ commands run after run. In realtime (``tick.lockstep`` false) it computes at onc
 """
 from __future__ import annotations
 
-import importlib
 import json
 import math
 import signal
@@ -42,6 +41,7 @@ from typing import Any, Callable
 import numpy as np
 
 import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
+from thor_dynamics.imports import import_callable
 from thor_dynamics.model import GROUND_EFFECT_FORMS, ModelOptions
 from thor_dynamics.params import VehicleParams, load_vehicle
 from thor_dynamics.scenarios import Controller, OmegaLockController, SensorSnapshot
@@ -105,21 +105,7 @@ def load_factory(spec: str) -> Callable[[VehicleParams, ModelOptions, np.ndarray
     ValueError
         Naming the spec and what is wrong (form, module, attribute, not callable).
     """
-    if spec.count(":") != 1 or not all(spec.split(":")):
-        raise ValueError(f"controller {spec!r}: expected 'package.module:factory'")
-    mod_name, attr = spec.split(":")
-    try:
-        module = importlib.import_module(mod_name)
-    except Exception as exc:  # noqa: BLE001 - any import failure is reported with the name
-        raise ValueError(f"controller {spec!r}: cannot import {mod_name!r}: {exc}") from None
-    obj: Any = module
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise ValueError(f"controller {spec!r}: {mod_name!r} has no attribute {attr!r}")
-        obj = getattr(obj, part)
-    if not callable(obj):
-        raise ValueError(f"controller {spec!r}: {attr!r} is not callable")
-    return obj  # type: ignore[no-any-return]
+    return import_callable(spec, "controller", ValueError, "factory")  # type: ignore[no-any-return]
 
 
 def build_controller(cfg: ControllerNodeConfig, p: VehicleParams | None = None) -> Controller:

@@ -59,8 +59,10 @@ class SensorSnapshot:
 class Controller(Protocol):
     """What :func:`run_scenario` closes the loop with (a pure object, no ROS)."""
 
-    #: Flight mode for ``/thor/mode`` (names.FLIGHT_MODES).
-    mode: str
+    @property
+    def mode(self) -> str:
+        """Flight mode for ``/thor/mode`` (names.FLIGHT_MODES); an attribute or a property."""
+        ...
 
     def update(self, t: float, sensors: SensorSnapshot, dt_s: float) -> np.ndarray:
         """Command (6, ACTUATOR_NAMES order) for the next control period."""

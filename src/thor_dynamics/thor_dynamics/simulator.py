@@ -11,7 +11,6 @@ the run with :class:`ExtraPhysicsError` naming it.
 """
 from __future__ import annotations
 
-import importlib
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
@@ -20,6 +19,7 @@ import numpy as np
 
 from thor_msgs_py.names import ACTUATOR_NAMES
 
+from .imports import import_callable
 from .model import IP, IQ, IV, IW, NU, NX, ModelOptions, derivative_numpy, initial_state
 from .params import VehicleParams
 
@@ -139,21 +139,8 @@ class CommandGuard:
 
 def load_extra_physics(spec: str) -> ExtraPhysics:
     """Import ``package.module:callable``; a clear error names what is wrong."""
-    if not isinstance(spec, str) or spec.count(":") != 1:
-        raise ExtraPhysicsError(f"extra physics {spec!r}: expected 'package.module:callable'")
-    mod_name, attr = spec.split(":")
-    try:
-        module = importlib.import_module(mod_name)
-    except Exception as exc:  # noqa: BLE001 - any import failure is reported with the name
-        raise ExtraPhysicsError(f"extra physics {spec!r}: cannot import module {mod_name!r}: {exc}") from exc
-    obj: Any = module
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise ExtraPhysicsError(f"extra physics {spec!r}: module {mod_name!r} has no attribute {attr!r}")
-        obj = getattr(obj, part)
-    if not callable(obj):
-        raise ExtraPhysicsError(f"extra physics {spec!r}: {attr!r} is not callable")
-    return obj
+    fn: ExtraPhysics = import_callable(spec, "extra physics", ExtraPhysicsError)
+    return fn
 
 
 class Simulator:
