@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from thor_msgs_py.cli_args import non_negative, positive
 from thor_msgs_py.env import apply_ros_env
 from thor_msgs_py.topics_ext import NODE_CONTROLLER, NODE_RECORDER, NODE_SEQUENCER, NODE_SIM
 
@@ -247,20 +248,6 @@ def run_flight(args: argparse.Namespace) -> int:
     return 0 if clean else 1
 
 
-def _positive(text: str) -> float:
-    v = float(text)
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return v
-
-
-def _non_negative(text: str) -> float:
-    v = float(text)
-    if not v >= 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return v
-
-
 def _finite(text: str) -> float:
     v = float(text)
     if not math.isfinite(v):
@@ -281,7 +268,7 @@ def parser() -> argparse.ArgumentParser:
     f = sub.add_parser("flight", help="simulator + controller + recorder")
     f.add_argument("--vehicle", default="spartan", help="spartan, mini or a vehicle YAML")
     f.add_argument("--scenario", default="hover", help="scenario (start state, schedule)")
-    f.add_argument("--duration", type=_positive, default=10.0, help="sim time, s")
+    f.add_argument("--duration", type=positive, default=10.0, help="sim time, s")
     f.add_argument("--out", required=True, help="recording to create (rosbag2 folder or .mcap)")
     f.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     f.add_argument("--seed", type=int, default=0)
@@ -294,11 +281,11 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--params-file", default=None, help="ros__parameters YAML passed to the sim and controller")
     f.add_argument("--topics", action="append", help="topic pattern to record (repeatable; default /thor/** and /clock)")
     f.add_argument("--chunk-size", type=int, default=1024 * 1024, help="recorder MCAP chunk size, bytes")
-    f.add_argument("--command-timeout", type=_positive, default=1.0, help="lockstep command timeout, s")
+    f.add_argument("--command-timeout", type=positive, default=1.0, help="lockstep command timeout, s")
     f.add_argument("--no-record", action="store_true", help="no recorder")
-    f.add_argument("--drain", type=_non_negative, default=0.5, help="s between stopping the controller and the recorder")
-    f.add_argument("--kill-after", type=_positive, default=10.0, help="s from SIGINT to SIGKILL of a node")
-    f.add_argument("--timeout", type=_non_negative, default=0.0, help="end the flight after this wall time, s (0: none)")
+    f.add_argument("--drain", type=non_negative, default=0.5, help="s between stopping the controller and the recorder")
+    f.add_argument("--kill-after", type=positive, default=10.0, help="s from SIGINT to SIGKILL of a node")
+    f.add_argument("--timeout", type=non_negative, default=0.0, help="end the flight after this wall time, s (0: none)")
     f.add_argument("--sequencer", action="store_true",
                    help="also start the FT sequencer node; the controller follows its setpoints")
     f.add_argument("--target-heading", type=_finite, default=math.pi / 2,

@@ -32,6 +32,7 @@ from collections.abc import Iterator, Sequence
 from typing import Any
 
 import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
+from thor_msgs_py.cli_args import non_negative, positive
 from thor_msgs_py import cdr, names, qos, topics_ext
 from thor_msgs_py.convert import message_class
 from thor_msgs_py.recording import RecordingError, RecordingWarning, iter_raw
@@ -206,33 +207,19 @@ def play(node: Any, args: argparse.Namespace, should_stop: Any) -> dict[str, Any
             "messages": sum(player.counts.values()), "loops": loop, "skipped": player.skipped, **timing}
 
 
-def _positive(text: str) -> float:
-    v = float(text)
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return v
-
-
-def _non_negative(text: str) -> float:
-    v = float(text)
-    if not v >= 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return v
-
-
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="thor-play", description="Replay a THOR recording with its timing.")
     p.add_argument("path", help="rosbag2 folder or bare .mcap file")
-    p.add_argument("--rate", type=_positive, default=1.0, help="playback speed factor")
-    p.add_argument("--start-offset", type=_non_negative, default=0.0, help="skip this much recording time, s")
+    p.add_argument("--rate", type=positive, default=1.0, help="playback speed factor")
+    p.add_argument("--start-offset", type=non_negative, default=0.0, help="skip this much recording time, s")
     p.add_argument("--topics", nargs="+", default=None, help="only these topics")
     p.add_argument("--loop", action="store_true", help="play again and again until stopped")
-    p.add_argument("--clock-hz", type=_non_negative, default=100.0,
+    p.add_argument("--clock-hz", type=non_negative, default=100.0,
                    help="rate of the synthesised /clock if the recording has none (0: none)")
     p.add_argument("--allow-truncated", action="store_true", help="play a truncated recording up to its last chunk")
     p.add_argument("--wait-for-subscribers", type=int, default=0,
                    help="wait until every topic has this many subscribers before playing")
-    p.add_argument("--wait-timeout", type=_positive, default=10.0, help="s, for --wait-for-subscribers")
+    p.add_argument("--wait-timeout", type=positive, default=10.0, help="s, for --wait-for-subscribers")
     p.add_argument("--summary-file", default="", help="write the JSON summary here")
     return p
 
