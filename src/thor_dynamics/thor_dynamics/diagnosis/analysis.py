@@ -203,6 +203,8 @@ class Diagnoser:
         self.tau_int: float | None = None
         self._cols: dict[Any, tuple[np.ndarray | None, np.ndarray]] = {}
         self._sh_cache: dict[int, tuple[Fit, dict]] = {}
+        #: Rollout initial attitudes on the grid (:func:`.replay.initial_attitude`), once computed.
+        self.rollout_attitude: np.ndarray | None = None
 
     # ------------------------------------------------------------------ variants
     def recal_free(self, opts: ModelOptions, ctx: Context | None = None) -> tuple[str, ...]:

@@ -21,7 +21,7 @@ import numpy as np
 from ..model import ModelOptions
 from .analysis import Diagnoser, Fit
 from .candidates import Candidate
-from .data import quat_conj, quat_mul, rotation_vector
+from .data import _sg, quat_conj, quat_mul, rotation_vector, slerp, smooth
 from .predictor import ThorPredictor, rotations
 
 ROLLOUT_CHANNELS = ("omega_z", "vel_z", "pos_z", "horizontal_position", "attitude")
@@ -41,14 +41,20 @@ def model_parameters(fit: Fit) -> tuple[tuple[str, ...], np.ndarray]:
 
 
 def extra_body_wrench(diag: Diagnoser, opts: ModelOptions, extras: list[tuple[Candidate, float | None]],
-                      fit: Fit) -> np.ndarray:
-    """Body wrench (N, 6) of the fitted extra candidates on the measured states."""
+                      fit: Fit, actuated: bool = False) -> np.ndarray:
+    """Body wrench (N, 6) of the fitted extra candidates on the measured states.
+
+    ``actuated``: include the wrench offset of the actuator candidates (lag, delay; their
+    command-Jacobian form on the grid). The rollouts leave it out (they apply the
+    transformed command itself, :func:`actuated_command`); the initial-state estimate
+    (:func:`initial_velocity`) needs it.
+    """
     ctx = diag.problem(diag.opts).ctx  # as in the fit (Diagnoser.candidate_columns)
     total = np.zeros((ctx.n, 6))
     for cand, nl in extras:
         assert cand.columns is not None
         offset, cols = cand.columns(ctx, nl if nl is not None else 0.0)
-        if offset is not None and cand.command_transform is None:
+        if offset is not None and (actuated or cand.command_transform is None):
             total += offset  # an actuator candidate acts on the command instead (actuated_command)
         if cols.shape[2]:
             idx = [fit.names.index(f"{cand.name}.{pn}") for pn in cand.params[: cols.shape[2]]]
@@ -76,6 +82,122 @@ def _fine_extra(diag: Diagnoser, extra: np.ndarray | None, t_fine: np.ndarray) -
     return extra[k]
 
 
+def model_acceleration(diag: Diagnoser, opts: ModelOptions, fit: Fit,
+                       extras: list[tuple[Candidate, float | None]] | tuple = ()) -> np.ndarray:
+    """World acceleration (N, 3) that the model (``opts``, the fitted values of ``fit``, the
+    fitted ``extras``) predicts at the measured states and the grid-averaged command:
+    a = R F_body / m - g e_z (Eq. 3), F_body the model's force (its linearisation in the
+    free parameters is exact: each scales one term) plus the extra candidates' force."""
+    ctx = diag.problem(opts).ctx
+    lin = ctx.lin
+    th = ctx.pred.theta0.copy()
+    for j, name in enumerate(ctx.pred.free):
+        if name in fit.names:
+            th[j] = float(fit.values[fit.names.index(name)])
+    force = lin.wrench[:, 0:3] + np.einsum("nik,k->ni", lin.d_theta[:, 0:3, :], th - ctx.pred.theta0)
+    if extras:
+        force = force + extra_body_wrench(diag, opts, list(extras), fit, actuated=True)[:, 0:3]
+    acc = np.einsum("nij,nj->ni", ctx.rot, force) / diag.p.rigid_body.mass_kg
+    acc[:, 2] -= diag.p.environment.gravity_m_s2
+    return acc
+
+
+def initial_velocity(diag: Diagnoser, starts: list[int] | np.ndarray, acceleration: np.ndarray,
+                     window: int | None = None, order: int = 3) -> np.ndarray:
+    """Rollout initial velocities (b, 3) at the grid samples ``starts``, consistent with the
+    Savitzky-Golay velocity of the mocap and with the model's own acceleration.
+
+    The SG velocity is a weighted sum of positions over a window (0.26 s on THOR) that is
+    longer than one revolution: v_SG(t0) = sum_j c_j p(t0 + j dt). It averages out any
+    velocity that changes within the window, e.g. the once-per-revolution circle of a
+    body-fixed in-plane force turning at the spin rate. If the model's acceleration a(t) is
+    right, p(t0 + s) = p(t0) + s v(t0) + D(s), D(s) = int_0^s (s - r) a(t0 + r) dr, and since
+    sum c_j = 0 and sum c_j j dt = 1 (the SG derivative is exact on a straight line),
+
+        v(t0) = v_SG(t0) - sum_j c_j D(j dt),
+
+    i.e. the measured SG velocity plus the part of the model's own velocity that the same
+    smoothing removes. The same estimate serves every model compared: a model whose
+    acceleration is right gets the right start, one with a spurious force a wrong one.
+    """
+    d = diag.data
+    w = d.sg_window if window is None else window
+    h = (w - 1) // 2
+    c = _sg(w, order, 1, d.dt)[::-1]  # dot form: v_SG[i] = sum_j c[h + j] p[i + j], as data.flight_from_topics
+    lags = np.arange(-h, h + 1)
+    out = np.empty((len(starts), 3))
+    for b, i in enumerate(starts):
+        idx = np.clip(i + lags, 0, d.n - 1)
+        a = acceleration[idx]
+        # velocity and displacement relative to t0 (trapezoid outward from the centre)
+        dv = np.zeros_like(a)
+        dd = np.zeros_like(a)
+        for sgn in (1, -1):
+            for k in range(1, h + 1):
+                j, jp = h + sgn * k, h + sgn * (k - 1)
+                dv[j] = dv[jp] + sgn * 0.5 * d.dt * (a[j] + a[jp])
+                dd[j] = dd[jp] + sgn * 0.5 * d.dt * (dv[j] + dv[jp])
+        out[b] = c @ (d.position[idx] - dd)
+    return out
+
+
+def _exp_quat(rv: np.ndarray) -> np.ndarray:
+    """Unit quaternions (N, 4) of rotation vectors (N, 3)."""
+    ang = np.linalg.norm(rv, axis=1)
+    k = np.where(ang > 1e-12, np.sin(0.5 * ang) / np.maximum(ang, 1e-12), 0.5)
+    return np.column_stack([np.cos(0.5 * ang), rv * k[:, None]])
+
+
+def gyro_attitude(diag: Diagnoser) -> np.ndarray:
+    """Attitude (N, 4) on the grid from the bias-corrected gyro alone, from an arbitrary start:
+    body rotation increments exp(w dt) of each IMU interval (mean rate of its two samples),
+    multiplied up, then interpolated (slerp) at the grid stamps. Only its changes over a
+    fraction of a second are used (:func:`initial_attitude`)."""
+    d = diag.data
+    ti = d.imu_t
+    w = d.imu_gyro - np.array(diag.imu["gyro_bias_rad_s"]["estimate"])
+    inc = _exp_quat(0.5 * (w[1:] + w[:-1]) * np.diff(ti)[:, None])
+    q = np.empty((ti.size, 4))
+    q[0] = (1.0, 0.0, 0.0, 0.0)
+    for k in range(inc.shape[0]):
+        a, b = q[k], inc[k]
+        q[k + 1] = (a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+                    a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+                    a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+                    a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0])
+        if k % 256 == 255:
+            q[k + 1] /= np.linalg.norm(q[k + 1])
+    k1 = np.clip(np.searchsorted(ti, d.t, side="right"), 1, ti.size - 1)
+    s = np.clip((d.t - ti[k1 - 1]) / (ti[k1] - ti[k1 - 1]), 0.0, 1.0)
+    return slerp(q[k1 - 1], q[k1], s)
+
+
+def initial_attitude(diag: Diagnoser, window: int | None = None) -> np.ndarray:
+    """Rollout initial attitudes (N, 4) on the grid: the mocap attitude averaged over a window
+    about each sample after the gyro has carried each neighbour back to that sample.
+
+    One mocap attitude has a noise of ~2 mrad; a tilt error of that size tilts the lift and
+    drives the horizontal position of a 1 s rollout by ~5 mm, far above the once-per-revolution
+    motion of a small body-fixed force. The gyro measures the rotation between neighbouring
+    samples far better (its integrated noise over 0.25 s is ~0.1 mrad, and a residual bias
+    drifts linearly, which a centred average cancels): with q_g the gyro attitude
+    (:func:`gyro_attitude`), o(t) = q_mocap(t) q_g(t)^-1 is constant but for the mocap noise,
+    and q(t0) = mean_window(o) q_g(t0). Independent of the model: the same for every model
+    compared. ``window``: samples (odd), default twice the Savitzky-Golay window, + 1.
+    """
+    d = diag.data
+    w = (2 * d.sg_window + 1) if window is None else window
+    qg = gyro_attitude(diag)
+    o = quat_mul(d.quaternion, quat_conj(qg))
+    o = np.where(np.sum(o * o[len(o) // 2], axis=1, keepdims=True) < 0, -o, o)  # one hemisphere
+    om = smooth(o, np.ones(w) / w)
+    om /= np.linalg.norm(om, axis=1, keepdims=True)
+    q = quat_mul(om, qg)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    # the model's sign convention: continuous with the measured quaternion
+    return np.where(np.sum(q * d.quaternion, axis=1, keepdims=True) < 0, -q, q)
+
+
 def _measured_state(diag: Diagnoser, i: int) -> np.ndarray:
     d = diag.data
     ctx = next(iter(diag._ctx.values()))
@@ -98,13 +220,18 @@ def _errors(diag: Diagnoser, xs: np.ndarray, idx: np.ndarray) -> dict[str, np.nd
 
 def short_horizon(diag: Diagnoser, opts: ModelOptions, fit: Fit, extra: np.ndarray | None = None,
                   horizon_s: float = 1.0, mask: np.ndarray | None = None,
-                  extras: list[tuple[Candidate, float | None]] | tuple = ()) -> dict[str, Any]:
+                  extras: list[tuple[Candidate, float | None]] | tuple = (),
+                  initial: str = "consistent") -> dict[str, Any]:
     """RMSE per channel of ``horizon_s`` predictions from measured states (held-out blocks).
 
     ``extra``: body wrench (N, 6) of the extra candidates on the grid
     (:func:`extra_body_wrench`); ``extras``: the candidates themselves, whose command
     transforms (actuator lag, delay) are applied to the recorded command.
+    ``initial``: the initial velocity, ``"consistent"`` (:func:`initial_velocity` with this
+    model's own acceleration) or ``"sg"`` (the plain Savitzky-Golay velocity of the mocap).
     """
+    if initial not in ("consistent", "sg"):
+        raise ValueError(f"initial must be 'consistent' or 'sg', not {initial!r}")
     d = diag.data
     mask = diag.test if mask is None else mask
     names, vals = model_parameters(fit)
@@ -123,6 +250,11 @@ def short_horizon(diag: Diagnoser, opts: ModelOptions, fit: Fit, extra: np.ndarr
     if not starts:
         return {"segments": 0}
     x0 = np.array([_measured_state(diag, i) for i in starts])
+    if initial == "consistent":
+        if diag.rollout_attitude is None:
+            diag.rollout_attitude = initial_attitude(diag)
+        x0[:, 6:10] = diag.rollout_attitude[starts]
+        x0[:, 3:6] = initial_velocity(diag, starts, model_acceleration(diag, opts, fit, extras))
     u = np.empty((len(starts), steps, 6))
     ex = None if extra is None else np.empty((len(starts), steps, 6))
     fine_extra = None
