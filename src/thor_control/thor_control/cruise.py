@@ -147,7 +147,7 @@ class CruiseController:
         self.config = CruiseConfig() if config is None else config
         c = self.config
         wing = p.actuators.cruise_wing_angle_rad
-        self.table = EffectivenessTable.build(p, wing_angles_rad=[wing - 0.05, wing + 0.05], omegas_rad_s=[0.0, 3.0],
+        self.table = EffectivenessTable.build(p, wing_angles_rad=[wing - 0.05, wing + 0.05], omegas_rad_s=[-3.0, 0.0, 3.0],
                                               airspeed_m_s=c.airspeed_sp_m_s) if table is None else table
         self.attitude = AttitudeController(c.attitude)
         self.rates = RateController(c.rate)

@@ -286,9 +286,17 @@ class EffectivenessTable:
         return cls(th, om, w0, b, u_ref)
 
     def at(self, wing_angle_rad: float, omega_z_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """(w0 (4,), B (4, 4)) bilinearly interpolated (clamped to the grid)."""
+        """(w0 (4,), B (4, 4)) bilinearly interpolated (clamped to the grid).
+
+        A grid of non-negative rates (FT-a's spin) is looked up with |omega_z|; a grid that
+        reaches below 0 (the wings at the cruise angle, where omega_z is the roll rate and
+        the wings' roll damping changes sign with it) with the signed rate. Looked up with
+        |omega_z| there, a roll at -1 rad/s got the damping torque of +1 rad/s, 0.7 N m the
+        wrong way (the FT-b asymmetry between yaw_init -3 and +3, docs/control.md).
+        """
         ti, tf = _bracket(self.wing_angles_rad, wing_angle_rad)
-        oi, of = _bracket(self.omegas_rad_s, abs(omega_z_rad_s))
+        signed = float(self.omegas_rad_s[0]) < 0.0
+        oi, of = _bracket(self.omegas_rad_s, omega_z_rad_s if signed else abs(omega_z_rad_s))
 
         def lerp(a: np.ndarray) -> np.ndarray:
             lo = a[ti, oi] * (1 - of) + a[ti, oi + 1] * of

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from thor_dynamics.model import motor_rate_rad_s
 from thor_dynamics.params import VehicleParams
 
 from .ft_a import (AllocationWeights, ControlAllocator, EffectivenessTable, RateController, RateGains,
@@ -101,7 +102,7 @@ class SpeedScheduledAllocation:
         self.speeds = speeds
         self.allocators = [
             ControlAllocator(EffectivenessTable.build(p, wing_angles_rad=[wing - 0.05, wing + 0.05],
-                                                      omegas_rad_s=[0.0, 3.0], airspeed_m_s=float(v)),
+                                                      omegas_rad_s=[-3.0, 0.0, 3.0], airspeed_m_s=float(v)),
                              p.actuators.flap_limit_rad, weights)
             for v in speeds]
         self.saturated_pos = (False, False, False, False)
@@ -164,6 +165,23 @@ class FtBRateFollower:
         self._pos: np.ndarray | None = None
         self._vel = np.zeros(3)
         self._altitude_sp: float | None = None
+        self._last_throttle = (0.5, 0.5)
+
+    def _rotor_momentum(self, wing_angle_rad: float) -> np.ndarray:
+        """Angular momentum of the two propellers (body, N m s) at the last throttle commands (Eq. 16).
+
+        Each propeller turns about its wing's chord, (0, +-sigma cos(theta), sin(theta)) for
+        port / starboard (body z at the cruise angle), in the sense of its ``spin_*``.
+        """
+        p = self.p
+        sigma = float(p.geometry.spin_direction)
+        ct, sn = math.cos(wing_angle_rad), math.sin(wing_angle_rad)
+        h = np.zeros(3)
+        for side, spin, u in ((-1.0, p.motor.spin_port, self._last_throttle[0]),
+                              (1.0, p.motor.spin_starboard, self._last_throttle[1])):
+            rate = float(motor_rate_rad_s(u, p)) * p.motor.rotor_inertia_kg_m2 * float(spin)
+            h += rate * np.array([0.0, sigma * side * ct, sn])
+        return h
 
     def reset(self) -> None:
         """Forget the rate integrator and the held altitude (the estimates are kept)."""
@@ -230,7 +248,10 @@ class FtBRateFollower:
         rate_sp = np.clip(ff + np.array(c.k_attitude_per_s) * err, -lim, lim)
         al = self.allocation
         acc = self.rates.update(gyro, rate_sp, dt, al.saturated_pos[1:], al.saturated_neg[1:])
-        torque = self.inertia @ acc + np.cross(gyro, self.inertia @ gyro)  # Eq. (3) solved for the torque
+        # Eq. (3) solved for the torque, with the propellers' precession torque -omega x h of
+        # Eq. (17) taken back: both propellers spin the same way, so at FT-b's 1.3 rad/s about y
+        # it is 0.05 N m about x, one way for yaw_init < 0 and the other for > 0
+        torque = self.inertia @ acc + np.cross(gyro, self.inertia @ gyro + self._rotor_momentum(wing_angle_rad))
         if self._altitude_sp is None or altitude_sp_m is not None:
             self._altitude_sp = float(self._pos[2]) if altitude_sp_m is None else float(altitude_sp_m)
         cos_tilt = max(c.min_cos_tilt, float(quat_rotate(q, np.array([0.0, 0.0, 1.0]))[2]))
@@ -241,6 +262,7 @@ class FtBRateFollower:
             thrust = float(thrust_n)
         airspeed = float(self._vel @ quat_rotate(q, np.array([0.0, 0.0, 1.0])))
         u4 = al.update(np.array([thrust, *torque]), wing_angle_rad, float(gyro[2]), airspeed)
+        self._last_throttle = (float(u4[0]), float(u4[1]))
         st.rate_sp = (float(rate_sp[0]), float(rate_sp[1]), float(rate_sp[2]))
         st.attitude_error = (float(err[0]), float(err[1]), float(err[2]))
         st.airspeed_body_z_m_s, st.thrust_n = airspeed, thrust
