@@ -358,3 +358,123 @@ def test_commands_are_averaged_over_the_grid_interval_and_candidates_agree_at_ze
     # a zero delay and a vanishing lag reproduce the command the fit uses (no spurious offset)
     assert np.allclose(shifted_command(ctx, 0.0), ctx.u)
     assert np.allclose(lagged_command(ctx, [0, 1], 1e-7), ctx.u[:, 0:2], atol=1e-9)
+
+
+def _spinning_flight(rng, omega=2 * math.pi * 6.0, radius=5e-4, duration=6.0, noise=5e-4):
+    """A synthetic mocap track of a craft spinning at ``omega`` whose body-fixed in-plane force
+    turns with the spin: a circle of ``radius`` at the spin rate on top of a slow drift, the
+    positions sampled at 120 Hz with the Spartan's mocap noise and SG-differentiated as
+    :func:`load_flight` does. Returns (data-like namespace, true position, velocity,
+    acceleration, and the slow part of the acceleration)."""
+    from types import SimpleNamespace
+
+    from thor_dynamics.diagnosis.data import _sg
+
+    dt = 1.0 / 120.0
+    t = np.arange(0.0, duration, dt)
+    c, s = np.cos(omega * t), np.sin(omega * t)
+    slow_a = np.column_stack([0.2 * np.sin(0.7 * t), -0.1 * np.cos(0.4 * t), 0.3 * np.sin(0.5 * t)])
+    pos = np.column_stack([0.05 * t - 0.2 * np.sin(0.7 * t) / 0.7**2 + radius * c,
+                           -0.02 * t + 0.1 * np.cos(0.4 * t) / 0.4**2 + radius * s,
+                           1.0 + 0.01 * t - 0.3 * np.sin(0.5 * t) / 0.5**2])
+    vel = np.column_stack([0.05 - 0.2 * np.cos(0.7 * t) / 0.7 - radius * omega * s,
+                           -0.02 - 0.1 * np.sin(0.4 * t) / 0.4 + radius * omega * c,
+                           0.01 - 0.3 * np.cos(0.5 * t) / 0.5])
+    acc = slow_a + np.column_stack([-radius * omega**2 * c, -radius * omega**2 * s, np.zeros_like(t)])
+    meas = pos + rng.normal(0.0, noise, pos.shape)
+    w = 31  # the SG window load_flight uses at 120 Hz (0.25 s)
+    v_sg = np.column_stack([np.convolve(meas[:, j], _sg(w, 3, 1, dt), mode="same") for j in range(3)])
+    data = SimpleNamespace(t=t, dt=dt, n=t.size, sg_window=w, position=meas, velocity=v_sg)
+    return data, pos, vel, acc, slow_a
+
+
+def test_rollout_initial_velocity_keeps_the_once_per_revolution_motion():
+    """The SG window (0.26 s) is longer than a revolution: the plain SG velocity averages the
+    circle of a body-fixed force out, and a model that has the force drifts from it; the
+    model-consistent estimate puts it back, and with a model that lacks the force it is the
+    SG velocity again (the same rule for base and augmented models)."""
+    from types import SimpleNamespace
+
+    from thor_dynamics.diagnosis.replay import initial_velocity
+
+    # without noise the identity v(t0) = v_SG - sum_j c_j D_j is exact
+    data, pos, vel, acc, slow_a = _spinning_flight(np.random.default_rng(5), noise=0.0)
+    starts = np.arange(60, data.n - 200, 37)
+    v_new = initial_velocity(SimpleNamespace(data=data), starts, acc)
+    err_sg = np.sqrt(np.mean((data.velocity[starts] - vel[starts]) ** 2))
+    assert err_sg > 3e-3  # the circle's 19 mm/s is largely averaged out by the SG velocity
+    assert np.sqrt(np.mean((v_new - vel[starts]) ** 2)) < 0.01 * err_sg
+    # with the mocap noise: what is left is the SG noise, well below the lost circle
+    data, pos, vel, acc, slow_a = _spinning_flight(np.random.default_rng(5))
+    diag = SimpleNamespace(data=data)
+    v_new = initial_velocity(diag, starts, acc)
+    v_sg = data.velocity[starts]
+    err_sg = np.sqrt(np.mean((v_sg - vel[starts])[:, :2] ** 2))
+    err_new = np.sqrt(np.mean((v_new - vel[starts])[:, :2] ** 2))
+    assert err_new < 0.5 * err_sg
+    # 1 s rollouts of the model with the force from the true position: v0 s + int int a
+    per = 120
+    rm = {}
+    for label, v0 in (("sg", v_sg), ("new", v_new)):
+        e = []
+        for b, i in enumerate(starts):
+            a = acc[i:i + per + 1]
+            dv = np.concatenate([[np.zeros(3)], np.cumsum(0.5 * data.dt * (a[1:] + a[:-1]), axis=0)])
+            dp = np.concatenate([[np.zeros(3)], np.cumsum(0.5 * data.dt * (dv[1:] + dv[:-1]), axis=0)])
+            pred = pos[i] + v0[b] * data.dt * np.arange(per + 1)[:, None] + dp
+            e.append(np.linalg.norm((pred - pos[i:i + per + 1])[:, :2], axis=1))
+        rm[label] = float(np.sqrt(np.mean(np.concatenate(e) ** 2)))
+    assert rm["new"] < 0.5 * rm["sg"], rm
+    # a model without the force: nothing to add back, the estimate stays the SG velocity
+    v_base = initial_velocity(diag, starts, slow_a)
+    assert np.sqrt(np.mean((v_base - v_sg) ** 2)) < 0.01 * err_sg
+
+
+def test_rollout_initial_attitude_averages_the_mocap_noise_through_the_gyro():
+    """A coning spin at 6 rev/s: the mocap attitude (2 mrad noise) carried to each sample by the
+    gyro (with a residual bias) and averaged is several times closer to the true tilt."""
+    from types import SimpleNamespace
+
+    from thor_dynamics.diagnosis.data import quat_mul, rotation_vector
+    from thor_dynamics.diagnosis.predictor import rotations
+    from thor_dynamics.diagnosis.replay import _exp_quat, initial_attitude
+
+    def attitude(t):
+        tilt = 0.05 * np.column_stack([np.cos(0.8 * t), np.sin(0.8 * t), np.zeros_like(t)])
+        spin = np.column_stack([np.zeros_like(t), np.zeros_like(t), 2 * math.pi * 6.0 * t])
+        return quat_mul(_exp_quat(tilt), _exp_quat(spin))
+
+    rng = np.random.default_rng(9)
+    t = np.arange(0.0, 6.0, 1.0 / 120.0)
+    ti = np.arange(-0.05, 6.05, 1.0 / 500.0)
+    h = 1e-5
+    gyro = rotation_vector(quat_mul(attitude(ti - h) * np.array([1, -1, -1, -1]), attitude(ti + h))) / (2 * h)
+    gyro += np.array([2e-3, -2e-3, 1e-3]) + rng.normal(0.0, 5e-3, gyro.shape)
+    q_true = attitude(t)
+    q_meas = quat_mul(q_true, _exp_quat(rng.normal(0.0, 2e-3, (t.size, 3))))
+    data = SimpleNamespace(t=t, dt=t[1], n=t.size, sg_window=31, quaternion=q_meas, imu_t=ti, imu_gyro=gyro)
+    diag = SimpleNamespace(data=data, imu={"gyro_bias_rad_s": {"estimate": [0.0, 0.0, 0.0]}})
+    q_est = initial_attitude(diag)
+    inner = slice(100, t.size - 100)
+    zt = rotations(q_true)[inner, :, 2]
+    tilt_err = {k: float(np.sqrt(np.mean(np.sum((rotations(q)[inner, :, 2] - zt) ** 2, axis=1))))
+                for k, q in (("mocap", q_meas), ("estimate", q_est))}
+    assert tilt_err["mocap"] > 1e-3
+    assert tilt_err["estimate"] < 0.35 * tilt_err["mocap"], tilt_err
+
+
+def test_rollouts_from_the_consistent_initial_state_track_the_truth_better(null_diagnoser):
+    """The lift test diagnosed against its own model: 1 s held-out rollouts from the
+    consistent initial state (gyro-averaged attitude, model-consistent velocity) track the
+    measured horizontal position better than from the raw mocap attitude and SG velocity."""
+    from thor_dynamics.diagnosis.replay import short_horizon
+
+    d = null_diagnoser
+    f = d.fit(d.opts)
+    sg = short_horizon(d, d.opts, f, initial="sg")
+    new = short_horizon(d, d.opts, f, initial="consistent")
+    assert new["segments"] == sg["segments"] >= 5
+    assert new["horizontal_position"] < 0.7 * sg["horizontal_position"], (new, sg)
+    assert new["attitude"] < sg["attitude"]
+    with pytest.raises(ValueError):
+        short_horizon(d, d.opts, f, initial="oracle")
