@@ -203,6 +203,7 @@ class Diagnoser:
         self.tau_int: float | None = None
         self._cols: dict[Any, tuple[np.ndarray | None, np.ndarray]] = {}
         self._sh_cache: dict[int, tuple[Fit, dict]] = {}
+        self._sh_after: dict[int, dict] = {}  # the gate's rollouts of each candidate fit (by id)
         #: Rollout initial attitudes on the grid (:func:`.replay.initial_attitude`), once computed.
         self.rollout_attitude: np.ndarray | None = None
 
@@ -473,6 +474,7 @@ class Diagnoser:
         sh0 = self._sh_cache[key][1]
         ex1 = extra_body_wrench(self, after[0], after[1], f1) if after[1] else None
         sh1 = short_horizon(self, after[0], f1, ex1, extras=after[1])
+        self._sh_after[id(f1)] = sh1
         if not sh0.get("segments"):
             return {"own_channels": own, "ok": False, "why": "no held-out segment for the rollouts"}
         b = {c: float(sh0[c]) for c in own + side}
@@ -541,6 +543,7 @@ class Diagnoser:
                         if t["candidate"] == r[0].name:
                             t["status"] = "passes" if chk["ok"] else "rejected by output error"
                             t["output_error"] = chk
+            eq_passing = passing
             passing = gated
             if not passing:
                 break
@@ -548,7 +551,9 @@ class Diagnoser:
             entry = {"candidate": best[0].name, "family": best[0].family, "label": best[0].label,
                      "formula": best[0].formula, "signature": best[0].signature,
                      **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in best[5].items()}}
-            rivals = [r for r in passing[1:] if r[5]["heldout_gain"] >= self.s.ambiguity_ratio * best[5]["heldout_gain"]]
+            rivals = [r for r in eq_passing if r is not best and r[5]["heldout_gain"] >= self.s.ambiguity_ratio
+                      * best[5]["heldout_gain"] and (r[5]["output_error"]["ok"] or self._rollouts_alike(best[3], r[3],
+                                                                                                    best[5]["output_error"]))]
             ambiguous = []
             for r in rivals:
                 _o3, _e3, f3 = self.fit_candidate(best[1], best[2], r[0]) if r[0].family != best[0].family else (
@@ -676,6 +681,7 @@ class Diagnoser:
                 if passed:
                     results.append((wc, ex2, f2, score, (t0, t1)))
         results.sort(key=lambda r: -r[3]["heldout_gain"])
+        eq_results = list(results)
         gated = []
         for r in results:
             chk = self._gate((opts, extras, cur), (opts, r[1], r[2]))
@@ -691,12 +697,30 @@ class Diagnoser:
         entry = {"candidate": wc.name, "family": wc.family, "label": wc.label, "formula": wc.formula,
                  "signature": wc.signature, "window_s": [round(t0, 2), round(t1, 2)],
                  **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in score.items()}}
-        rivals = [r[0].name for r in results[1:] if r[0].family != wc.family
-                  and r[3]["heldout_gain"] >= self.s.ambiguity_ratio * score["heldout_gain"]]
+        rivals = [r[0].name for r in eq_results if r[0].family != wc.family
+                  and r[3]["heldout_gain"] >= self.s.ambiguity_ratio * score["heldout_gain"]
+                  and (r[3]["output_error"]["ok"] or self._rollouts_alike(f2, r[2], score["output_error"]))]
         if rivals:
             entry["ambiguous_with"] = rivals
             entry["ambiguity"] = "ambiguous between " + ", ".join([wc.name] + rivals) + f" (active {t0:.1f}-{t1:.1f} s)"
         return entry, ex2, f2
+
+    def _rollouts_alike(self, best: Fit, rival: Fit, best_check: dict) -> bool:
+        """Whether the held-out rollouts cannot tell a rival that failed the gate from the named
+        candidate: in each of the named candidate's own channels, the rival's per-segment RMSE
+        is not worse than the named one's by more than twice the standard error of the paired
+        segment differences (a rival that misses the gate by less than the rollout noise is as
+        well supported as the winner that passes it by as little)."""
+        a, b = self._sh_after.get(id(best)), self._sh_after.get(id(rival))
+        own = best_check.get("own_channels") or []
+        if a is None or b is None or not own or a.get("segments", 0) < 3 or a.get("segments") != b.get("segments"):
+            return False
+        for c in own:
+            diff = np.array(b["per_segment"][c]) - np.array(a["per_segment"][c])
+            se = float(np.std(diff, ddof=1)) / math.sqrt(diff.size)
+            if float(np.mean(diff)) > 2.0 * se:
+                return False
+        return True
 
     def _note_gated(self, name: str, chk: dict) -> None:
         note = (f"{name} passes the equation-error tests but is not named: {chk.get('why', '')}"

@@ -204,7 +204,10 @@ def _measured_state(diag: Diagnoser, i: int) -> np.ndarray:
     return np.concatenate([d.position[i], d.velocity[i], d.quaternion[i], d.rates[i], ctx.x[i, 13:15]])
 
 
-def _errors(diag: Diagnoser, xs: np.ndarray, idx: np.ndarray) -> dict[str, np.ndarray]:
+def _errors(diag: Diagnoser, xs: np.ndarray, idx: np.ndarray,
+            attitude_ref: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Rollout errors per channel against the measurements at grid samples ``idx``;
+    ``attitude_ref``: the attitude (N, 4) to compare with (default: the mocap's)."""
     d = diag.data
     e: dict[str, np.ndarray] = {
         "omega_z": xs[:, 12] - d.rates[idx, 2],
@@ -213,7 +216,7 @@ def _errors(diag: Diagnoser, xs: np.ndarray, idx: np.ndarray) -> dict[str, np.nd
         "horizontal_position": np.linalg.norm(xs[:, 0:2] - d.position[idx, 0:2], axis=1),
     }
     zp = rotations(xs[:, 6:10])[:, :, 2]
-    zm = rotations(d.quaternion[idx])[:, :, 2]
+    zm = rotations((d.quaternion if attitude_ref is None else attitude_ref)[idx])[:, :, 2]
     e["attitude"] = np.arccos(np.clip(np.sum(zp * zm, axis=1), -1.0, 1.0))
     return e
 
@@ -274,7 +277,7 @@ def short_horizon(diag: Diagnoser, opts: ModelOptions, fit: Fit, extra: np.ndarr
     for b, i in enumerate(starts):
         idx = np.arange(i + 1, i + per + 1)
         k = np.clip(np.round((d.t[idx] - d.t[i]) / DT).astype(int) - 1, 0, steps - 1)
-        e = _errors(diag, xs[b, k], idx)
+        e = _errors(diag, xs[b, k], idx, diag.rollout_attitude if initial == "consistent" else None)
         for c in ROLLOUT_CHANNELS:
             errs[c].append(e[c])
             seg_err[c].append(float(np.sqrt(np.mean(e[c] ** 2))))
