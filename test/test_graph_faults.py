@@ -34,13 +34,13 @@ def test_killed_controller_then_killed_recorder(tmp_path):
     thor-bag-recover makes it complete."""
     before = shm_files()
     out = tmp_path / "faults"
-    proc = launch(out, "--duration", 3.0, "--chunk-size", 16384, "--command-timeout", 0.1, "--timeout", 120,
+    proc = launch(out, "--duration", 6.0, "--chunk-size", 16384, "--command-timeout", 0.1, "--timeout", 120,
                   "--drain", 8.0, "--domain-id", private_domain())
     try:
         pids = _pids(out)
         logs = Path(str(out) + ".logs")
         wait_for_text(logs / "sim.log", "lockstep run of")
-        time.sleep(0.8)
+        time.sleep(0.3)  # ~1 s of the 6 s flight at 2-5x real time
         kill(pids[topics_ext.NODE_CONTROLLER])
         # the flight goes on to its end; the recorder (kept by --drain) is killed after it
         wait_for_text(logs / "sim.log", "thor_sim summary")
@@ -57,7 +57,7 @@ def test_killed_controller_then_killed_recorder(tmp_path):
     summary = summary_line(stdout, "thor-launch")
     sim = summary["nodes"][topics_ext.NODE_SIM]
     assert summary["exit_codes"][topics_ext.NODE_SIM] == 0
-    assert sim["sim_time_s"] == pytest.approx(3.0) and sim["command_timeouts"] > 0
+    assert sim["sim_time_s"] == pytest.approx(6.0) and sim["command_timeouts"] > 0
     # killed: no metadata.yaml, the MCAP has no footer; what is read stops at a chunk
     assert not (out / "metadata.yaml").exists()
     r = read_recording(out)

@@ -138,3 +138,40 @@ def test_status_values_formats_dataclass_fields():
 
     vals = dict(convert.status_values(YawRateStatus(output=0.5, saturated=True)))
     assert vals["output"] == "0.5" and vals["saturated"] == "True"
+
+
+@pytest.mark.parametrize("seed", [5, 6])
+def test_what_the_nodes_publish_raw_is_the_message_rclpy_would_send(seed):
+    """to_wire's bytes deserialise (rclpy) to the message to_msg builds, field by field, and
+    from_wire decodes rclpy's serialisation of it to the same sample: publishing raw changes
+    nothing a subscriber sees."""
+    rng = np.random.default_rng(seed)
+    topic_of = {ImuSample: names.TOPIC_IMU, MagSample: names.TOPIC_MAG, PoseSample: names.TOPIC_MOCAP_POSE,
+                ActuatorSample: names.TOPIC_ACTUATORS, OdomSample: names.TOPIC_GROUND_TRUTH,
+                ClockSample: names.TOPIC_CLOCK}
+    for s in _samples(rng):
+        wire, msg = convert.to_wire(s), convert.to_msg(s)
+        assert isinstance(wire, bytes)
+        assert deserialize_message(wire, type(msg)) == msg
+        _close(s, convert.from_wire(topic_of[type(s)], serialize_message(msg)))
+    for tick in (convert.SimTick(4_000_000, 2_000_000, -1, 0, lockstep=False),
+                 convert.SimTick(-5, int(rng.integers(0, 2**62)), 3, 4, True)):
+        wire = convert.to_wire(tick)
+        assert deserialize_message(wire, type(convert.to_msg(tick))) == convert.to_msg(tick)
+        assert convert.from_wire(topics_ext.TOPIC_SIM_TICK, serialize_message(convert.to_msg(tick))) == tick
+    # the rare types still go as messages
+    mode = ModeSample(1, "HOVER")
+    assert convert.to_wire(mode) == convert.to_msg(mode)
+
+
+def test_a_tick_with_a_layout_or_the_wrong_length_is_decoded_or_refused():
+    from std_msgs.msg import Int64MultiArray, MultiArrayDimension
+    m = Int64MultiArray(data=[1, 2, 3, 4, 1])
+    m.layout.dim = [MultiArrayDimension(label="x", size=5, stride=5)]
+    assert convert.decode_tick(serialize_message(m)) == convert.SimTick(1, 2, 3, 4, True)
+    with pytest.raises(ValueError, match="5 values"):
+        convert.decode_tick(serialize_message(Int64MultiArray(data=[1, 2])))
+    with pytest.raises(ValueError, match="Int64MultiArray"):
+        convert.decode_tick(b"\x00\x01\x00\x00\x01")
+    with pytest.raises(ValueError):
+        convert.from_wire(names.TOPIC_IMU, b"\x00\x01\x00\x00" + b"\x00" * 7)

@@ -326,3 +326,30 @@ def test_a_failing_extra_physics_model_stops_the_flight_naming_it(ctx, tmp_path)
         _fly(ctx, tmp_path / "x", SimNodeConfig(duration_s=2.0, extra_physics=("plugins_for_tests:raises_after_one_second",)))
     r = read_recording(tmp_path / "x")  # what was recorded before the failure stays readable
     assert not r.truncated and r.imu.t[-1] == pytest.approx(1.0, abs=0.01)
+
+
+def test_malformed_raw_messages_are_dropped_and_counted_not_fatal(ctx):
+    """The simulator and the controller subscribe raw: a payload that does not decode is
+    dropped, counted and logged, and the next good message is used."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Int64MultiArray
+
+    sim = SimNode(SimNodeConfig(duration_s=0.1, min_subscribers=0), context=ctx)
+    ctl = ControllerNode(ControllerNodeConfig(sensor_qos="reliable"), context=ctx)
+    try:
+        sim._on_command(b"\x00\x01\x00\x00garbage")
+        assert sim.bad_commands == 1 and sim.commands_received == 0
+        good = convert.to_wire(convert.ActuatorSample(0, (0.5, 0.5, 0.0, 0.0, 0.26, 0.26)))
+        sim._on_command(good)
+        assert sim.commands_received == 1 and sim.command_for(0) is not None
+        handler = ctl._raw_handler(topics_ext.TOPIC_SIM_TICK, ctl._on_tick)
+        handler(serialize_message(Int64MultiArray(data=[1, 2])))
+        handler(b"\x00\x01")
+        assert ctl.bad_messages == {topics_ext.TOPIC_SIM_TICK: 2}
+        assert ctl.loop.pending is None
+        handler(convert.to_wire(SimTick(4_000_000, -1, -1, -1, True)))
+        assert ctl.loop.computed == 1  # a tick naming no samples is computed at once
+        assert ctl.summary()["bad_messages"] == {topics_ext.TOPIC_SIM_TICK: 2}
+    finally:
+        sim.destroy_node()
+        ctl.destroy_node()

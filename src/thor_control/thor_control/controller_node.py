@@ -131,6 +131,11 @@ def build_controller(cfg: ControllerNodeConfig, p: VehicleParams | None = None) 
     return ctrl
 
 
+def _same_values(a: Sequence[float], b: Sequence[float]) -> bool:
+    """Element-wise equal, NaN equal to NaN (a setpoint's free axes)."""
+    return len(a) == len(b) and all(x == y or (x != x and y != y) for x, y in zip(a, b))
+
+
 def body_rate_setpoint(controller: Any, t: float) -> tuple[float, float, float] | None:
     """The controller's body-rate setpoint (rad/s, NaN on free axes), if it exposes one.
 
@@ -422,12 +427,12 @@ class ControllerNode(Node):
                                 topics_ext.TOPIC_SETPOINT_BODY_RATE, topics_ext.TOPIC_DIAGNOSTICS)}
         sensor_qos = qos.SENSOR_SUB_RELIABLE if cfg.sensor_qos == "reliable" else qos.SENSOR_SUB
         sub = self.create_subscription
-        sub(convert.topic_class(names.TOPIC_IMU), names.TOPIC_IMU,
-            lambda m: self._on_sensor(self.loop.on_imu, convert.imu_from_msg(m)), sensor_qos)
-        sub(convert.topic_class(names.TOPIC_MAG), names.TOPIC_MAG,
-            lambda m: self._on_sensor(self.loop.on_mag, convert.mag_from_msg(m)), sensor_qos)
-        sub(convert.topic_class(names.TOPIC_MOCAP_POSE), names.TOPIC_MOCAP_POSE,
-            lambda m: self._on_sensor(self.loop.on_pose, convert.pose_from_msg(m)), sensor_qos)
+        # Sensors and the tick arrive raw and are decoded by the project's codec
+        # (convert.from_wire: ~10 us a message against ~65 us through rclpy's messages).
+        self.bad_messages: dict[str, int] = {}
+        for topic, store in ((names.TOPIC_IMU, self.loop.on_imu), (names.TOPIC_MAG, self.loop.on_mag),
+                             (names.TOPIC_MOCAP_POSE, self.loop.on_pose)):
+            sub(convert.topic_class(topic), topic, self._raw_handler(topic, store), sensor_qos, raw=True)
         self._tick_sub: Any = None
         if cfg.follow_sequencer:
             self._setpoint_sub = sub(convert.topic_class(topics_ext.TOPIC_SEQUENCER_SETPOINT),
@@ -446,8 +451,24 @@ class ControllerNode(Node):
         self.create_timer(0.01, self._poll)
 
     def _subscribe_tick(self) -> None:
-        self._tick_sub = self.create_subscription(convert.topic_class(topics_ext.TOPIC_SIM_TICK),
-                                                  topics_ext.TOPIC_SIM_TICK, self._on_tick, qos.COMMAND)
+        self._tick_sub = self.create_subscription(
+            convert.topic_class(topics_ext.TOPIC_SIM_TICK), topics_ext.TOPIC_SIM_TICK,
+            self._raw_handler(topics_ext.TOPIC_SIM_TICK, self._on_tick), qos.COMMAND, raw=True)
+
+    def _raw_handler(self, topic: str, store: Callable[[Any], None]) -> Callable[[bytes], None]:
+        """A raw-subscription callback: decode, store, poll; a malformed payload is dropped,
+        counted in ``bad_messages`` and logged once per topic."""
+        def handle(payload: bytes) -> None:
+            try:
+                sample = convert.from_wire(topic, payload)
+            except ValueError as exc:
+                n = self.bad_messages[topic] = self.bad_messages.get(topic, 0) + 1
+                if n == 1:
+                    self.get_logger().error(f"{topic}: dropped a malformed message ({exc})")
+                return
+            store(sample)
+            self._poll()
+        return handle
 
     def _on_phase_setpoint(self, msg: Any) -> None:
         self.loop.on_phase_setpoint(convert.phase_setpoint_from_msg(msg))
@@ -460,16 +481,11 @@ class ControllerNode(Node):
                 and self.count_subscribers(topic) >= 1 + self.cfg.sequencer_min_subscribers)
 
     def _publish(self, topic: str, sample: Any) -> None:
-        self._pubs[topic].publish(convert.to_msg(sample))
+        self._pubs[topic].publish(convert.to_wire(sample))
         self.published[topic] = self.published.get(topic, 0) + 1
 
-    def _on_sensor(self, store: Callable[[Any], None], sample: Any) -> None:
-        store(sample)
-        self._poll()
-
-    def _on_tick(self, msg: Any) -> None:
-        self.loop.on_tick(convert.tick_from_msg(msg), time.monotonic())
-        self._poll()
+    def _on_tick(self, tick: SimTick) -> None:
+        self.loop.on_tick(tick, time.monotonic())
 
     def _on_transition_request(self, _msg: Any) -> None:
         if self.cfg.follow_sequencer:
@@ -497,7 +513,7 @@ class ControllerNode(Node):
                 self._publish(names.TOPIC_MODE, ModeSample(command.stamp_ns, self._mode))
         self._publish(names.TOPIC_ACTUATORS, command)
         sp = body_rate_setpoint(self.loop.controller, command.stamp_ns * 1e-9)
-        if sp is not None and (self._setpoint is None or not np.array_equal(sp, self._setpoint, equal_nan=True)):
+        if sp is not None and (self._setpoint is None or not _same_values(sp, self._setpoint)):
             self._setpoint = sp
             self._publish(topics_ext.TOPIC_SETPOINT_BODY_RATE, BodyRateSetpoint(command.stamp_ns, sp))
         if command.stamp_ns >= self._next_diag_ns:
@@ -522,6 +538,7 @@ class ControllerNode(Node):
         return {"node": topics_ext.NODE_CONTROLLER, "published": dict(self.published),
                 "computed": self.loop.computed, "late_ticks": self.loop.late_ticks,
                 "skipped_ticks": self.loop.skipped_ticks, "mode": self._mode,
+                "bad_messages": dict(self.bad_messages),
                 "transition_requests": self.transition_requests,
                 "wall_time_s": time.monotonic() - self._wall0}
 

@@ -304,15 +304,26 @@ class SimNode(Node):
         self._command: np.ndarray | None = None
         self._command_stamp_ns = -1
         self.commands_received = 0
+        self.bad_commands = 0
+        # Raw: the command is decoded by the project's codec (convert.from_wire), not rclpy.
         self.create_subscription(convert.topic_class(names.TOPIC_ACTUATORS), names.TOPIC_ACTUATORS,
-                                 self._on_command, qos.COMMAND)
+                                 self._on_command, qos.COMMAND, raw=True)
         self._next_diag_ns = 0
+        self._held: list[tuple[str, Any]] = []  # published after the next tick (lockstep)
         self._wall0 = time.monotonic()
         self.flight_wall_s = 0.0
+        self.flight_cpu_s = 0.0
+        self.command_wait_s = 0.0  # lockstep: wall time spent waiting for commands
 
     # -- messages ------------------------------------------------------------------------
-    def _on_command(self, msg: Any) -> None:
-        sample = convert.actuators_from_msg(msg)
+    def _on_command(self, payload: bytes) -> None:
+        try:
+            sample = convert.from_wire(names.TOPIC_ACTUATORS, payload)
+        except ValueError as exc:  # malformed: dropped, counted, said once
+            self.bad_commands += 1
+            if self.bad_commands == 1:
+                self.get_logger().error(f"{names.TOPIC_ACTUATORS}: dropped a malformed command ({exc})")
+            return
         self.commands_received += 1
         if sample.stamp_ns < self._command_stamp_ns:
             self.stale_commands += 1
@@ -322,15 +333,28 @@ class SimNode(Node):
 
     def publish(self, topic: str, sample: Any) -> None:
         """Publish a sample (or project type) on ``topic`` and count it."""
-        self._pubs[topic].publish(convert.to_msg(sample))
+        self._pubs[topic].publish(convert.to_wire(sample))
         self.published[topic] += 1
 
     def publish_tick(self) -> SimTick:
-        """Publish ``/clock`` and the tick of the current sim time."""
+        """Publish the tick of the current sim time, then ``/clock`` and what
+        :meth:`advance` held back (ground truth, diagnostics).
+
+        In lockstep the controller waits for the tick: what it does not read goes after it,
+        so that the simulator publishes it while the controller computes (the two run on
+        different cores) instead of on the round trip.
+        """
         tick = self.core.tick(self.lockstep)
-        self.publish(names.TOPIC_CLOCK, ClockSample(tick.stamp_ns))
         self.publish(topics_ext.TOPIC_SIM_TICK, tick)
+        self.publish(names.TOPIC_CLOCK, ClockSample(tick.stamp_ns))
+        self.flush_held()
         return tick
+
+    def flush_held(self) -> None:
+        """Publish the samples :meth:`advance` held back, in their order."""
+        held, self._held = self._held, []
+        for topic, sample in held:
+            self.publish(topic, sample)
 
     def command_for(self, stamp_ns: int) -> np.ndarray | None:
         """The command received for the tick at ``stamp_ns``, or None (not yet)."""
@@ -343,7 +367,10 @@ class SimNode(Node):
     def advance(self, command: np.ndarray, n_steps: int) -> None:
         """Step the core and publish what it sampled."""
         for topic, sample in self.core.step(command, n_steps):
-            self.publish(topic, sample)
+            if self.lockstep and topic == names.TOPIC_GROUND_TRUTH:
+                self._held.append((topic, sample))
+            else:
+                self.publish(topic, sample)
         self._maybe_diagnose()
 
     def graph_ready(self) -> bool:
@@ -381,10 +408,11 @@ class SimNode(Node):
         """What the run did: messages published per topic, timeouts, guard report."""
         return {"node": topics_ext.NODE_SIM, "mode": self.cfg.mode, "sim_time_s": self.core.sim.t,
                 "ticks": self.core.tick_index, "wall_time_s": time.monotonic() - self._wall0,
-                "flight_wall_s": self.flight_wall_s,
+                "flight_wall_s": self.flight_wall_s, "flight_cpu_s": self.flight_cpu_s,
+                "command_wait_s": self.command_wait_s,
                 "sim_time_factor": self.core.sim.t / self.flight_wall_s if self.flight_wall_s > 0 else None,
                 "published": dict(self.published), "command_timeouts": self.timeouts,
-                "stale_commands": self.stale_commands, "late_steps": self.late_steps,
+                "stale_commands": self.stale_commands, "bad_commands": self.bad_commands, "late_steps": self.late_steps,
                 "max_lag_ms": self.max_lag_s * 1e3, "command_report": self.core.sim.guard.report()}
 
     def _maybe_diagnose(self) -> None:
@@ -397,9 +425,11 @@ class SimNode(Node):
                   ("command_timeouts", str(s["command_timeouts"])),
                   ("stale_commands", str(s["stale_commands"])), ("late_steps", str(s["late_steps"])),
                   ("command_report", json.dumps(s["command_report"])))
-        self.publish(topics_ext.TOPIC_DIAGNOSTICS,
+        self._held.append((topics_ext.TOPIC_DIAGNOSTICS,
                      convert.Diagnostic(self.core.stamp_ns, topics_ext.NODE_SIM, level,
-                                        f"{self.cfg.mode} at t = {s['sim_time_s']:.2f} s", values))
+                                        f"{self.cfg.mode} at t = {s['sim_time_s']:.2f} s", values)))
+        if not self.lockstep:
+            self.flush_held()
 
 
 # =======================================================================================
@@ -443,12 +473,14 @@ def run_lockstep(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
         received = node.commands_received
         deadline = time.monotonic() + (timeout if in_a_row < LOST_AFTER else 0.0)
         command = node.command_for(tick.stamp_ns)
+        t_wait = time.monotonic()
         while command is None and not should_stop():
             remaining = deadline - time.monotonic()
             executor.spin_once(timeout_sec=min(max(remaining, 0.0), 0.1))
             command = node.command_for(tick.stamp_ns)
             if remaining <= 0:
                 break
+        node.command_wait_s += time.monotonic() - t_wait
         if command is None:
             if should_stop():
                 break
@@ -460,6 +492,7 @@ def run_lockstep(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
         node.advance(command, core.steps_per_tick)
     if core.done:  # /clock reaches duration_s; no tick: no command is wanted any more
         node.publish(names.TOPIC_CLOCK, ClockSample(core.stamp_ns))
+    node.flush_held()
 
 
 def run_realtime(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
@@ -494,11 +527,12 @@ def run_realtime(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
 
 def run_flight(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
     """Run the node's mode to its duration (or a stop); the wall time goes in the summary."""
-    t0 = time.monotonic()
+    t0, cpu0 = time.monotonic(), time.process_time()
     try:
         (run_lockstep if node.lockstep else run_realtime)(node, executor, should_stop)
     finally:
         node.flight_wall_s = time.monotonic() - t0
+        node.flight_cpu_s = time.process_time() - cpu0
 
 
 def flush_publishers(node: SimNode, timeout_s: float = 2.0) -> None:
@@ -563,7 +597,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                       file=sys.stderr)
                 code = 3
             flush_publishers(node)
-        summary = node.summary()
+        summary = {**node.summary(), "cpu_s": time.process_time()}  # process CPU, start-up included
         print("thor_sim summary " + json.dumps(summary), flush=True)
         if node.cfg.summary_file:
             with open(node.cfg.summary_file, "w", encoding="utf-8") as f:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Final
@@ -33,7 +34,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, MagneticField
 from std_msgs.msg import Int64MultiArray, String
 
-from thor_msgs_py import cdr
+from thor_msgs_py import cdr, names
 from thor_msgs_py.names import ACTUATOR_NAMES, BODY_FRAME, FLIGHT_MODES, WORLD_FRAME
 from thor_msgs_py.samples import (
     ActuatorSample,
@@ -45,7 +46,7 @@ from thor_msgs_py.samples import (
     PoseSample,
     Sample,
 )
-from thor_msgs_py.topics_ext import ALL_TOPIC_TYPES
+from thor_msgs_py.topics_ext import ALL_TOPIC_TYPES, TOPIC_SIM_TICK
 
 _NS: Final = 1_000_000_000
 
@@ -518,3 +519,93 @@ def status_values(status: Any) -> tuple[tuple[str, str], ...]:
         elif isinstance(v, float):
             out.append((str(k), f"{v:.6g}" if math.isfinite(v) else str(v)))
     return tuple(out)
+
+
+# ---------------------------------------------------------------------------------------
+# The wire: CDR bytes published and subscribed raw (the lockstep hot path)
+#
+# rclpy's message path costs ~25 us to build an Imu message in Python plus its C
+# conversion on publish, and ~65 us to deserialise and convert one on receipt; the codec
+# of :mod:`thor_msgs_py.cdr` packs one in ~1 us and unpacks it in ~10 us. The nodes publish
+# these bytes (``Publisher.publish`` takes serialised bytes) and subscribe raw; what goes
+# on the wire deserialises to the same message (tested against rclpy's serialiser).
+
+# Int64MultiArray with an empty layout: dim[] count 0, data_offset 0, data[] count 5,
+# four bytes of padding to align the int64 elements, then the five values.
+_TICK = struct.Struct("<4sIII4x5q")
+_TICK_ENCAP = b"\x00\x01\x00\x00"
+
+
+def encode_tick(s: SimTick) -> bytes:
+    """CDR payload (``std_msgs/Int64MultiArray``) of a :class:`SimTick`."""
+    return _TICK.pack(_TICK_ENCAP, 0, 0, 5, s.stamp_ns, s.imu_ns, s.mag_ns, s.pose_ns, int(s.lockstep))
+
+
+def decode_tick(payload: bytes) -> SimTick:
+    """:class:`SimTick` of a CDR ``std_msgs/Int64MultiArray`` payload.
+
+    The fixed layout :func:`encode_tick` writes is unpacked directly; anything else (a
+    layout with dimensions, another publisher's padding) goes through rclpy's deserialiser.
+
+    Raises
+    ------
+    ValueError
+        If the payload is not an Int64MultiArray or ``data`` does not hold 5 values.
+    """
+    if len(payload) == _TICK.size:
+        encap, n_dim, _offset, n, *d = _TICK.unpack(payload)
+        if encap == _TICK_ENCAP and n_dim == 0 and n == 5:
+            return SimTick(d[0], d[1], d[2], d[3], bool(d[4]))
+    from rclpy.serialization import deserialize_message
+
+    try:
+        msg = deserialize_message(payload, Int64MultiArray)
+    except Exception as exc:  # rclpy raises its own RCLError types
+        raise ValueError(f"SimTick: not a std_msgs/Int64MultiArray payload ({exc})") from None
+    return tick_from_msg(msg)
+
+
+def to_wire(obj: Sample | SimTick | BodyRateSetpoint | Diagnostic | PhaseSetpoint) -> Any:
+    """What a node publishes for ``obj``: CDR bytes where the codec has the type, else the
+    rclpy message (:func:`to_msg`: mode, setpoints, diagnostics, the rare topics).
+
+    Raises
+    ------
+    TypeError
+        If there is no converter for ``obj``'s class.
+    ValueError
+        If a value does not fit its wire type.
+    """
+    if type(obj) is SimTick:
+        return encode_tick(obj)
+    if type(obj) in _WIRE_ENCODED:
+        return cdr.encode(obj)  # type: ignore[arg-type]
+    return to_msg(obj)
+
+
+_WIRE_ENCODED: Final = frozenset({ImuSample, MagSample, PoseSample, ActuatorSample, OdomSample, ClockSample})
+
+#: Decoders of the raw subscriptions, by topic: payload bytes -> sample.
+WIRE_DECODERS: Final[dict[str, Any]] = {
+    names.TOPIC_IMU: cdr.decode_imu,
+    names.TOPIC_MAG: cdr.decode_mag,
+    names.TOPIC_MOCAP_POSE: cdr.decode_pose,
+    names.TOPIC_ACTUATORS: cdr.decode_actuators,
+    names.TOPIC_GROUND_TRUTH: cdr.decode_odom,
+    names.TOPIC_CLOCK: cdr.decode_clock,
+    TOPIC_SIM_TICK: decode_tick,
+}
+
+
+def from_wire(topic: str, payload: bytes) -> Any:
+    """The sample of a raw payload received on ``topic`` (a key of :data:`WIRE_DECODERS`).
+
+    Raises
+    ------
+    KeyError
+        If ``topic`` is not subscribed raw.
+    ValueError
+        If the payload is malformed (:class:`~thor_msgs_py.cdr.RecordingError` or the
+        tick's ValueError), naming the type and what is wrong.
+    """
+    return WIRE_DECODERS[topic](payload)

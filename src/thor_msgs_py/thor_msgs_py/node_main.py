@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import signal
 import sys
+import time
 from typing import Any, Callable, Sequence
 
 
@@ -40,7 +41,7 @@ def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], A
         executor.add_node(node)
         while not stop["flag"]:
             executor.spin_once(timeout_sec=0.1)
-        summary = node.summary()
+        summary = {**node.summary(), "cpu_s": time.process_time()}  # process CPU, start-up included
         print(f"{summary_name} summary " + json.dumps(summary), flush=True)
         if node.cfg.summary_file:
             with open(node.cfg.summary_file, "w", encoding="utf-8") as f:

@@ -6,17 +6,18 @@ The rule (docs/nodes.md, "QoS"):
   Consumers that only want the newest sample subscribe :data:`SENSOR_SUB`
   (best effort, keep last 10): it matches a best-effort hardware driver as well as the
   simulator, and a late sample is simply superseded. The *simulator* offers
-  :data:`SENSOR_PUB` (reliable, keep last 100): a reliable writer serves best-effort
+  :data:`SENSOR_PUB` (reliable, keep last :data:`PUB_DEPTH`): a reliable writer serves best-effort
   readers too, and lets a reliable reader (the recorder, a lockstep controller) lose
   nothing.
 * **Commands and the lockstep tick** (``/thor/actuators``, ``/thor/sim/tick``,
   ``/thor/command/transition``, the sequencer's ``/thor/sequencer/setpoint``):
-  :data:`COMMAND` (reliable, keep last 10). A lost command is a control error, not noise.
+  :data:`COMMAND` (reliable, keep last 10) to subscribe, :data:`COMMAND_PUB` (keep last
+  :data:`PUB_DEPTH`) to publish. A lost command is a control error, not noise.
 * **Mode** (``/thor/mode``): :data:`LATCHED` (reliable, transient local, keep last 1), so
   a node that starts late still learns the current mode.
-* **/clock**: :data:`CLOCK_PUB` (reliable, keep last 100) for the simulator and player;
+* **/clock**: :data:`CLOCK_PUB` (reliable, keep last :data:`PUB_DEPTH`) for the simulator and player;
   rclpy's own time source subscribes best effort, which matches.
-* **Diagnostics**: :data:`DIAGNOSTICS` (reliable, keep last 10).
+* **Diagnostics**: :data:`DIAGNOSTICS` (reliable, keep last 100).
 * **Recorder**: :data:`RECORD_SUB` asks *best available* reliability and durability, so it
   becomes reliable (and transient local) where every publisher offers it, best effort where
   one does not (the rosbag2 approach). Depth 10000: the reader's history holds what
@@ -44,19 +45,29 @@ SENSOR_SUB: Final = QoSProfile(history=_KEEP_LAST, depth=10,
 SENSOR_SUB_RELIABLE: Final = QoSProfile(history=_KEEP_LAST, depth=100,
                                         reliability=QoSReliabilityPolicy.RELIABLE,
                                         durability=QoSDurabilityPolicy.VOLATILE)
-SENSOR_PUB: Final = QoSProfile(history=_KEEP_LAST, depth=100,
+#: History of every reliable THOR writer. A reliable KEEP_LAST writer overwrites its oldest
+#: sample when the history is full, acknowledged or not: the depth is how far a reader
+#: (the recorder, descheduled on a loaded machine) may fall behind before it loses
+#: messages. 2000 is 4 s of IMU, 8 s of ticks in sim time; at 5x real time, 0.8 s of wall.
+PUB_DEPTH: Final = 2000
+
+SENSOR_PUB: Final = QoSProfile(history=_KEEP_LAST, depth=PUB_DEPTH,
                                reliability=QoSReliabilityPolicy.RELIABLE,
                                durability=QoSDurabilityPolicy.VOLATILE)
 COMMAND: Final = QoSProfile(history=_KEEP_LAST, depth=10,
                             reliability=QoSReliabilityPolicy.RELIABLE,
                             durability=QoSDurabilityPolicy.VOLATILE)
+#: What a THOR node offers on a command-like topic (:data:`COMMAND` with a deep history).
+COMMAND_PUB: Final = QoSProfile(history=_KEEP_LAST, depth=PUB_DEPTH,
+                                reliability=QoSReliabilityPolicy.RELIABLE,
+                                durability=QoSDurabilityPolicy.VOLATILE)
 LATCHED: Final = QoSProfile(history=_KEEP_LAST, depth=1,
                             reliability=QoSReliabilityPolicy.RELIABLE,
                             durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_PUB: Final = QoSProfile(history=_KEEP_LAST, depth=100,
+CLOCK_PUB: Final = QoSProfile(history=_KEEP_LAST, depth=PUB_DEPTH,
                               reliability=QoSReliabilityPolicy.RELIABLE,
                               durability=QoSDurabilityPolicy.VOLATILE)
-DIAGNOSTICS: Final = QoSProfile(history=_KEEP_LAST, depth=10,
+DIAGNOSTICS: Final = QoSProfile(history=_KEEP_LAST, depth=100,
                                 reliability=QoSReliabilityPolicy.RELIABLE,
                                 durability=QoSDurabilityPolicy.VOLATILE)
 RECORD_SUB: Final = QoSProfile(history=_KEEP_LAST, depth=10000,
@@ -68,11 +79,11 @@ SENSOR_TOPICS: Final = (names.TOPIC_IMU, names.TOPIC_MAG, names.TOPIC_MOCAP_POSE
 
 PUBLISHER_QOS: Final = {
     **{t: SENSOR_PUB for t in SENSOR_TOPICS},
-    names.TOPIC_ACTUATORS: COMMAND,
-    topics_ext.TOPIC_SIM_TICK: COMMAND,
-    topics_ext.TOPIC_SETPOINT_BODY_RATE: COMMAND,
-    topics_ext.TOPIC_TRANSITION_REQUEST: COMMAND,
-    topics_ext.TOPIC_SEQUENCER_SETPOINT: COMMAND,
+    names.TOPIC_ACTUATORS: COMMAND_PUB,
+    topics_ext.TOPIC_SIM_TICK: COMMAND_PUB,
+    topics_ext.TOPIC_SETPOINT_BODY_RATE: COMMAND_PUB,
+    topics_ext.TOPIC_TRANSITION_REQUEST: COMMAND_PUB,
+    topics_ext.TOPIC_SEQUENCER_SETPOINT: COMMAND_PUB,
     names.TOPIC_MODE: LATCHED,
     names.TOPIC_CLOCK: CLOCK_PUB,
     topics_ext.TOPIC_DIAGNOSTICS: DIAGNOSTICS,
@@ -81,8 +92,8 @@ PUBLISHER_QOS: Final = {
 
 
 def publisher_qos(topic: str) -> QoSProfile:
-    """QoS a THOR publisher offers on ``topic`` (:data:`COMMAND` for a topic not listed)."""
-    return PUBLISHER_QOS.get(topic, COMMAND)
+    """QoS a THOR publisher offers on ``topic`` (:data:`COMMAND_PUB` for a topic not listed)."""
+    return PUBLISHER_QOS.get(topic, COMMAND_PUB)
 
 
 def describe(profile: QoSProfile) -> str:

@@ -286,7 +286,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 next_discovery = time.monotonic() + node.cfg.discovery_period_s
         drain(node, executor)
         node.sink.close()
-        summary = node.summary()
+        summary = {**node.summary(), "cpu_s": time.process_time()}  # process CPU, start-up included
         print("thor_recorder summary " + json.dumps(summary), flush=True)
         if node.cfg.summary_file:
             with open(node.cfg.summary_file, "w", encoding="utf-8") as f:
