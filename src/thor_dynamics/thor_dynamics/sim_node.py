@@ -576,6 +576,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         try:
             node = SimNode()
+            cpu_started = time.process_time()  # CPU of imports and start-up, excluded below
         except (ParameterError, ValueError, FileNotFoundError, ExtraPhysicsError, SimulationError) as exc:
             print(f"thor-sim-node: {exc}", file=sys.stderr)
             return 2
@@ -597,7 +598,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                       file=sys.stderr)
                 code = 3
             flush_publishers(node)
-        summary = {**node.summary(), "cpu_s": time.process_time()}  # process CPU, start-up included
+        summary = {**node.summary(), "cpu_s": time.process_time() - cpu_started}  # process CPU after start-up
         print("thor_sim summary " + json.dumps(summary), flush=True)
         if node.cfg.summary_file:
             with open(node.cfg.summary_file, "w", encoding="utf-8") as f:

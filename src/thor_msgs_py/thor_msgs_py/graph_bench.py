@@ -54,6 +54,17 @@ def _lost(summary: dict[str, Any]) -> tuple[int, int, dict[str, int]]:
     return sum(published.values()), sum(recorded.values()), lost
 
 
+def cpu_line(summary: dict[str, Any]) -> str:
+    """Process CPU per node after its start-up (imports, node creation) against its wall time, one line."""
+    parts = []
+    for name, node in summary["nodes"].items():
+        if not node or "cpu_s" not in node:
+            continue
+        wall = node.get("wall_time_s") or float("nan")
+        parts.append(f"{name} {node['cpu_s']:.2f} s ({100 * node['cpu_s'] / wall:.0f} % of {wall:.1f} s)")
+    return "CPU per node after start-up (process CPU, % of the node's wall time): " + ", ".join(parts)
+
+
 def sink_throughput(n: int = 50_000) -> tuple[float, float]:
     """Raw IMU messages per second and MB/s written by the recorder core alone."""
     from thor_msgs_py.record import RecorderConfig, RecordingSink
@@ -133,6 +144,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{pub} messages published, {got} recorded, lost {lost or 0}")
         print(f"recorder in the lockstep flight: {got / sim['flight_wall_s']:.0f} messages/s "
               f"({rec['bytes'] / sim['flight_wall_s'] / 1e6:.2f} MB/s) sustained")
+        print(f"lockstep simulator: {1e6 * sim['flight_cpu_s'] / sim['ticks']:.0f} us CPU and "
+              f"{1e6 * sim['command_wait_s'] / sim['ticks']:.0f} us waiting for the command per control tick")
+        print("lockstep " + cpu_line(ls))
         rt = _flight(Path(tmp) / "realtime", "realtime", args.realtime_s, args.domain_id)
         sim = rt["nodes"][topics_ext.NODE_SIM]
         ctl = rt["nodes"][topics_ext.NODE_CONTROLLER]
@@ -141,6 +155,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{got} recorded, lost {pub - got} {lost or ''}; late steps {sim['late_steps']} "
               f"(max lag {sim.get('max_lag_ms', float('nan')):.1f} ms); "
               f"commands {ctl['computed']} for {sim['ticks']} ticks (skipped {ctl['skipped_ticks']})")
+        print("realtime " + cpu_line(rt))
     rate, mb = sink_throughput()
     print(f"recorder core alone: {rate:.0f} raw messages/s ({mb:.1f} MB/s of IMU payloads)")
     for name, r in executor_throughput().items():

@@ -34,6 +34,7 @@ def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], A
     try:
         try:
             node = make_node()
+            cpu_started = time.process_time()  # CPU of imports and start-up, excluded below
         except startup_errors as exc:
             print(f"{prog}: {exc}", file=sys.stderr)
             return 2
@@ -41,7 +42,7 @@ def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], A
         executor.add_node(node)
         while not stop["flag"]:
             executor.spin_once(timeout_sec=0.1)
-        summary = {**node.summary(), "cpu_s": time.process_time()}  # process CPU, start-up included
+        summary = {**node.summary(), "cpu_s": time.process_time() - cpu_started}  # process CPU after start-up
         print(f"{summary_name} summary " + json.dumps(summary), flush=True)
         if node.cfg.summary_file:
             with open(node.cfg.summary_file, "w", encoding="utf-8") as f:

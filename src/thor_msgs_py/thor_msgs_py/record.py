@@ -270,6 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         try:
             node = RecorderNode()
+            cpu_started = time.process_time()  # CPU of imports and start-up, excluded below
         except (ParameterError, FileExistsError, OSError, ValueError) as exc:
             print(f"thor-record: {exc}", file=sys.stderr)
             return 2
@@ -286,7 +287,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 next_discovery = time.monotonic() + node.cfg.discovery_period_s
         drain(node, executor)
         node.sink.close()
-        summary = {**node.summary(), "cpu_s": time.process_time()}  # process CPU, start-up included
+        summary = {**node.summary(), "cpu_s": time.process_time() - cpu_started}  # process CPU after start-up
         print("thor_recorder summary " + json.dumps(summary), flush=True)
         if node.cfg.summary_file:
             with open(node.cfg.summary_file, "w", encoding="utf-8") as f:
