@@ -337,16 +337,18 @@ class SimNode(Node):
         self.published[topic] += 1
 
     def publish_tick(self) -> SimTick:
-        """Publish the tick of the current sim time, then ``/clock`` and what
-        :meth:`advance` held back (ground truth, diagnostics).
+        """Publish ``/clock`` and the tick of the current sim time, then what :meth:`advance`
+        held back (ground truth, diagnostics).
 
         In lockstep the controller waits for the tick: what it does not read goes after it,
         so that the simulator publishes it while the controller computes (the two run on
-        different cores) instead of on the round trip.
+        different cores) instead of on the round trip. ``/clock`` stays before the tick: the
+        recorder logs the unstamped ``/thor/mode`` a tick's command changes at the newest
+        ``/clock`` it holds, which should be that tick's.
         """
         tick = self.core.tick(self.lockstep)
-        self.publish(topics_ext.TOPIC_SIM_TICK, tick)
         self.publish(names.TOPIC_CLOCK, ClockSample(tick.stamp_ns))
+        self.publish(topics_ext.TOPIC_SIM_TICK, tick)
         self.flush_held()
         return tick
 
