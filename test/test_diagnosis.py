@@ -478,3 +478,28 @@ def test_rollouts_from_the_consistent_initial_state_track_the_truth_better(null_
     assert new["attitude"] < sg["attitude"]
     with pytest.raises(ValueError):
         short_horizon(d, d.opts, f, initial="oracle")
+
+
+def test_a_rival_is_ambiguous_only_if_the_rollouts_cannot_tell_it_from_the_winner(null_diagnoser):
+    """A rival that misses the output-error gate is listed as ambiguous only when its
+    per-segment rollout RMSE in the winner's own channels is within the paired noise."""
+    from types import SimpleNamespace
+
+    d = null_diagnoser
+    rng = np.random.default_rng(2)
+    win = 1e-3 + 1e-4 * rng.standard_normal(12)
+    best, close, far = (SimpleNamespace() for _ in range(3))
+    saved = dict(d._sh_after)
+    try:
+        d._sh_after[id(best)] = {"segments": 12, "per_segment": {"attitude": list(win)}}
+        # within noise: the paired differences scatter about zero
+        d._sh_after[id(close)] = {"segments": 12, "per_segment": {"attitude": list(win + 2e-5 * rng.standard_normal(12))}}
+        # consistently 5 % worse on every segment
+        d._sh_after[id(far)] = {"segments": 12, "per_segment": {"attitude": list(win * 1.05)}}
+        chk = {"own_channels": ["attitude"]}
+        assert d._rollouts_alike(best, close, chk)
+        assert not d._rollouts_alike(best, far, chk)
+        assert not d._rollouts_alike(best, SimpleNamespace(), chk)  # no rollouts: not ambiguous
+    finally:
+        d._sh_after.clear()
+        d._sh_after.update(saved)

@@ -1,8 +1,10 @@
 """Output error: the model driven by the recorded commands, as the paper compared it.
 
-* :func:`short_horizon` — 1 s predictions from *measured* states (mocap position,
-  attitude and differentiated velocity, gyro rates) on the held-out blocks, so that drift
-  does not hide where the mismatch is; RMSE per channel.
+* :func:`short_horizon` — 1 s predictions from *measured* states on the held-out blocks,
+  so that drift does not hide where the mismatch is; RMSE per channel. The initial state:
+  mocap position, gyro rates, the mocap attitude averaged through the gyro
+  (:func:`initial_attitude`) and the SG velocity made consistent with the model's own
+  acceleration (:func:`initial_velocity`), the same rule for every model compared.
 * :func:`open_loop` — the whole recording from its first measured state (Figs. 10-11).
 * :func:`open_loop_scan` — the paper's way of fitting one parameter: the value with the
   lowest open-loop RMSE of a channel (Sec. 2.4.2 fitted k_wl this way on vel_z).
