@@ -99,7 +99,7 @@ def null_diagnoser(lift_recording, spartan):
 
 TRUE_VALUES = {
     "precession_mismatch": [2.0], "thrust_asymmetry": [0.004], "com_offset": [8e-4, -5e-4],
-    "products_of_inertia": [2e-4, -1e-4], "constant_wind": [0.03, -0.02, 0.05],
+    "products_of_inertia": [2e-4, -1e-4], "constant_wind": [0.03, -0.02, 0.05, 0.1],
 }
 TRUE_NONLINEAR = {"motor_lag": 0.05, "time_offset": 0.04}
 
@@ -127,10 +127,19 @@ def test_each_extra_candidate_recovers_its_parameters_on_clean_synthetic_data(nu
         pr.y = saved
     if name in TRUE_VALUES:
         got = np.array([fit.values[fit.names.index(f"{name}.{p}")] for p in cand.params])
-        # the drag coefficient D is seen only through the small horizontal speeds of a hover: loose
-        rtol = [0.05, 0.05, 0.5] if name == "constant_wind" else [0.05] * len(got)
-        for g, t, r in zip(got, TRUE_VALUES[name], rtol):
-            assert g == pytest.approx(t, rel=r, abs=1e-3 * np.max(np.abs(TRUE_VALUES[name])))
+        true = np.array(TRUE_VALUES[name])
+        if name == "constant_wind":
+            # D and E are seen only through the small horizontal speeds of a lift test (their
+            # drag is ~0.04 mN rms here, below the noise) and v_h, |v_h| v_h are nearly
+            # collinear: neither is identified; the wind force is, and the fitted drag does
+            # not distort it (its force stays a few per cent of the wind's)
+            assert got[:2] == pytest.approx(true[:2], rel=0.05)
+            drag_got = cols[:, :, 2:4] @ got[2:4]
+            ok = d.train | d.test
+            assert np.sqrt(np.mean(drag_got[ok] ** 2)) < 0.05 * np.linalg.norm(true[:2])
+        else:
+            for g, t in zip(got, true):
+                assert g == pytest.approx(t, rel=0.05, abs=1e-3 * np.max(np.abs(true)))
     else:
         assert extras[-1][1] == pytest.approx(TRUE_NONLINEAR[name], rel=0.10)
     ok, score = d.passes(before, fit)
