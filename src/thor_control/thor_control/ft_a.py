@@ -256,14 +256,15 @@ class EffectivenessTable:
 
     @classmethod
     def build(cls, p: VehicleParams, wing_angles_rad: Any = None, omegas_rad_s: Any = None,
-              height_m: float = 5.0, airspeed_m_s: float = 0.0) -> "EffectivenessTable":
+              height_m: float = 5.0, airspeed_m_s: float = 0.0, throttle_ref: float = 0.5) -> "EffectivenessTable":
         """Tabulate at a level state at ``height_m`` with the air coming along -body z at
-        ``airspeed_m_s`` (the cruise flight direction; 0 for FT-a)."""
+        ``airspeed_m_s`` (the cruise flight direction; 0 for FT-a), linearised about both
+        throttles at ``throttle_ref`` and the flaps at 0."""
         th = np.linspace(p.actuators.hover_wing_angle_rad, p.actuators.cruise_wing_angle_rad, 14) \
             if wing_angles_rad is None else np.asarray(wing_angles_rad, float)
         om = np.linspace(0.0, 1.1 * p.control.omega_z_target_rad_s, 9) if omegas_rad_s is None \
             else np.asarray(omegas_rad_s, float)
-        u_ref = np.array([0.5, 0.5, 0.0, 0.0])
+        u_ref = np.array([throttle_ref, throttle_ref, 0.0, 0.0])
         steps = np.array([0.05, 0.05, 0.05, 0.05])
         w0 = np.zeros((len(th), len(om), 4))
         b = np.zeros((len(th), len(om), 4, 4))

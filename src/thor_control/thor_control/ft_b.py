@@ -55,6 +55,7 @@ class FtBConfig:
     rate : body-rate PI (angular acceleration demand, rad/s^2).
     allocation : weights of [F_z, tau_x, tau_y, tau_z].
     airspeeds_m_s : speeds of the air along body z at which the effectiveness is tabulated, m/s.
+    throttles : throttle levels the effectiveness is linearised about (:class:`SpeedScheduledAllocation`).
     kp_z_per_s2, kd_z_per_s : altitude PD on the thrust, 1/s^2 and 1/s.
     min_cos_tilt : lower clamp of the tilt cosine dividing the thrust.
     velocity_filter_s : time constant of the differenced-mocap velocity, s.
@@ -66,6 +67,7 @@ class FtBConfig:
                                                               integral_limit=(30.0, 30.0, 30.0)))
     allocation: AllocationWeights = field(default_factory=lambda: AllocationWeights((1.0, 100.0, 100.0, 100.0)))
     airspeeds_m_s: tuple[float, ...] = (0.0, 3.0, 6.0, 9.0, 12.0, 15.0)
+    throttles: tuple[float, ...] = (0.1, 0.2, 0.35, 0.5, 0.7, 0.9)
     kp_z_per_s2: float = 2.0
     kd_z_per_s: float = 2.0
     min_cos_tilt: float = 0.85
@@ -87,47 +89,91 @@ class FtBStatus:
 class SpeedScheduledAllocation:
     """One :class:`ControlAllocator` per tabulated airspeed; the commands blended linearly in speed.
 
+    The flaps sit in the propellers' slipstream, so their moments grow with the throttle
+    (about body x at 12 m/s: 0.9 N m/rad at throttle 0.06, 3.5 at 0.5). With several
+    ``throttles`` each speed's effectiveness is also tabulated about those throttle levels
+    and interpolated at the mean throttle of the last command (one tick behind, the motors'
+    own lag is longer); with one (the default, 0.5) it is the table about that throttle.
+
     Parameters
     ----------
     p : VehicleParams
     airspeeds_m_s : increasing speeds of the air along body z (m/s) of the tables.
     weights : allocation weights.
+    throttles : increasing throttle levels (0..1) the tables are linearised about.
     """
 
-    def __init__(self, p: VehicleParams, airspeeds_m_s: tuple[float, ...], weights: AllocationWeights) -> None:
+    def __init__(self, p: VehicleParams, airspeeds_m_s: tuple[float, ...], weights: AllocationWeights,
+                 throttles: tuple[float, ...] = (0.5,)) -> None:
         speeds = np.asarray(airspeeds_m_s, dtype=float)
         if speeds.ndim != 1 or speeds.size < 1 or np.any(np.diff(speeds) <= 0):
             raise ValueError(f"airspeeds_m_s must be increasing, got {list(airspeeds_m_s)}")
+        thr = np.asarray(throttles, dtype=float)
+        if thr.ndim != 1 or thr.size < 1 or np.any(np.diff(thr) <= 0) or np.any(thr < 0) or np.any(thr > 1):
+            raise ValueError(f"throttles must be increasing within 0..1, got {list(throttles)}")
         wing = p.actuators.cruise_wing_angle_rad
         self.speeds = speeds
-        self.allocators = [
-            ControlAllocator(EffectivenessTable.build(p, wing_angles_rad=[wing - 0.05, wing + 0.05],
-                                                      omegas_rad_s=[-3.0, 0.0, 3.0], airspeed_m_s=float(v)),
-                             p.actuators.flap_limit_rad, weights)
-            for v in speeds]
+        self.throttles = thr
+        # tables[i][k]: airspeed i, throttle k
+        self.tables = [[EffectivenessTable.build(p, wing_angles_rad=[wing - 0.05, wing + 0.05],
+                                                 omegas_rad_s=[-3.0, 0.0, 3.0], airspeed_m_s=float(v),
+                                                 throttle_ref=float(ut)) for ut in thr]
+                       for v in speeds]
+        k0 = int(np.argmin(np.abs(thr - 0.5)))
+        self.allocators = [ControlAllocator(row[k0], p.actuators.flap_limit_rad, weights) for row in self.tables]
         self.saturated_pos = (False, False, False, False)
         self.saturated_neg = (False, False, False, False)
+        self.last_throttle = 0.5
 
-    def update(self, demand: np.ndarray, wing_angle_rad: float, omega_z_rad_s: float, airspeed_m_s: float) -> np.ndarray:
-        """Commands (motor_port, motor_starboard, flap_port, flap_starboard) for the demand at that speed."""
+    def _at_throttle(self, i: int, throttle: float) -> EffectivenessTable:
+        """Speed ``i``'s effectiveness at ``throttle``: the two neighbouring tables' predictions
+        w0_k + B_k (u - u_ref_k) blended linearly, written as one table about u = 0."""
+        row = self.tables[i]
+        if len(row) == 1:
+            return row[0]
+        thr = self.throttles
+        v = min(max(throttle, float(thr[0])), float(thr[-1]))
+        k = int(np.clip(np.searchsorted(thr, v) - 1, 0, len(thr) - 2))
+        a = (v - thr[k]) / (thr[k + 1] - thr[k])
+        w0 = np.zeros_like(row[k].w0)
+        b = np.zeros_like(row[k].b)
+        for t, wgt in ((row[k], 1.0 - a), (row[k + 1], a)):
+            w0 += wgt * (t.w0 - np.einsum("...ij,j->...i", t.b, t.u_ref))
+            b += wgt * t.b
+        return EffectivenessTable(row[k].wing_angles_rad, row[k].omegas_rad_s, w0, b, np.zeros(4))
+
+    def update(self, demand: np.ndarray, wing_angle_rad: float, omega_z_rad_s: float, airspeed_m_s: float,
+               throttle: float | None = None) -> np.ndarray:
+        """Commands (motor_port, motor_starboard, flap_port, flap_starboard) for the demand at that speed.
+
+        ``throttle``: the throttle the flaps' slipstream comes from (the caller's last command);
+        None: the mean throttle of this allocation's last command.
+        """
+        if throttle is not None and math.isfinite(throttle):
+            self.last_throttle = float(throttle)
         v = min(max(airspeed_m_s, float(self.speeds[0])), float(self.speeds[-1])) if math.isfinite(airspeed_m_s) \
             else float(self.speeds[0])
         k = int(np.clip(np.searchsorted(self.speeds, v) - 1, 0, max(len(self.speeds) - 2, 0)))
         if len(self.speeds) == 1:
-            pairs = [(self.allocators[0], 1.0)]
+            pairs = [(0, 1.0)]
         else:
             a = (v - self.speeds[k]) / (self.speeds[k + 1] - self.speeds[k])
-            pairs = [(self.allocators[k], 1.0 - a), (self.allocators[k + 1], a)]
+            pairs = [(k, 1.0 - a), (k + 1, a)]
         u = np.zeros(4)
         sp = [False] * 4
         sn = [False] * 4
-        for alloc, wgt in pairs:
+        for i, wgt in pairs:
+            alloc = self.allocators[i]
+            if len(self.throttles) > 1:
+                alloc.table = self._at_throttle(i, self.last_throttle)
             u += wgt * alloc.update(demand, wing_angle_rad, omega_z_rad_s)
             if wgt > 0.0:
                 sp = [s or b for s, b in zip(sp, alloc.status.saturated_pos)]
                 sn = [s or b for s, b in zip(sn, alloc.status.saturated_neg)]
         self.saturated_pos = tuple(sp)  # type: ignore[assignment]
         self.saturated_neg = tuple(sn)  # type: ignore[assignment]
+        if np.all(np.isfinite(u[:2])):
+            self.last_throttle = float(0.5 * (u[0] + u[1]))
         return u
 
 
@@ -156,7 +202,8 @@ class FtBRateFollower:
         self.p = p
         self.config = FtBConfig() if config is None else config
         c = self.config
-        self.allocation = SpeedScheduledAllocation(p, c.airspeeds_m_s, c.allocation) if allocation is None else allocation
+        self.allocation = (SpeedScheduledAllocation(p, c.airspeeds_m_s, c.allocation, c.throttles) if allocation is None
+                           else allocation)
         self.rates = RateController(c.rate)
         self.inertia = np.array(p.rigid_body.inertia_kg_m2, dtype=float)
         self.status = FtBStatus()
@@ -258,10 +305,11 @@ class FtBRateFollower:
         g = p.environment.gravity_m_s2
         thrust = p.rigid_body.mass_kg * (g + c.kp_z_per_s2 * (self._altitude_sp - float(self._pos[2]))
                                          - c.kd_z_per_s * float(self._vel[2])) / cos_tilt
+        airspeed = float(self._vel @ quat_rotate(q, np.array([0.0, 0.0, 1.0])))
         if thrust_n is not None and math.isfinite(thrust_n):
             thrust = float(thrust_n)
-        airspeed = float(self._vel @ quat_rotate(q, np.array([0.0, 0.0, 1.0])))
-        u4 = al.update(np.array([thrust, *torque]), wing_angle_rad, float(gyro[2]), airspeed)
+        u4 = al.update(np.array([thrust, *torque]), wing_angle_rad, float(gyro[2]), airspeed,
+                       0.5 * (self._last_throttle[0] + self._last_throttle[1]))
         self._last_throttle = (float(u4[0]), float(u4[1]))
         st.rate_sp = (float(rate_sp[0]), float(rate_sp[1]), float(rate_sp[2]))
         st.attitude_error = (float(err[0]), float(err[1]), float(err[2]))

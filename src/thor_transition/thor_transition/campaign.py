@@ -140,7 +140,7 @@ class _SharedParts:
         self.table = table
         self.ft_a_table = EffectivenessTable.build(p)
         c = FtBConfig()
-        self.ft_b_allocation = SpeedScheduledAllocation(p, c.airspeeds_m_s, c.allocation)
+        self.ft_b_allocation = SpeedScheduledAllocation(p, c.airspeeds_m_s, c.allocation, c.throttles)
         self.cruise_table = CruiseController(p).table
         gains = CruisePlan().gains
         self.cruise_allocation = (None if gains.scheduled_airspeeds_m_s is None else
@@ -269,10 +269,12 @@ def _judge(res: CaseResult, gt: Any, summary: Any, c: CampaignConfig) -> tuple[b
 
 def run_campaign(p: VehicleParams, n: int, seed: int, out_dir: str | Path, config: CampaignConfig = CampaignConfig(),
                  table: FtTable | None = None, figures: bool = True, keep_recordings: bool = False,
-                 progress: Any = None) -> list[CaseResult]:
+                 progress: Any = None, only: Sequence[int] | None = None) -> list[CaseResult]:
     """Fly ``n`` cases (seeded), write ``campaign.json`` and the figures to ``out_dir``.
 
     ``progress``: optional callable(CaseResult) after each case (the CLI prints a row).
+    ``only``: fly just these case indices of the ``n`` drawn (the draws, hence each case, are
+    the same as in the full campaign; the figures are of the first case flown).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -282,8 +284,10 @@ def run_campaign(p: VehicleParams, n: int, seed: int, out_dir: str | Path, confi
         rec_dir = out / "recordings" if keep_recordings else Path(tmp)
         rec_dir.mkdir(parents=True, exist_ok=True)
         for i, (yaw, heading, noise) in enumerate(draw_cases(n, seed)):
+            if only is not None and i not in only:
+                continue
             res, log = fly_case(p, i, yaw, heading, noise, rec_dir / f"case_{i:03d}.mcap", config, parts,
-                                keep_log=figures and i == 0)
+                                keep_log=figures and not results)
             results.append(res)
             if log is not None:
                 plot_fig22(log, out / "fig22_attitude.png", res)
@@ -418,10 +422,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--vehicle", default="mini", help="vehicle name or YAML (must have a collective servo)")
     ap.add_argument("--keep-recordings", action="store_true", help="keep each case's MCAP under OUT/recordings")
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--cases", default=None, help="comma-separated case indices (0..n-1) to fly alone, e.g. 9,41")
     a = ap.parse_args(argv)
     if a.n < 1:
         print(f"error: --n must be >= 1, got {a.n}", file=sys.stderr)
         return 2
+    only: list[int] | None = None
+    if a.cases is not None:
+        try:
+            only = sorted({int(v) for v in a.cases.split(",") if v.strip()})
+        except ValueError:
+            print(f"error: --cases must be comma-separated integers, got {a.cases!r}", file=sys.stderr)
+            return 2
+        if not only or only[0] < 0 or only[-1] >= a.n:
+            print(f"error: --cases must be indices within 0..{a.n - 1}, got {a.cases!r}", file=sys.stderr)
+            return 2
     if a.seed < 0:
         print(f"error: --seed must be >= 0, got {a.seed}", file=sys.stderr)
         return 2
@@ -445,7 +460,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(_HEADER, flush=True)
     t0 = time.perf_counter()
     results = run_campaign(p, a.n, a.seed, out, table=table, figures=not a.no_figures,
-                           keep_recordings=a.keep_recordings, progress=lambda r: print(_row(r), flush=True))
+                           keep_recordings=a.keep_recordings, progress=lambda r: print(_row(r), flush=True),
+                           only=only)
     ok = [r for r in results if r.success]
     lost = [r.altitude_lost_ft_m for r in results if r.altitude_lost_ft_m is not None]
     fta = [r.ft_a_duration_s for r in results if r.ft_a_duration_s is not None]
