@@ -500,11 +500,12 @@ def test_a_rival_is_ambiguous_only_if_the_rollouts_cannot_tell_it_from_the_winne
     best, close, far = (SimpleNamespace() for _ in range(3))
     saved = dict(d._sh_after)
     try:
-        d._sh_after[id(best)] = {"segments": 12, "per_segment": {"attitude": list(win)}}
+        d._sh_after[id(best)] = (best, {"segments": 12, "per_segment": {"attitude": list(win)}})
         # within noise: the paired differences scatter about zero
-        d._sh_after[id(close)] = {"segments": 12, "per_segment": {"attitude": list(win + 2e-5 * rng.standard_normal(12))}}
+        d._sh_after[id(close)] = (close, {"segments": 12,
+                                          "per_segment": {"attitude": list(win + 2e-5 * rng.standard_normal(12))}})
         # consistently 5 % worse on every segment
-        d._sh_after[id(far)] = {"segments": 12, "per_segment": {"attitude": list(win * 1.05)}}
+        d._sh_after[id(far)] = (far, {"segments": 12, "per_segment": {"attitude": list(win * 1.05)}})
         chk = {"own_channels": ["attitude"]}
         assert d._rollouts_alike(best, close, chk)
         assert not d._rollouts_alike(best, far, chk)

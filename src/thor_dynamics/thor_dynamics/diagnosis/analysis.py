@@ -203,7 +203,8 @@ class Diagnoser:
         self.tau_int: float | None = None
         self._cols: dict[Any, tuple[np.ndarray | None, np.ndarray]] = {}
         self._sh_cache: dict[int, tuple[Fit, dict]] = {}
-        self._sh_after: dict[int, dict] = {}  # the gate's rollouts of each candidate fit (by id)
+        #: The gate's rollouts of each candidate fit, by id (the fit is kept so the id stays its own).
+        self._sh_after: dict[int, tuple[Fit, dict]] = {}
         #: Rollout initial attitudes on the grid (:func:`.replay.initial_attitude`), once computed.
         self.rollout_attitude: np.ndarray | None = None
 
@@ -474,7 +475,7 @@ class Diagnoser:
         sh0 = self._sh_cache[key][1]
         ex1 = extra_body_wrench(self, after[0], after[1], f1) if after[1] else None
         sh1 = short_horizon(self, after[0], f1, ex1, extras=after[1])
-        self._sh_after[id(f1)] = sh1
+        self._sh_after[id(f1)] = (f1, sh1)
         if not sh0.get("segments"):
             return {"own_channels": own, "ok": False, "why": "no held-out segment for the rollouts"}
         b = {c: float(sh0[c]) for c in own + side}
@@ -711,9 +712,12 @@ class Diagnoser:
         is not worse than the named one's by more than twice the standard error of the paired
         segment differences (a rival that misses the gate by less than the rollout noise is as
         well supported as the winner that passes it by as little)."""
-        a, b = self._sh_after.get(id(best)), self._sh_after.get(id(rival))
+        ea, eb = self._sh_after.get(id(best)), self._sh_after.get(id(rival))
+        if ea is None or eb is None or ea[0] is not best or eb[0] is not rival:
+            return False
+        a, b = ea[1], eb[1]
         own = best_check.get("own_channels") or []
-        if a is None or b is None or not own or a.get("segments", 0) < 3 or a.get("segments") != b.get("segments"):
+        if not own or a.get("segments", 0) < 3 or a.get("segments") != b.get("segments"):
             return False
         for c in own:
             diff = np.array(b["per_segment"][c]) - np.array(a["per_segment"][c])

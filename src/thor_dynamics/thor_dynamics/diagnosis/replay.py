@@ -232,8 +232,11 @@ def short_horizon(diag: Diagnoser, opts: ModelOptions, fit: Fit, extra: np.ndarr
     ``extra``: body wrench (N, 6) of the extra candidates on the grid
     (:func:`extra_body_wrench`); ``extras``: the candidates themselves, whose command
     transforms (actuator lag, delay) are applied to the recorded command.
-    ``initial``: the initial velocity, ``"consistent"`` (:func:`initial_velocity` with this
-    model's own acceleration) or ``"sg"`` (the plain Savitzky-Golay velocity of the mocap).
+    ``initial``: the initial state, ``"consistent"`` (attitude from :func:`initial_attitude`,
+    velocity from :func:`initial_velocity` with this model's own acceleration; the rollout
+    attitude is then compared with :func:`initial_attitude` at each sample) or ``"sg"`` (the
+    mocap attitude and the plain Savitzky-Golay velocity of the mocap, compared with the
+    mocap attitude).
     """
     if initial not in ("consistent", "sg"):
         raise ValueError(f"initial must be 'consistent' or 'sg', not {initial!r}")
