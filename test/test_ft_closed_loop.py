@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-from thor_control.ft_a import AllocationWeights, quat_integrate
+from thor_control.ft_a import AllocationWeights, EffectivenessTable, quat_integrate
 from thor_control.ft_b import FtBRateFollower, SpeedScheduledAllocation
 from thor_dynamics.scenarios import SensorSnapshot, run_scenario
 from thor_msgs_py.recording import read_recording
@@ -27,12 +27,15 @@ SHORT = CampaignConfig(settle_s=3.0, window_s=2.0, reach_cruise_by_s=9.5)
 
 # (initial yaw, target heading, noise seed, the yaw_init it gives). The first two: seed-0
 # campaign starts with the target picked for yaw_init values FtAController could not follow
-# (-0.83, -1.63 rad, docs/transition.md); the last: case 10 of
-# ``python -m thor_transition.campaign --n 64 --seed 0``.
+# (-0.83, -1.63 rad, docs/transition.md); the third: case 10 of
+# ``python -m thor_transition.campaign --n 64 --seed 0``; the last: case 9 of it, a turn of
+# nearly -pi that lost 1.02 m and aborted while the roll damping had the wrong sign in the
+# allocation (docs/control.md, "FT-b follower").
 CASES = [
     (0.8605556614246863, -1.4714727375963786, 661058651, -0.83),
     (-3.03774645687452, -3.0398503430, 87989972, -1.63),
     (-0.7308754819569288, 3.124062163134476, 1728701086, 2.435),
+    (0.9248189764942678, 0.7249860371262926, 1440154963, -3.105),
 ]
 
 
@@ -63,6 +66,55 @@ def test_speed_scheduled_allocation_meets_demands_at_each_speed(mini):
         SpeedScheduledAllocation(mini, (8.0, 0.0), AllocationWeights())
 
 
+def test_cruise_wing_tables_look_up_the_signed_roll_rate(mini):
+    """With the wings at pi/2 omega_z is the roll rate: its damping changes sign with it."""
+    wing = mini.actuators.cruise_wing_angle_rad
+    t = EffectivenessTable.build(mini, wing_angles_rad=[wing - 0.05, wing + 0.05], omegas_rad_s=[-3.0, 0.0, 3.0],
+                                 airspeed_m_s=6.0)
+    w_neg, w_0, w_pos = (t.at(wing, o)[0] for o in (-1.0, 0.0, 1.0))
+    # roll damping: the torque about z opposes the rate, the same size both ways (model: 0.36 N m s)
+    assert w_pos[3] - w_0[3] < -0.2 and w_neg[3] - w_0[3] > 0.2
+    assert w_neg[3] - w_0[3] == pytest.approx(-(w_pos[3] - w_0[3]), rel=0.05)
+    # a grid of non-negative spin rates (FT-a's) is still looked up with |omega_z|
+    spin = EffectivenessTable.build(mini, wing_angles_rad=[0.3, 0.4], omegas_rad_s=[0.0, 30.0])
+    assert np.allclose(spin.at(0.35, -20.0)[0], spin.at(0.35, 20.0)[0])
+
+
+def test_speed_scheduled_allocation_follows_the_throttle(mini):
+    """The flaps' moments grow with the slipstream; the allocation uses the table at the throttle flown."""
+    w = AllocationWeights((1.0, 100.0, 100.0, 100.0))
+    alloc = SpeedScheduledAllocation(mini, (6.0, 12.0), w, throttles=(0.1, 0.3, 0.5))
+    wing = mini.actuators.cruise_wing_angle_rad
+    b_lo, b_hi = alloc._at_throttle(1, 0.1).at(wing, 0.0)[1], alloc._at_throttle(1, 0.5).at(wing, 0.0)[1]
+    assert 0.2 < b_lo[1, 2] / b_hi[1, 2] < 0.6  # opposite flaps about x: measured 0.9 vs 3.5 N m/rad
+    # at a grid throttle the blended table predicts what that throttle's own table does
+    u = np.array([0.3, 0.32, 0.05, -0.04])
+    t_mid = alloc.tables[0][1]
+    w0, b = alloc._at_throttle(0, 0.3).at(wing, 0.5)
+    w0m, bm = t_mid.at(wing, 0.5)
+    assert np.allclose(w0 + b @ u, w0m + bm @ (u - t_mid.u_ref))
+    # the same torque demand takes larger flap deflections at low throttle, and the demand is met
+    demand = np.array([1.0, 0.05, 0.0, 0.0])
+    u_lo = alloc.update(demand, wing, 0.0, 12.0, throttle=0.1)
+    u_hi = alloc.update(demand, wing, 0.0, 12.0, throttle=0.5)
+    opp = lambda v: 0.5 * (v[2] - v[3])  # noqa: E731
+    assert abs(opp(u_lo)) > 2.0 * abs(opp(u_hi)) > 0.0
+    with pytest.raises(ValueError, match="throttles"):
+        SpeedScheduledAllocation(mini, (6.0,), w, throttles=(0.5, 0.2))
+
+
+def test_ft_b_torque_takes_back_the_propeller_precession(mini, parts):
+    """Eq. (17): both propellers turn the same way; their momentum lies along body z at the cruise angle."""
+    from thor_dynamics.model import motor_rate_rad_s
+
+    f = FtBRateFollower(mini, allocation=parts.ft_b_allocation)
+    h = f._rotor_momentum(mini.actuators.cruise_wing_angle_rad)
+    h_expected = 2.0 * mini.motor.rotor_inertia_kg_m2 * float(motor_rate_rad_s(0.5, mini))
+    assert abs(h[0]) < 1e-12 and abs(h[1]) < 1e-9 and h[2] == pytest.approx(h_expected)
+    # at FT-b's 1.3 rad/s about y that is ~0.05 N m about x, 16 rad/s^2 on the 0.0032 kg m^2 axis
+    assert abs(np.cross([0.0, 1.3, 0.0], h)[0]) == pytest.approx(0.05, abs=0.01)
+
+
 def test_ft_b_follower_rate_setpoint_is_feed_forward_plus_attitude_error(mini, parts):
     f = FtBRateFollower(mini, allocation=parts.ft_b_allocation)
     up = np.array([1.0, 0.0, 0.0, 0.0])
@@ -84,7 +136,7 @@ def test_transition_reaches_stable_cruise(mini, parts, tmp_path, yaw0, target, n
     assert r.yaw_init_rad == pytest.approx(yaw_init, abs=0.05)  # the case is the one meant
     assert r.modes == ["HOVER", "FT_A", "FT_B", "CRUISE"], r.modes
     assert r.success, r.reason
-    assert r.altitude_lost_ft_m < 1.0  # the sequencer's abort bound; measured 0.09-0.71 m
+    assert r.altitude_lost_ft_m < 0.5  # the sequencer's abort bound is 1 m; measured 0.09-0.13 m
     assert r.ft_b_duration_s < r.t_f_s + 0.3
     assert r.t_ft_a_s >= 5.0  # hovered >= 5 s first (Sec. 3.4.2)
     # the FT-b rates follow the table: RMS error to the desired rates below 0.45 rad/s on each axis

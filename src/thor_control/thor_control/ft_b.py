@@ -16,12 +16,15 @@ matter equally, since the table's rates about y and z are as large as about x (u
 * rate setpoint = table rate (feed-forward) + ``k_attitude`` x the attitude error to the
   sequencer's reference (``2 Im(q^-1 q_ref)``, canonical: q and -q agree), clamped;
 * a body-rate PI (:class:`~thor_control.ft_a.RateController`) with the same gain on the
-  three axes -> angular acceleration; torque = I alpha + omega x I omega (Eq. 3: at the
+  three axes -> angular acceleration; torque = I alpha + omega x (I omega + h) (Eq. 3: at the
   FT-b rates the gyroscopic term is small and in the right direction, unlike at the FT-a
-  spin);
+  spin; h, the propellers' momentum of Eqs. 16-17, both turning the same way: its
+  precession torque is 0.05 N m about x at 1.3 rad/s about y);
 * allocation over [F_z, tau_x, tau_y, tau_z] with equal torque weights, its effectiveness
   tabulated at the cruise wing angle for several speeds of the air along body z (the flight
-  direction the craft turns into), interpolated in the measured speed along body z;
+  direction the craft turns into) and several throttles (the flaps sit in the slipstream),
+  interpolated in the measured speed along body z and the last throttle, and looked up with
+  the signed roll rate omega_z (the wings' roll damping, 0.36 N m s);
 * thrust along body z: the weight plus an altitude PD, divided by the tilt cosine clamped
   at ``min_cos_tilt`` (so the thrust grows to 1/``min_cos_tilt`` of the weight as the nose
   comes down and the airspeed builds for the wings).
