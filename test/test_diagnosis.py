@@ -1,6 +1,7 @@
 """Model-mismatch diagnosis (issue 6): the paper's storyline, candidates, null cases, bad input."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -143,13 +144,47 @@ def test_each_extra_candidate_recovers_its_parameters_on_clean_synthetic_data(nu
     else:
         assert extras[-1][1] == pytest.approx(TRUE_NONLINEAR[name], rel=0.10)
     ok, score = d.passes(before, fit)
-    if name == "precession_mismatch":
-        # body-x torque proportional to omega_z: the same shape as a residual gyro-y bias
-        # through w x I w (Eq. 3), so the held-out blocks cannot tell them apart; only the
-        # mocap's bound on the gyro bias (a prior, train side) does
-        assert score["delta_bic_eff"] < -d.s.bic_margin
-    else:
-        assert ok, score
+    # the precession mismatch (body-x torque proportional to omega_z) has the shape of a
+    # residual gyro-y bias through w x I w (Eq. 3); it passes because the nuisance bias is
+    # bounded by the mocap check (Settings.gyro_nuisance_bound_se)
+    assert ok, score
+
+
+def test_gyro_nuisance_is_bounded_by_the_mocap_check_and_leaves_a_body_torque_to_its_candidate(null_diagnoser):
+    """A body-x torque proportional to omega_z (a precession mismatch of 4 rad/s, ~1.3 mN m,
+    i.e. a gyro-y bias of ~17 mrad/s through w x I w) must not be taken by the nuisance gyro
+    bias beyond k standard errors of the mocap check; the candidate then improves the held-out
+    blocks. Without the bound the nuisance takes it whole and the candidate gains nothing."""
+    d = null_diagnoser
+    cand = by_name("precession_mismatch")
+    pr = d.problem(d.opts)
+    rng = np.random.default_rng(3)
+    _off, cols = d.candidate_columns(cand, None)
+    y = pr.fixed + pr.cols @ pr.theta0 + cols @ np.array([4.0])
+    saved = pr.y
+    j = pr.free.index("nuisance.gyro_bias_y")
+    bound = d.s.gyro_nuisance_bound_se * d.imu["gyro_bias_rad_s"]["se"][1]
+    try:
+        pr.y = y + rng.normal(0.0, 0.3, y.shape) / d.weights
+        before = d.fit(d.opts)
+        _o, _e, fit = d.fit_candidate(d.opts, [], cand)
+        settings = d.s
+        d.s = dataclasses.replace(settings, gyro_nuisance_bound_se=1e6)
+        try:
+            ub_before = d.fit(d.opts)
+            _o, _e, ub_fit = d.fit_candidate(d.opts, [], cand)
+            ub_score = d.passes(ub_before, ub_fit)[1]
+        finally:
+            d.s = settings
+    finally:
+        pr.y = saved
+    assert abs(before.values[j]) <= bound * (1 + 1e-9)
+    assert fit.values[fit.names.index("precession_mismatch.dOmega [rad/s]")] == pytest.approx(4.0, rel=0.05)
+    ok, score = d.passes(before, fit)
+    assert ok and score["heldout_gain"] > 0.5, score
+    # the unbounded nuisance swallows the torque: far beyond the mocap bound, nothing left held out
+    assert abs(ub_before.values[j]) > 2 * bound
+    assert ub_score["heldout_gain"] < 0.1
 
 
 @pytest.mark.parametrize("name,key,true", [("disc_drag", "hover_aero.k_dd", 3.0)])

@@ -78,6 +78,10 @@ class Settings:
     imu_bias_sigmas: float = 4.0
     #: Fit what is left of the gyro bias (after the mocap check) as nuisance parameters.
     gyro_nuisance: bool = True
+    #: ... bounded to this many standard errors of the mocap check (see Diagnoser.fit).
+    gyro_nuisance_bound_se: float = 4.0
+    #: Judge a windowed candidate's held-out consistency on the blocks within its window.
+    window_consistency: bool = False
     #: Name a candidate only if its 1 s held-out rollouts (output error, compiled model)
     #: improve in every flight channel its wrench channels drive (see output_error_check).
     output_error_gate: bool = True
@@ -340,7 +344,6 @@ class Diagnoser:
         for j in range(pr.theta0.size):
             if theta0[j] != 0 and np.linalg.norm(at[:, j]) * abs(theta0[j]) < 2.0:
                 keep[j] = False
-        bt_k = bt - at[:, ~keep] @ theta0[~keep]
         # prior on the nuisance gyro bias: zero within the standard error of the mocap check
         prior_rows = []
         for j, nm in enumerate(names):
@@ -350,17 +353,35 @@ class Diagnoser:
                 # sqrt(tau_int): the data rows are autocorrelated, the prior is one fact
                 row[j] = math.sqrt(self.tau_int or 1.0) / max(se, 1e-5)
                 prior_rows.append(row)
-        ap = at[:, keep]
-        bp = bt_k
-        if prior_rows:
-            pr_a = np.array(prior_rows)[:, keep]
-            ap = np.vstack([ap, pr_a])
-            bp = np.concatenate([bp, np.zeros(len(prior_rows))])
-        scale = np.linalg.norm(ap, axis=0)
-        scale[scale == 0] = 1.0
-        sol, *_ = np.linalg.lstsq(ap / scale, bp, rcond=None)
         values = theta0.copy()
-        values[keep] = sol / scale
+        # the nuisance gyro bias is bounded to what the mocap check allows (|b| <= k se): a
+        # roll/pitch torque proportional to omega_z (a precession mismatch, a CoM offset at
+        # near-constant spin) is otherwise taken by the nuisance, which the prior cannot stop
+        # against hundreds of samples, and a candidate for it then improves nothing held out
+        bounds = {j: self.s.gyro_nuisance_bound_se * max(self.imu["gyro_bias_rad_s"]["se"]["xyz".index(nm[-1])], 1e-5)
+                  for j, nm in enumerate(names) if nm.startswith("nuisance.gyro_bias_")}
+        clamped: set[int] = set()
+        for _it in range(3):
+            use = keep.copy()
+            for j in clamped:
+                use[j] = False
+            bp = bt - at[:, ~use] @ values[~use]
+            ap = at[:, use]
+            if prior_rows:
+                pr_full = np.array(prior_rows)
+                ap = np.vstack([ap, pr_full[:, use]])
+                bp = np.concatenate([bp, -pr_full[:, ~use] @ values[~use]])
+            scale = np.linalg.norm(ap, axis=0)
+            scale[scale == 0] = 1.0
+            sol, *_ = np.linalg.lstsq(ap / scale, bp, rcond=None)
+            values[use] = sol / scale
+            over = {j for j, bnd in bounds.items() if use[j] and abs(values[j]) > bnd}
+            if not over:
+                break
+            for j in over:
+                values[j] = math.copysign(bounds[j], values[j])
+            clamped |= over
+        keep = use
         res = (b - a @ values)
         rt = res[tr]
         sse_train = float(np.sum(rt**2))
@@ -383,7 +404,7 @@ class Diagnoser:
         chan_test = np.sum(res[te] ** 2, axis=0)
         blocks = np.unique(self.block[te])
         block_sse = np.array([np.sum(res[te & (self.block == k)] ** 2) for k in blocks])
-        k_par = int(keep.sum()) + len(nonlin)
+        k_par = int(keep.sum()) + len(clamped) + len(nonlin)
         bic = n_eff * math.log(sse_train / n) + k_par * math.log(n_eff)
         return Fit(names, values, sigma, sse_train, sse_test, block_sse, n_eff, rho, res, nonlin, bic, chan_test)
 
@@ -423,11 +444,20 @@ class Diagnoser:
         return opts, ex, self.fit(opts, ex)
 
     # ------------------------------------------------------------------ selection
-    def passes(self, before: Fit, after: Fit) -> tuple[bool, dict]:
+    def passes(self, before: Fit, after: Fit, span_s: tuple[float, float] | None = None) -> tuple[bool, dict]:
+        """Whether ``after`` (one more candidate) beats ``before``: BIC_eff, held-out gain and
+        consistency over the held-out blocks; with ``span_s`` (a candidate active only over
+        that time span) the consistency is judged on the held-out blocks that overlap it: the
+        others carry none of its columns, and their near-zero changes would outvote it."""
         d_bic = (before.n_eff * math.log(after.sse_train / before.sse_train)
                  + (len(after.names) + len(after.nonlinear) - len(before.names) - len(before.nonlinear))
                  * math.log(before.n_eff))
         d = before.block_sse - after.block_sse
+        if span_s is not None:
+            k = np.unique(self.block[self.test])
+            inside = ((k + 1) * self.s.block_s > span_s[0]) & (k * self.s.block_s < span_s[1])
+            if np.any(inside):
+                d = d[inside]
         t_stat = float(np.mean(d) / (np.std(d, ddof=1) / math.sqrt(d.size) + 1e-300)) if d.size > 2 else 0.0
         gain = 1.0 - after.sse_test / before.sse_test
         # the best channel's held-out gain: an effect on one channel is not diluted by five
@@ -678,7 +708,7 @@ class Diagnoser:
 
                 wc = dataclasses.replace(cand, label=f"{cand.label}, active only {t0:.1f}-{t1:.1f} s", columns=cols)
                 _o, ex2, f2 = self.fit_candidate(opts, extras, wc)
-                passed, score = self.passes(cur, f2)
+                passed, score = self.passes(cur, f2, span_s=(t0, t1) if self.s.window_consistency else None)
                 if passed:
                     results.append((wc, ex2, f2, score, (t0, t1)))
         results.sort(key=lambda r: -r[3]["heldout_gain"])
