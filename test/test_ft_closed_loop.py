@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -131,7 +132,10 @@ def test_ft_b_follower_rate_setpoint_is_feed_forward_plus_attitude_error(mini, p
 
 @pytest.mark.parametrize("yaw0, target, noise, yaw_init", CASES)
 def test_transition_reaches_stable_cruise(mini, parts, tmp_path, yaw0, target, noise, yaw_init):
-    r, log = fly_case(mini, 0, yaw0, target, noise, tmp_path / "case.mcap", SHORT, parts, keep_log=True)
+    # the near-pi turn leaves FT-b at ~13 m/s and the cruise ramps its speed setpoint down at
+    # 1 m/s^2: it gets the campaign's own 5 s + 5 s of cruise, not the short one
+    cfg = SHORT if abs(yaw_init) < 3.0 else replace(SHORT, settle_s=5.0, window_s=5.0)
+    r, log = fly_case(mini, 0, yaw0, target, noise, tmp_path / "case.mcap", cfg, parts, keep_log=True)
     print(r)
     assert r.yaw_init_rad == pytest.approx(yaw_init, abs=0.05)  # the case is the one meant
     assert r.modes == ["HOVER", "FT_A", "FT_B", "CRUISE"], r.modes

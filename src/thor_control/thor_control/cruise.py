@@ -119,6 +119,9 @@ class CruiseConfig:
     #: one table at ``airspeed_sp_m_s``. The flaps' authority grows as V^2: after FT-b the
     #: craft may fly at 13 m/s, where the one 8 m/s table nearly triples the loop gain.
     scheduled_airspeeds_m_s: tuple[float, ...] | None = None
+    #: Ramp of the airspeed setpoint, m/s^2, down from the speed at the first update (if above)
+    #: to ``airspeed_sp_m_s``; None: the setpoint at once (the orbit's law).
+    airspeed_ramp_m_s2: float | None = None
 
 
 @dataclass
@@ -165,6 +168,7 @@ class CruiseController:
         self._vel = np.zeros(3)
         self._i_alt = 0.0
         self._i_speed = 0.0
+        self._v_sp: float | None = None
         self._wing = wing
 
     def prime(self, position_m: Any, velocity_world_m_s: Any, pose_stamp_ns: int, quaternion_wxyz: Any) -> None:
@@ -215,12 +219,20 @@ class CruiseController:
         bank = min(max(bank, -c.max_bank_rad), c.max_bank_rad)
         # altitude -> pitch (PI, climb-rate damping)
         e_h = c.altitude_sp_m - float(self._pos[2])
+        v_sp = c.airspeed_sp_m_s
+        if c.airspeed_ramp_m_s2 is not None:
+            # the setpoint starts at the speed flown, if faster, and ramps down to airspeed_sp_m_s
+            if self._v_sp is None:
+                self._v_sp = max(speed, c.airspeed_sp_m_s)
+            step = c.airspeed_ramp_m_s2 * dt
+            self._v_sp += min(max(c.airspeed_sp_m_s - self._v_sp, -step), step)
+            v_sp = self._v_sp
         # in a bank the wings' lift tilts away from the vertical: more pitch by 1/cos(bank) - 1
         trim = c.pitch_trim_rad
         if c.speed_scaled_trim:
             trim *= min(max((c.airspeed_sp_m_s / max(speed, 1e-3)) ** 2, 0.5), 2.0)
         bank_comp = trim * (1.0 / math.cos(bank) - 1.0)
-        pitch_raw = trim + bank_comp + c.k_overspeed_pitch_rad_s_per_m * max(0.0, speed - c.airspeed_sp_m_s) + c.k_alt_rad_per_m * e_h + c.ki_alt_rad_per_m_s * self._i_alt - c.k_climb_rad_s_per_m * v[2]
+        pitch_raw = trim + bank_comp + c.k_overspeed_pitch_rad_s_per_m * max(0.0, speed - v_sp) + c.k_alt_rad_per_m * e_h + c.ki_alt_rad_per_m_s * self._i_alt - c.k_climb_rad_s_per_m * v[2]
         pitch = min(max(pitch_raw, c.min_pitch_rad), c.max_pitch_rad)
         if pitch == pitch_raw:
             self._i_alt += e_h * dt
@@ -232,7 +244,7 @@ class CruiseController:
         al = self.allocator.status if self.scheduled is None else self.scheduled
         acc = self.rates.update(gyro, rate_sp, dt, al.saturated_pos[1:], al.saturated_neg[1:])
         torque = np.array(p.rigid_body.inertia_kg_m2, float) @ acc
-        e_v = c.airspeed_sp_m_s - speed
+        e_v = v_sp - speed
         thrust = p.rigid_body.mass_kg * g * math.sin(pitch) + c.k_speed_n_s_per_m * e_v + c.ki_speed_n_per_m * self._i_speed
         clamped = thrust < c.min_thrust_n
         thrust = max(thrust, c.min_thrust_n)

@@ -69,12 +69,13 @@ class CruisePlan:
     capture_attitude_rad: float = 0.15
     capture_max_s: float = 1.5
     course_rate_rad_s: float = 0.2
-    #: Tuned on the FT-b hand-over (docs/control.md): the trim scaled by 1/V^2, 2.5x the
-    #: climb damping and 2.5x the speed gain of the orbit's defaults (with the defaults the craft,
-    #: leaving FT-b nose-level at 7-12 m/s, swung 5-10 m in height: a phugoid).
+    #: Tuned on the FT-b hand-over (docs/control.md): 2.5x the climb damping and 2.5x the speed
+    #: gain of the orbit's defaults (with the defaults the craft, leaving FT-b nose-level at
+    #: 7-12 m/s, swung 5-10 m in height: a phugoid); the speed setpoint ramped down at 1 m/s^2
+    #: from the 11-13 m/s the near-pi turns leave (the step braked the craft to 5 m/s).
     gains: CruiseConfig = CruiseConfig(k_climb_rad_s_per_m=0.2, k_speed_n_s_per_m=1.5, min_thrust_n=1.0,
                                        k_overspeed_pitch_rad_s_per_m=0.1, alt_integral_limit_rad=0.25,
-                                       scheduled_airspeeds_m_s=CRUISE_AIRSPEEDS_M_S)
+                                       scheduled_airspeeds_m_s=CRUISE_AIRSPEEDS_M_S, airspeed_ramp_m_s2=1.0)
 
 
 class _Hover:
