@@ -29,3 +29,14 @@ def wrong_shape(t, state, command):
 
 
 not_callable = 3
+
+
+def downdraft_from_6_8_s(t, state, command):
+    """A 4 N downdraft (world -z) from t = 6.8 s to 8.0 s, returned in the body frame."""
+    if not 6.8 <= t < 8.0:
+        return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    w, x, y, z = (float(c) for c in state.quaternion)
+    # third row of R(q) (body -> world) is the world z axis seen from the body: R^T e_z
+    down = -4.0
+    return ((2 * (x * z - w * y)) * down, (2 * (y * z + w * x)) * down, (1 - 2 * (x * x + y * y)) * down), \
+        (0.0, 0.0, 0.0)

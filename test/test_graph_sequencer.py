@@ -371,10 +371,10 @@ def test_a_stale_table_refuses_the_transition_and_the_craft_stays_in_hover(ctx, 
 
 # -- the current controllers against a yawing FT-b (headless: the graph equals it in lockstep) --
 
-def _fly_headless(mini, tmp_path, target, duration_s):
+def _fly_headless(mini, tmp_path, target, duration_s, extra_physics=(), **sequencer_params):
     sc = find_scenario("ft_a")
     x0, _ = scenario_start(mini, sc, ModelOptions())
-    seq = build_sequencer(SequencerNodeConfig(target_heading_rad=target), mini)
+    seq = build_sequencer(SequencerNodeConfig(target_heading_rad=target, **sequencer_params), mini)
     follower = PhaseFollower.build(mini, ModelOptions(), x0)
 
     class SequencerThenFollower:  # what the two nodes do per lockstep tick, in one object
@@ -389,7 +389,7 @@ def _fly_headless(mini, tmp_path, target, duration_s):
 
     seq.request_transition()
     run_scenario(mini, sc, seed=5, out=tmp_path / "headless.mcap", duration_s=duration_s,
-                 controller=SequencerThenFollower())
+                 controller=SequencerThenFollower(), extra_physics=extra_physics)
     return seq, read_recording(tmp_path / "headless.mcap")
 
 
@@ -406,14 +406,25 @@ def test_the_node_followers_fly_a_yawing_ft_b_to_cruise(mini, tmp_path):
     assert 0.9 < r.mode.t[3] - r.mode.t[2] < 2.0  # FT-b lasts about t_f
 
 
-def test_a_transition_from_near_pi_aborts_safely(mini, tmp_path):
-    """Target east: yaw_init ~ -3.05 rad, the hardest case (docs/transition.md: the campaign's
-    failures start within ~0.5 rad of pi). The craft loses more than the allowed altitude in
-    FT-b, and the sequencer aborts to its LEVEL safe stage instead of flying on."""
+def test_a_transition_from_near_pi_reaches_cruise(mini, tmp_path):
+    """Target east: yaw_init ~ -3.05 rad, the hardest case (FT-b turns the craft almost pi;
+    docs/transition.md: the campaign's failures were all near pi before the FT-b allocation
+    followed the throttle). The node followers fly it to CRUISE within the altitude bound."""
     seq, r = _fly_headless(mini, tmp_path, math.pi / 2, 9.0)
     st = seq.status
+    assert abs(st.yaw_init_rad) > 2.5
+    assert r.mode.mode == ["HOVER", "FT_A", "FT_B", "CRUISE"], st.abort_reason
+
+
+def test_a_downdraft_in_ft_b_aborts_to_the_level_safe_stage(mini, tmp_path):
+    """The same near-pi flight hit by a 4 N downdraft from just after FT-b starts (6.74 s): it
+    sinks more than the 1 m bound, and the sequencer aborts (the spin has stopped) to its
+    LEVEL safe stage instead of flying on."""
+    seq, r = _fly_headless(mini, tmp_path, math.pi / 2, 9.0,
+                           extra_physics=("plugins_for_tests:downdraft_from_6_8_s",))
+    st = seq.status
     assert r.mode.mode == ["HOVER", "FT_A", "FT_B", "ABORT"]
-    assert abs(st.yaw_init_rad) > 2.5 and st.abort_reason.value == "altitude_loss"
+    assert st.abort_reason.value == "altitude_loss"
     assert st.safe_stage == "LEVEL"
 
 
