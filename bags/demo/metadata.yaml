@@ -22,13 +22,6 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
     message_count: 3001
   - topic_metadata:
-      name: /thor/sim/tick
-      type: std_msgs/msg/Int64MultiArray
-      serialization_format: cdr
-      offered_qos_profiles: []
-      type_description_hash: RIHS01_e60f9fe34d697f0939ad49d33158693c1277fbac0e2f04b7c2995dc21c89b422
-    message_count: 3000
-  - topic_metadata:
       name: /thor/actuators
       type: sensor_msgs/msg/JointState
       serialization_format: cdr
@@ -49,6 +42,13 @@ rosbag2_bagfile_information:
       offered_qos_profiles: []
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
     message_count: 25
+  - topic_metadata:
+      name: /thor/sim/tick
+      type: std_msgs/msg/Int64MultiArray
+      serialization_format: cdr
+      offered_qos_profiles: []
+      type_description_hash: RIHS01_e60f9fe34d697f0939ad49d33158693c1277fbac0e2f04b7c2995dc21c89b422
+    message_count: 3000
   - topic_metadata:
       name: /thor/imu
       type: sensor_msgs/msg/Imu
