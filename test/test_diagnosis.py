@@ -15,6 +15,7 @@ import pytest
 from thor_dynamics.model import BASE_HOVER_OPTIONS, ModelOptions
 from thor_dynamics.scenarios import run_scenario
 from thor_dynamics.diagnosis import LIBRARY, DiagnosisInputError, Diagnoser, Settings, diagnose, load_flight
+from thor_dynamics.diagnosis.analysis import window_candidate
 from thor_dynamics.diagnosis.candidates import by_name
 from thor_dynamics.diagnosis import blind_benchmark as bb
 from thor_msgs_py import cdr, names
@@ -548,3 +549,36 @@ def test_a_rival_is_ambiguous_only_if_the_rollouts_cannot_tell_it_from_the_winne
     finally:
         d._sh_after.clear()
         d._sh_after.update(saved)
+
+
+def test_the_windowed_wind_keeps_its_force_only(null_diagnoser):
+    """Over a brief window only the wind's force is fitted (window_params): its drag terms,
+    unidentifiable in a few seconds, would only cost BIC; a 6 s gust's force is recovered."""
+    d = null_diagnoser
+    cand = by_name("constant_wind")
+    assert cand.window_params == 2 and cand.params[:2] == ("f_x [N]", "f_y [N]")
+    pr = d.problem(d.opts)
+    t = d.data.t
+    mask = ((t > 8.0) & (t < 14.0)).astype(float)
+    wc = window_candidate(cand, mask, 8.0, 14.0)
+    _off, cols = d.candidate_columns(cand, None)
+    true = np.array([0.01, -0.007])
+    rng = np.random.default_rng(5)
+    saved = pr.y
+    try:
+        pr.y = pr.fixed + pr.cols @ pr.theta0 + (cols[:, :, :2] @ true) * mask[:, None]
+        pr.y = pr.y + rng.normal(0.0, 0.3, pr.y.shape) / d.weights
+        before = d.fit(d.opts)
+        _o, _e, fit = d.fit_candidate(d.opts, [], wc)
+        _o, _e, full = d.fit_candidate(d.opts, [], window_candidate(dataclasses.replace(
+            cand, window_params=None, label=cand.label + " with its drag"),
+                                                                    mask, 8.0, 14.0))
+    finally:
+        pr.y = saved
+    assert [n for n in fit.names if n.startswith("constant_wind")] == ["constant_wind.f_x [N]", "constant_wind.f_y [N]"]
+    got = np.array([fit.values[fit.names.index(f"constant_wind.{p}")] for p in cand.params[:2]])
+    assert np.linalg.norm(got - true) < 0.1 * np.linalg.norm(true)
+    score = d.passes(before, fit)[1]
+    assert score["delta_bic_eff"] < -d.s.bic_margin
+    # the drag terms fit nothing more and cost 2 ln n_eff of BIC
+    assert d.passes(before, full)[1]["delta_bic_eff"] > score["delta_bic_eff"] + math.log(before.n_eff)

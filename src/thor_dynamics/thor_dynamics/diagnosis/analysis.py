@@ -80,8 +80,6 @@ class Settings:
     gyro_nuisance: bool = True
     #: ... bounded to this many standard errors of the mocap check (see Diagnoser.fit).
     gyro_nuisance_bound_se: float = 4.0
-    #: Judge a windowed candidate's held-out consistency on the blocks within its window.
-    window_consistency: bool = False
     #: Name a candidate only if its 1 s held-out rollouts (output error, compiled model)
     #: improve in every flight channel its wrench channels drive (see output_error_check).
     output_error_gate: bool = True
@@ -444,20 +442,11 @@ class Diagnoser:
         return opts, ex, self.fit(opts, ex)
 
     # ------------------------------------------------------------------ selection
-    def passes(self, before: Fit, after: Fit, span_s: tuple[float, float] | None = None) -> tuple[bool, dict]:
-        """Whether ``after`` (one more candidate) beats ``before``: BIC_eff, held-out gain and
-        consistency over the held-out blocks; with ``span_s`` (a candidate active only over
-        that time span) the consistency is judged on the held-out blocks that overlap it: the
-        others carry none of its columns, and their near-zero changes would outvote it."""
+    def passes(self, before: Fit, after: Fit) -> tuple[bool, dict]:
         d_bic = (before.n_eff * math.log(after.sse_train / before.sse_train)
                  + (len(after.names) + len(after.nonlinear) - len(before.names) - len(before.nonlinear))
                  * math.log(before.n_eff))
         d = before.block_sse - after.block_sse
-        if span_s is not None:
-            k = np.unique(self.block[self.test])
-            inside = ((k + 1) * self.s.block_s > span_s[0]) & (k * self.s.block_s < span_s[1])
-            if np.any(inside):
-                d = d[inside]
         t_stat = float(np.mean(d) / (np.std(d, ddof=1) / math.sqrt(d.size) + 1e-300)) if d.size > 2 else 0.0
         gain = 1.0 - after.sse_test / before.sse_test
         # the best channel's held-out gain: an effect on one channel is not diluted by five
@@ -699,16 +688,9 @@ class Diagnoser:
                     continue
                 if cand.reason_not_applicable(opts, self._ctx_for(opts)) is not None:
                     continue
-                inner = cand.columns
-                assert inner is not None
-
-                def cols(ctx: Any, nl: float, inner: Any = inner, mask: np.ndarray = mask) -> tuple:
-                    off, c = inner(ctx, nl)
-                    return (None if off is None else off * mask[:, None]), c * mask[:, None, None]
-
-                wc = dataclasses.replace(cand, label=f"{cand.label}, active only {t0:.1f}-{t1:.1f} s", columns=cols)
+                wc = window_candidate(cand, mask, t0, t1)
                 _o, ex2, f2 = self.fit_candidate(opts, extras, wc)
-                passed, score = self.passes(cur, f2, span_s=(t0, t1) if self.s.window_consistency else None)
+                passed, score = self.passes(cur, f2)
                 if passed:
                     results.append((wc, ex2, f2, score, (t0, t1)))
         results.sort(key=lambda r: -r[3]["heldout_gain"])
@@ -917,6 +899,25 @@ class Diagnoser:
                             "eta2": round(float(best[0]), 3), "heldout_gain_of_binned_fit": round(gain, 3),
                             "slow_rms_weighted": round(slow_rms, 3)})
         return out
+
+
+def window_candidate(cand: Candidate, mask: np.ndarray, t0: float, t1: float) -> Candidate:
+    """``cand`` with its columns active only where ``mask`` (N,) is 1 (from t0 to t1, s).
+
+    Over a few seconds only the candidate's leading parameters are identifiable
+    (``Candidate.window_params``: the wind's force, not its drag in the speed it causes);
+    the rest would only cost BIC.
+    """
+    inner = cand.columns
+    assert inner is not None
+    n_par = cand.window_params if cand.window_params is not None else len(cand.params)
+
+    def cols(ctx: Any, nl: float) -> tuple:
+        off, c = inner(ctx, nl)
+        return (None if off is None else off * mask[:, None]), c[:, :, :n_par] * mask[:, None, None]
+
+    return dataclasses.replace(cand, label=f"{cand.label}, active only {t0:.1f}-{t1:.1f} s", columns=cols,
+                               params=cand.params[:n_par])
 
 
 def eta2(x: np.ndarray, y: np.ndarray, bins: int = 10) -> float:

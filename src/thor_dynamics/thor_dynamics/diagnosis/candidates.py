@@ -74,6 +74,8 @@ class Candidate:
     nonlinear: tuple[str, float, float] | None = None
     applicable: Callable[[ModelOptions, Any], str | None] | None = None
     command_transform: Callable[[np.ndarray, float, float], np.ndarray] | None = None
+    #: Leading parameters kept when the candidate is tried over a brief window only (None: all).
+    window_params: int | None = None
 
     def reason_not_applicable(self, opts: ModelOptions, ctx: Any) -> str | None:
         """None when the candidate can be tested, else why not."""
@@ -267,7 +269,7 @@ LIBRARY: tuple[Candidate, ...] = (
               "F_world = (f_x, f_y, 0) - D v_h - E |v_h| v_h: the drag of a steady wind, to second order in the "
               "craft's horizontal speed v_h",
               "horizontal drift in the world frame that slows as the craft approaches the wind speed",
-              "extra", ("f_x [N]", "f_y [N]", "D [N s/m]", "E [N s^2/m^2]"), columns=_wind),
+              "extra", ("f_x [N]", "f_y [N]", "D [N s/m]", "E [N s^2/m^2]"), columns=_wind, window_params=2),
     Candidate("motor_lag", "actuator_dynamics", "motor (ESC) lag", "u_eff' = (u - u_eff) / tau",
               "omega_z responds late to throttle steps", "extra", ("tau_motor [s]",), columns=_motor_lag,
               nonlinear=("tau_motor [s]", 0.003, 0.4), command_transform=_motor_lag_command),
