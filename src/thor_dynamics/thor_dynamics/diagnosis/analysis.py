@@ -688,11 +688,16 @@ class Diagnoser:
                     continue
                 if cand.reason_not_applicable(opts, self._ctx_for(opts)) is not None:
                     continue
-                wc = window_candidate(cand, mask, t0, t1)
-                _o, ex2, f2 = self.fit_candidate(opts, extras, wc)
-                passed, score = self.passes(cur, f2)
-                if passed:
-                    results.append((wc, ex2, f2, score, (t0, t1)))
+                # with its leading terms only and, where that is fewer, with all of them (a
+                # brief wind that has blown the craft to m/s needs its drag terms)
+                forms = [window_candidate(cand, mask, t0, t1)]
+                if cand.window_params is not None and cand.window_params < len(cand.params):
+                    forms.append(window_candidate(dataclasses.replace(cand, window_params=None), mask, t0, t1))
+                for wc in forms:
+                    _o, ex2, f2 = self.fit_candidate(opts, extras, wc)
+                    passed, score = self.passes(cur, f2)
+                    if passed:
+                        results.append((wc, ex2, f2, score, (t0, t1)))
         results.sort(key=lambda r: -r[3]["heldout_gain"])
         eq_results = list(results)
         gated = []
@@ -916,7 +921,8 @@ def window_candidate(cand: Candidate, mask: np.ndarray, t0: float, t1: float) ->
         off, c = inner(ctx, nl)
         return (None if off is None else off * mask[:, None]), c[:, :, :n_par] * mask[:, None, None]
 
-    return dataclasses.replace(cand, label=f"{cand.label}, active only {t0:.1f}-{t1:.1f} s", columns=cols,
+    only = f" ({', '.join(p.split(' ')[0] for p in cand.params[:n_par])} only)" if n_par < len(cand.params) else ""
+    return dataclasses.replace(cand, label=f"{cand.label}{only}, active only {t0:.1f}-{t1:.1f} s", columns=cols,
                                params=cand.params[:n_par])
 
 
