@@ -428,7 +428,7 @@ class ControllerNode(Node):
         sensor_qos = qos.SENSOR_SUB_RELIABLE if cfg.sensor_qos == "reliable" else qos.SENSOR_SUB
         sub = self.create_subscription
         # Sensors and the tick arrive raw and are decoded by the project's codec
-        # (convert.from_wire: ~10 us a message against ~65 us through rclpy's messages).
+        # (convert.from_wire: ~6 us an IMU sample against ~65 us through rclpy's messages; graph_bench).
         self.bad_messages: dict[str, int] = {}
         for topic, store in ((names.TOPIC_IMU, self.loop.on_imu), (names.TOPIC_MAG, self.loop.on_mag),
                              (names.TOPIC_MOCAP_POSE, self.loop.on_pose)):

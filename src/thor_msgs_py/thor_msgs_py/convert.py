@@ -524,9 +524,9 @@ def status_values(status: Any) -> tuple[tuple[str, str], ...]:
 # ---------------------------------------------------------------------------------------
 # The wire: CDR bytes published and subscribed raw (the lockstep hot path)
 #
-# rclpy's message path costs ~25 us to build an Imu message in Python plus its C
-# conversion on publish, and ~65 us to deserialise and convert one on receipt; the codec
-# of :mod:`thor_msgs_py.cdr` packs one in ~1 us and unpacks it in ~10 us. The nodes publish
+# rclpy's message path costs ~50 us to build and serialise an Imu message and ~65 us to
+# deserialise and convert one; the codec of :mod:`thor_msgs_py.cdr` packs one in ~1 us and
+# unpacks it in ~6 us (``python -m thor_msgs_py.graph_bench``, "one IMU sample"). The nodes publish
 # these bytes (``Publisher.publish`` takes serialised bytes) and subscribe raw; what goes
 # on the wire deserialises to the same message (tested against rclpy's serialiser).
 

@@ -9,6 +9,7 @@ Prints, one figure a line:
   commands per tick;
 * the recorder's throughput: raw messages written per second by :class:`RecordingSink`
   alone (no DDS), and the rate it sustained in the lockstep flight;
+* the wire codec against rclpy's messages: microseconds to encode and to decode one IMU sample;
 * the executor throughput: messages per second from one publisher to one raw subscriber
   in one process, with the EventsExecutor and the SingleThreadedExecutor.
 
@@ -80,6 +81,31 @@ def sink_throughput(n: int = 50_000) -> tuple[float, float]:
         sink.close()
         dt = time.perf_counter() - t0
     return n / dt, n * len(payload) / dt / 1e6
+
+
+def codec_costs(n: int = 20_000) -> dict[str, float]:
+    """Microseconds per IMU sample: to the wire and back, by the codec and by rclpy messages."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import Imu
+
+    from thor_msgs_py import convert
+
+    s = ImuSample(123_456_789, (0.1, 0.2, 31.0), (0.0, 0.0, 9.81))
+    wire = cdr.encode(s)
+
+    def per_call(fn: Any) -> float:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        return (time.perf_counter() - t0) / n * 1e6
+
+    return {
+        "codec encode (convert.to_wire)": per_call(lambda: convert.to_wire(s)),
+        "rclpy message build + serialise (to_msg, serialize_message)": per_call(lambda: serialize_message(convert.to_msg(s))),
+        "codec decode (convert.from_wire)": per_call(lambda: convert.from_wire(names.TOPIC_IMU, wire)),
+        "rclpy deserialise + convert (deserialize_message, imu_from_msg)":
+            per_call(lambda: convert.imu_from_msg(deserialize_message(wire, Imu))),
+    }
 
 
 def executor_throughput(n: int = 5000) -> dict[str, float]:
@@ -158,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
         print("realtime " + cpu_line(rt))
     rate, mb = sink_throughput()
     print(f"recorder core alone: {rate:.0f} raw messages/s ({mb:.1f} MB/s of IMU payloads)")
+    for name, us in codec_costs().items():
+        print(f"one IMU sample, {name}: {us:.1f} us")
     for name, r in executor_throughput().items():
         print(f"one process, 1 publisher -> 1 raw subscriber, {name}: {r:.0f} messages/s")
     return 0
