@@ -369,6 +369,23 @@ def test_a_stale_table_refuses_the_transition_and_the_craft_stays_in_hover(ctx, 
         bench.close()
 
 
+def test_the_sequencer_node_drops_malformed_raw_messages_and_goes_on(ctx):
+    """Its sensors and tick come raw: a payload that does not decode is counted and logged, and
+    the next good tick is computed."""
+    seq = SequencerNode(SequencerNodeConfig(sensor_qos="reliable"), context=ctx)
+    try:
+        tick = seq._raw_handler(topics_ext.TOPIC_SIM_TICK, seq._on_tick)
+        imu = seq._raw_handler(names.TOPIC_IMU, seq.loop.on_imu)
+        tick(b"\x00\x01\x00\x00garbage")
+        imu(b"\x00\x01")
+        assert seq.summary()["bad_messages"] == {topics_ext.TOPIC_SIM_TICK: 1, names.TOPIC_IMU: 1}
+        published = seq.published.get(topics_ext.TOPIC_SEQUENCER_SETPOINT, 0)
+        tick(convert.to_wire(SimTick(4_000_000, -1, -1, -1, True)))  # names no samples: computed at once
+        assert seq.published[topics_ext.TOPIC_SEQUENCER_SETPOINT] == published + 1
+    finally:
+        seq.destroy_node()
+
+
 # -- the current controllers against a yawing FT-b (headless: the graph equals it in lockstep) --
 
 def _fly_headless(mini, tmp_path, target, duration_s, extra_physics=(), **sequencer_params):

@@ -456,19 +456,12 @@ class ControllerNode(Node):
             self._raw_handler(topics_ext.TOPIC_SIM_TICK, self._on_tick), qos.COMMAND, raw=True)
 
     def _raw_handler(self, topic: str, store: Callable[[Any], None]) -> Callable[[bytes], None]:
-        """A raw-subscription callback: decode, store, poll; a malformed payload is dropped,
-        counted in ``bad_messages`` and logged once per topic."""
-        def handle(payload: bytes) -> None:
-            try:
-                sample = convert.from_wire(topic, payload)
-            except ValueError as exc:
-                n = self.bad_messages[topic] = self.bad_messages.get(topic, 0) + 1
-                if n == 1:
-                    self.get_logger().error(f"{topic}: dropped a malformed message ({exc})")
-                return
+        """A raw-subscription callback (:func:`thor_msgs_py.convert.raw_handler`): decode,
+        store, poll; a malformed payload is dropped, counted in ``bad_messages``, logged once."""
+        def store_and_poll(sample: Any) -> None:
             store(sample)
             self._poll()
-        return handle
+        return convert.raw_handler(topic, store_and_poll, self.bad_messages, self.get_logger().error)
 
     def _on_phase_setpoint(self, msg: Any) -> None:
         self.loop.on_phase_setpoint(convert.phase_setpoint_from_msg(msg))

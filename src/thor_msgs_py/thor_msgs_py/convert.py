@@ -22,7 +22,7 @@ from __future__ import annotations
 import importlib
 import math
 import struct
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Final
 
@@ -609,3 +609,34 @@ def from_wire(topic: str, payload: bytes) -> Any:
         tick's ValueError), naming the type and what is wrong.
     """
     return WIRE_DECODERS[topic](payload)
+
+
+def raw_handler(topic: str, store: Callable[[Any], None], bad: dict[str, int],
+                log_error: Callable[[str], None]) -> Callable[[bytes], None]:
+    """A raw-subscription callback for ``topic``: decode (:func:`from_wire`) and ``store`` the
+    sample; a payload that does not decode is dropped, counted in ``bad[topic]`` and reported
+    through ``log_error(text)`` the first time.
+
+    Parameters
+    ----------
+    topic : str
+        A key of :data:`WIRE_DECODERS`.
+    store : callable
+        Called with each decoded sample.
+    bad : dict
+        The node's counters of dropped payloads, by topic (updated in place).
+    log_error : callable
+        Called with one line, e.g. a node logger's ``error``.
+    """
+    decode = WIRE_DECODERS[topic]
+
+    def handle(payload: bytes) -> None:
+        try:
+            sample = decode(payload)
+        except ValueError as exc:
+            n = bad[topic] = bad.get(topic, 0) + 1
+            if n == 1:
+                log_error(f"{topic}: dropped a malformed message ({exc})")
+            return
+        store(sample)
+    return handle

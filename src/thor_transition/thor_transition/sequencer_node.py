@@ -28,7 +28,7 @@ import math
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -296,11 +296,12 @@ class SequencerNode(Node):
                       for t in (names.TOPIC_MODE, topics_ext.TOPIC_SEQUENCER_SETPOINT, topics_ext.TOPIC_DIAGNOSTICS)}
         sensor_qos = qos.SENSOR_SUB_RELIABLE if cfg.sensor_qos == "reliable" else qos.SENSOR_SUB
         sub = self.create_subscription
-        sub(convert.topic_class(names.TOPIC_IMU), names.TOPIC_IMU,
-            lambda m: self._on_sensor(self.loop.on_imu, convert.imu_from_msg(m)), sensor_qos)
-        sub(convert.topic_class(names.TOPIC_MOCAP_POSE), names.TOPIC_MOCAP_POSE,
-            lambda m: self._on_sensor(self.loop.on_pose, convert.pose_from_msg(m)), sensor_qos)
-        sub(convert.topic_class(topics_ext.TOPIC_SIM_TICK), topics_ext.TOPIC_SIM_TICK, self._on_tick, qos.COMMAND)
+        # Raw, decoded by the project's codec, as the controller node does (docs/nodes.md, "On the wire").
+        self.bad_messages: dict[str, int] = {}
+        for topic, store, profile in ((names.TOPIC_IMU, self.loop.on_imu, sensor_qos),
+                                      (names.TOPIC_MOCAP_POSE, self.loop.on_pose, sensor_qos),
+                                      (topics_ext.TOPIC_SIM_TICK, self._on_tick, qos.COMMAND)):
+            sub(convert.topic_class(topic), topic, self._raw_handler(topic, store), profile, raw=True)
         sub(convert.topic_class(topics_ext.TOPIC_TRANSITION_REQUEST), topics_ext.TOPIC_TRANSITION_REQUEST,
             self._on_request_msg, qos.COMMAND)
         self.create_service(Trigger, topics_ext.SERVICE_REQUEST_TRANSITION, self._on_trigger)
@@ -318,13 +319,15 @@ class SequencerNode(Node):
         self.mode_log.append((stamp_ns, self._mode))
         self._publish(names.TOPIC_MODE, ModeSample(stamp_ns, self._mode))
 
-    def _on_sensor(self, store: Any, sample: Any) -> None:
-        store(sample)
-        self._poll()
+    def _raw_handler(self, topic: str, store: Callable[[Any], None]) -> Callable[[bytes], None]:
+        """Decode, store, poll; a malformed payload is dropped, counted, logged once."""
+        def store_and_poll(sample: Any) -> None:
+            store(sample)
+            self._poll()
+        return convert.raw_handler(topic, store_and_poll, self.bad_messages, self.get_logger().error)
 
-    def _on_tick(self, msg: Any) -> None:
-        self.loop.on_tick(convert.tick_from_msg(msg), time.monotonic())
-        self._poll()
+    def _on_tick(self, tick: SimTick) -> None:
+        self.loop.on_tick(tick, time.monotonic())
 
     def _log_request(self, r: RequestResult) -> None:
         when = "" if r.t_s is None else f" at t = {r.t_s:.3f} s"
@@ -376,6 +379,7 @@ class SequencerNode(Node):
         """Phases (with their sim times), requests, counters, messages published."""
         st = self.loop.sequencer.status
         return {"node": topics_ext.NODE_SEQUENCER, "published": dict(self.published), "mode": self._mode,
+                "bad_messages": dict(self.bad_messages),
                 "modes": [[t * 1e-9, m] for t, m in self.mode_log], "history": [[t, m] for t, m in st.history], "yaw_init_rad": st.yaw_init_rad, "t_f_s": st.t_f_s,
                 "abort_reason": st.abort_reason.value if st.abort_reason else None,
                 "table_error": self.loop.sequencer.table_error,
