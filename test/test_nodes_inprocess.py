@@ -337,10 +337,10 @@ def test_malformed_raw_messages_are_dropped_and_counted_not_fatal(ctx):
     sim = SimNode(SimNodeConfig(duration_s=0.1, min_subscribers=0), context=ctx)
     ctl = ControllerNode(ControllerNodeConfig(sensor_qos="reliable"), context=ctx)
     try:
-        sim._on_command(b"\x00\x01\x00\x00garbage")
+        sim.command_handler(b"\x00\x01\x00\x00garbage")
         assert sim.bad_commands == 1 and sim.commands_received == 0
         good = convert.to_wire(convert.ActuatorSample(0, (0.5, 0.5, 0.0, 0.0, 0.26, 0.26)))
-        sim._on_command(good)
+        sim.command_handler(good)
         assert sim.commands_received == 1 and sim.command_for(0) is not None
         handler = ctl._raw_handler(topics_ext.TOPIC_SIM_TICK, ctl._on_tick)
         handler(serialize_message(Int64MultiArray(data=[1, 2])))

@@ -38,7 +38,7 @@ import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
 from thor_msgs_py import convert, names, qos, topics_ext
 from thor_msgs_py.convert import SimTick
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
-from thor_msgs_py.samples import ClockSample, Sample
+from thor_msgs_py.samples import ActuatorSample, ClockSample, Sample
 
 from .model import GROUND_EFFECT_FORMS, ModelOptions, initial_state
 from .params import VehicleParams, load_vehicle
@@ -304,10 +304,12 @@ class SimNode(Node):
         self._command: np.ndarray | None = None
         self._command_stamp_ns = -1
         self.commands_received = 0
-        self.bad_commands = 0
-        # Raw: the command is decoded by the project's codec (convert.from_wire), not rclpy.
+        self.bad_messages: dict[str, int] = {}
+        # Raw: the command is decoded by the project's codec (convert.raw_handler), not rclpy.
+        self.command_handler = convert.raw_handler(names.TOPIC_ACTUATORS, self._on_command, self.bad_messages,
+                                                   self.get_logger().error)
         self.create_subscription(convert.topic_class(names.TOPIC_ACTUATORS), names.TOPIC_ACTUATORS,
-                                 self._on_command, qos.COMMAND, raw=True)
+                                 self.command_handler, qos.COMMAND, raw=True)
         self._next_diag_ns = 0
         self._held: list[tuple[str, Any]] = []  # published after the next tick (lockstep)
         self._wall0 = time.monotonic()
@@ -316,14 +318,12 @@ class SimNode(Node):
         self.command_wait_s = 0.0  # lockstep: wall time spent waiting for commands
 
     # -- messages ------------------------------------------------------------------------
-    def _on_command(self, payload: bytes) -> None:
-        try:
-            sample = convert.from_wire(names.TOPIC_ACTUATORS, payload)
-        except ValueError as exc:  # malformed: dropped, counted, said once
-            self.bad_commands += 1
-            if self.bad_commands == 1:
-                self.get_logger().error(f"{names.TOPIC_ACTUATORS}: dropped a malformed command ({exc})")
-            return
+    @property
+    def bad_commands(self) -> int:
+        """Command payloads that did not decode (dropped, logged once)."""
+        return self.bad_messages.get(names.TOPIC_ACTUATORS, 0)
+
+    def _on_command(self, sample: ActuatorSample) -> None:
         self.commands_received += 1
         if sample.stamp_ns < self._command_stamp_ns:
             self.stale_commands += 1
@@ -352,6 +352,13 @@ class SimNode(Node):
         self.flush_held()
         return tick
 
+    def _publish_after_tick(self, topic: str, sample: Any) -> None:
+        """In lockstep, hold ``sample`` until the next tick is out; else publish it now."""
+        if self.lockstep:
+            self._held.append((topic, sample))
+        else:
+            self.publish(topic, sample)
+
     def flush_held(self) -> None:
         """Publish the samples :meth:`advance` held back, in their order."""
         held, self._held = self._held, []
@@ -369,8 +376,8 @@ class SimNode(Node):
     def advance(self, command: np.ndarray, n_steps: int) -> None:
         """Step the core and publish what it sampled."""
         for topic, sample in self.core.step(command, n_steps):
-            if self.lockstep and topic == names.TOPIC_GROUND_TRUTH:
-                self._held.append((topic, sample))
+            if topic == names.TOPIC_GROUND_TRUTH:
+                self._publish_after_tick(topic, sample)
             else:
                 self.publish(topic, sample)
         self._maybe_diagnose()
@@ -427,11 +434,9 @@ class SimNode(Node):
                   ("command_timeouts", str(s["command_timeouts"])),
                   ("stale_commands", str(s["stale_commands"])), ("late_steps", str(s["late_steps"])),
                   ("command_report", json.dumps(s["command_report"])))
-        self._held.append((topics_ext.TOPIC_DIAGNOSTICS,
-                     convert.Diagnostic(self.core.stamp_ns, topics_ext.NODE_SIM, level,
-                                        f"{self.cfg.mode} at t = {s['sim_time_s']:.2f} s", values)))
-        if not self.lockstep:
-            self.flush_held()
+        self._publish_after_tick(topics_ext.TOPIC_DIAGNOSTICS,
+                                 convert.Diagnostic(self.core.stamp_ns, topics_ext.NODE_SIM, level,
+                                                    f"{self.cfg.mode} at t = {s['sim_time_s']:.2f} s", values))
 
 
 # =======================================================================================
