@@ -353,3 +353,34 @@ def test_malformed_raw_messages_are_dropped_and_counted_not_fatal(ctx):
     finally:
         sim.destroy_node()
         ctl.destroy_node()
+
+
+def test_lockstep_waits_for_the_command_publisher_itself_on_the_tick(ctx):
+    """Another node on the tick (a sequencer) does not stand in for the controller: the flight
+    starts only once the node that publishes /thor/actuators listens to the tick."""
+    sim = SimNode(SimNodeConfig(duration_s=0.1, min_subscribers=0), context=ctx)
+    ctl = rclpy.create_node("would_be_controller", context=ctx)
+    seq = rclpy.create_node("would_be_sequencer", context=ctx)
+    ex = EventsExecutor(context=ctx)
+    for n in (sim, ctl, seq):
+        ex.add_node(n)
+    try:
+        ctl.create_publisher(convert.topic_class(names.TOPIC_ACTUATORS), names.TOPIC_ACTUATORS, 10)
+        for topic in (names.TOPIC_IMU, names.TOPIC_MAG, names.TOPIC_MOCAP_POSE):
+            ctl.create_subscription(convert.topic_class(topic), topic, lambda m: None, 10)
+        seq.create_subscription(convert.topic_class(topics_ext.TOPIC_SIM_TICK), topics_ext.TOPIC_SIM_TICK,
+                                lambda m: None, 10)
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+            assert not sim.graph_ready()
+        ctl.create_subscription(convert.topic_class(topics_ext.TOPIC_SIM_TICK), topics_ext.TOPIC_SIM_TICK,
+                                lambda m: None, 10)
+        deadline = time.monotonic() + 10.0
+        while not sim.graph_ready() and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert sim.graph_ready()
+    finally:
+        for n in (sim, ctl, seq):
+            n.destroy_node()
+        ex.shutdown()

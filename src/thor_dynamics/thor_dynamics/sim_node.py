@@ -403,8 +403,17 @@ class SimNode(Node):
             if pub.get_subscription_count() < want:
                 return False
         if self.lockstep:
-            if self.count_publishers(names.TOPIC_ACTUATORS) < 1:
+            # The controller is the node that publishes the command: it must itself listen to
+            # the tick and the sensors (a count alone is also met by a sequencer node, which
+            # listens to the tick before the controller subscribes it).
+            controllers = {(i.node_namespace, i.node_name)
+                           for i in self.get_publishers_info_by_topic(names.TOPIC_ACTUATORS)}
+            if not controllers:
                 return False
+            for topic in listens_to_controller:
+                if not controllers <= {(i.node_namespace, i.node_name)
+                                       for i in self.get_subscriptions_info_by_topic(topic)}:
+                    return False
             # this node's own subscription counts too
             if self.count_subscribers(names.TOPIC_ACTUATORS) < 1 + need:
                 return False
