@@ -582,3 +582,68 @@ def test_the_windowed_wind_keeps_its_force_only(null_diagnoser):
     assert score["delta_bic_eff"] < -d.s.bic_margin
     # the drag terms fit nothing more and cost 2 ln n_eff of BIC
     assert d.passes(before, full)[1]["delta_bic_eff"] > score["delta_bic_eff"] + math.log(before.n_eff)
+
+
+def test_a_brief_residual_is_unexplained_in_time_and_its_spans_hold_the_peak(null_diagnoser):
+    """A body torque active for 6 s whose mean a whole-flight term took (the residual +5.4
+    outside, -8.5 inside, as on blind-benchmark seed 11 effect16) correlates with no measured
+    variable, only with time: the fallback reports it with variable "time", and the spans for
+    the windowed search hold the window (the run with the peak), not only the longest run."""
+    d = null_diagnoser
+    t = d.data.t
+    f = d.fit(d.opts)
+    inside = (t >= 8.0) & (t < 14.0)
+    c = 4  # torque_y_body
+    res = np.array(f.residual, copy=True)
+    rng = np.random.default_rng(11)
+    res[:, c] = np.where(inside, -8.5, 5.4) + rng.normal(0.0, 1.0, t.size)
+    brief = d.fallback(dataclasses.replace(f, residual=res))
+    entry = [u for u in brief if u["channel"] == "torque_y_body"]
+    assert entry and entry[0]["variable"] == "time", brief
+    spans = entry[0]["time_spans_s"]
+    assert any(a <= 8.5 and b >= 13.5 and b - a < 9.0 for a, b in spans), spans
+    # the plain null residual leaves no such entry
+    assert not [u for u in d.fallback(f) if u["variable"] == "time"]
+
+
+def test_a_side_channel_is_worse_only_beyond_the_segment_noise(null_diagnoser):
+    """The side-channel rule of the gate: one segment much worse among others unchanged is not
+    "worse" (blind-benchmark seed 11 effect13: a wind's omega_z side channel, 3 segments, one
+    at 2.7 m/s); consistently worse segments are; under 3 segments there is no spread: worse."""
+    d = null_diagnoser
+    before = {"per_segment": {"omega_z": [0.008, 0.011, 0.0228]}}
+    outlier = {"per_segment": {"omega_z": [0.0092, 0.011, 0.0435]}}
+    steady = {"per_segment": {"omega_z": [0.0096, 0.0132, 0.0274]}}
+    assert not d._segments_worse(before, outlier, "omega_z")
+    assert d._segments_worse(before, steady, "omega_z")
+    two = {"per_segment": {"omega_z": [0.008, 0.011]}}
+    assert d._segments_worse(two, {"per_segment": {"omega_z": [0.0081, 0.0111]}}, "omega_z")
+
+
+def test_a_lag_and_a_delay_act_composed_and_are_separate_families(null_diagnoser):
+    """Motor lag and a topic time offset are different physics (own families, so both can be
+    named); together their wrench change is that of the composed command, not the sum of
+    their separate first-order changes."""
+    d = null_diagnoser
+    lag, delay = by_name("motor_lag"), by_name("time_offset")
+    assert lag.family != delay.family
+    ctx = d.problem(d.opts).ctx
+    t_fine, u_fine = ctx.fine_command()
+    dt = float(t_fine[1] - t_fine[0])
+    both = delay.command_transform(lag.command_transform(u_fine, 0.026, dt), -0.037, dt)
+    want = ctx.observe(np.einsum("nij,nj->ni", ctx.lin.d_u, ctx.grid_average(both) - ctx.u))
+    got = d.composed_offset([(delay, -0.037), (lag, 0.026)])
+    ok = d.train | d.test
+    assert np.allclose(got[ok], want[ok], rtol=1e-4, atol=1e-9)
+    summed = d.candidate_columns(delay, -0.037)[0] + d.candidate_columns(lag, 0.026)[0]
+    assert np.linalg.norm((summed - want)[ok]) > 0.05 * np.linalg.norm(want[ok])
+    # a zero delay composes to the lag alone
+    alone = d.composed_offset([(lag, 0.026), (delay, 0.0)])
+    assert np.allclose(alone[ok], d.candidate_columns(lag, 0.026)[0][ok], rtol=1e-9, atol=1e-12)
+
+
+def test_the_gyro_bias_standard_error_is_pooled_over_x_and_y(null_diagnoser):
+    """The spin turns the body x/y axes through the mocap noise alike: one standard error for
+    both (each alone is a 9-dof estimate that can come out half the other)."""
+    se = null_diagnoser.imu["gyro_bias_rad_s"]["se"]
+    assert se[0] == pytest.approx(se[1], rel=1e-12) and se[0] > 0

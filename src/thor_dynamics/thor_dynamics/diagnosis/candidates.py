@@ -277,7 +277,10 @@ LIBRARY: tuple[Candidate, ...] = (
               "flap effects late after flap steps", "extra", ("tau_servo [s]",), columns=_servo_lag,
               nonlinear=("tau_servo [s]", 0.003, 0.4), applicable=_needs_flap_motion,
               command_transform=_servo_lag_command),
-    Candidate("time_offset", "actuator_dynamics", "actuator topic time offset", "u_true(t) = u_recorded(t - delta)",
+    # its own family: a log clock offset and an ESC lag are different physics that a flight can
+    # have both of (blind benchmark seed 11 effect26); the selection tests the second on top of
+    # the first and reports them "ambiguous between ..." when it does not pass there
+    Candidate("time_offset", "time_offset", "actuator topic time offset", "u_true(t) = u_recorded(t - delta)",
               "responses early or late by a constant delay", "extra", ("delta [s]",), columns=_time_offset,
               nonlinear=("delta [s]", -0.2, 0.2), command_transform=_time_offset_command),
 )
