@@ -647,3 +647,56 @@ def test_the_gyro_bias_standard_error_is_pooled_over_x_and_y(null_diagnoser):
     both (each alone is a 9-dof estimate that can come out half the other)."""
     se = null_diagnoser.imu["gyro_bias_rad_s"]["se"]
     assert se[0] == pytest.approx(se[1], rel=1e-12) and se[0] > 0
+
+
+def test_held_out_consistency_by_block_share_is_judged_by_its_chance_level(null_diagnoser):
+    """3 of 5 held-out blocks better (what a spurious term gives half the time; seed 11 null08's
+    CoM offset, t = 0.49) is not consistent; 4 of 5 (chance 0.19) is, as is t > 1."""
+    from thor_dynamics.diagnosis.analysis import _chance_at_least
+
+    assert _chance_at_least(3, 5) == pytest.approx(0.5)
+    assert _chance_at_least(4, 5) == pytest.approx(0.1875)
+    assert _chance_at_least(2, 2) == pytest.approx(0.25)
+    d = null_diagnoser
+    before = d.fit(d.opts)
+    base = np.full(5, 100.0)
+
+    def after(diff):
+        return dataclasses.replace(before, sse_train=0.95 * before.sse_train, sse_test=0.99 * before.sse_test,
+                                   block_sse=base - np.array(diff, dtype=float), chan_test=0.95 * before.chan_test)
+
+    b5 = dataclasses.replace(before, block_sse=base)
+    three = d.passes(b5, after([3, 3, 3, -1, -7]))
+    four = d.passes(b5, after([3, 3, 3, 3, -11]))
+    assert three[1]["heldout_t"] < 1 and four[1]["heldout_t"] < 1
+    assert not three[0]
+    assert four[0], four[1]
+
+
+def test_the_exchange_puts_the_true_torque_in_the_place_a_greedy_step_gave_another(null_diagnoser):
+    """Truth: a precession mismatch (roll torque ~ omega_z) and a thrust asymmetry (pitch
+    torque ~ throttle). Given products of inertia (two body-fixed torques ~ omega_z^2) in the
+    first place and the asymmetry in the second, as the greedy selection of seed 11 effect37
+    had it, the exchange takes the first out, searches its place again with the asymmetry in,
+    and names the precession mismatch there."""
+    d = null_diagnoser
+    pr = d.problem(d.opts)
+    prec, asym, poi = by_name("precession_mismatch"), by_name("thrust_asymmetry"), by_name("products_of_inertia")
+    rng = np.random.default_rng(37)
+    y = (pr.fixed + pr.cols @ pr.theta0 + d.candidate_columns(prec, None)[1] @ np.array([5.0])
+         + d.candidate_columns(asym, None)[1] @ np.array([0.027]))
+    saved, settings = pr.y, d.s
+    try:
+        pr.y = y + rng.normal(0.0, 0.3, y.shape) / d.weights
+        d.s = dataclasses.replace(settings, output_error_gate=False)  # rollouts see the recording, not y
+        extras = [(poi, None), (asym, None)]
+        cur = d.fit(d.opts, extras)
+        named = [{"candidate": "products_of_inertia", "family": poi.family},
+                 {"candidate": "thrust_asymmetry", "family": asym.family}]
+        new_named, new_extras, new_fit, fams = d._exchange(named, d.opts, extras, cur)
+    finally:
+        pr.y, d.s = saved, settings
+    assert [e["candidate"] for e in new_named] == ["precession_mismatch", "thrust_asymmetry"]
+    assert new_named[0]["replaces"] == "products_of_inertia"
+    assert new_fit.values[new_fit.names.index("precession_mismatch.dOmega [rad/s]")] == pytest.approx(5.0, rel=0.05)
+    assert {"precession_mismatch", "thrust_asymmetry"} <= fams

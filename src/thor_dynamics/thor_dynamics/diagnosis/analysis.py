@@ -70,7 +70,9 @@ class Settings:
     block_s: float = 2.0
     bic_margin: float = 10.0
     t_min: float = 1.0
-    min_blocks_improved: float = 0.6
+    #: ... or so many held-out blocks better that chance (each block better with p = 1/2 under
+    #: no effect) gives it with at most this probability (see passes)
+    blocks_chance: float = 0.25
     min_gain: float = 0.02
     ambiguity_ratio: float = 0.8
     max_terms: int = 4
@@ -521,7 +523,11 @@ class Diagnoser:
         improved = float(np.mean(d > 0)) if d.size else 0.0
         # consistency: the mean block improvement is positive beyond its spread (t) or most
         # held-out blocks improve (an effect concentrated in a few blocks fails the first)
-        consistent = t_stat > self.s.t_min or improved >= self.s.min_blocks_improved
+        # (the share of blocks is judged by its chance level: 3 of 5 better, which the old 60 %
+        # rule let through, is what a spurious term gives half the time; 4 of 5 has chance
+        # 0.19, near that of t > 1 with 4 blocks' dof, 0.19; 2 of 2, 0.25, still counts)
+        n_better = int(np.sum(d > 0))
+        consistent = t_stat > self.s.t_min or (d.size > 0 and _chance_at_least(n_better, d.size) <= self.s.blocks_chance)
         ok = d_bic < -self.s.bic_margin and consistent and chan_gain > self.s.min_gain and gain > 0.0
         return ok, {"delta_bic_eff": d_bic, "heldout_t": t_stat, "heldout_gain": gain, "heldout_channel_gain": chan_gain,
                     "heldout_blocks_improved": improved}
@@ -597,6 +603,117 @@ class Diagnoser:
             return {"ok": True, "own_channels": [], "why": "gate off"}
         return self.output_error_check(before, after)
 
+    def _select(self, opts: ModelOptions, extras: list, cur: Fit, used_families: set[str],
+                tested: list[dict] | None, pool: tuple[Candidate, ...] | None = None
+                ) -> tuple[tuple, dict, list[str]] | None:
+        """One round of the forward selection on top of (opts, extras, cur): the best candidate
+        of ``pool`` (default: the library), of a family not in ``used_families``, that passes
+        the equation-error tests and the gate, its findings entry and its ambiguous rivals;
+        None when nothing passes. ``tested`` (the first round only) collects every
+        candidate's scores."""
+        results = []
+        for cand in (self.library if pool is None else pool):
+            if cand.family in used_families:
+                continue
+            why = cand.reason_not_applicable(opts, self._ctx_for(opts))
+            if why is not None:
+                if tested is not None:
+                    tested.append({"candidate": cand.name, "status": "not tested", "why": why})
+                continue
+            o2, ex2, f2 = self.fit_candidate(opts, extras, cand)
+            ok, score = self.passes(cur, f2)
+            if cand.nonlinear is not None and abs(ex2[-1][1]) < self.data.dt:
+                ok = False  # below the time resolution of the mocap grid: not distinguishable
+            results.append((cand, o2, ex2, f2, ok, score))
+            if tested is not None:
+                tested.append({"candidate": cand.name, "status": "passes" if ok else "rejected",
+                               **{k: round(v, 4) for k, v in score.items()}})
+        passing = [r for r in results if r[4]]
+        passing.sort(key=lambda r: -r[5]["heldout_gain"])
+        # the output-error gate: equation error proposes, the held-out rollouts confirm
+        gated = []
+        for r in passing:
+            chk = self._gate((opts, extras, cur), (r[1], r[2], r[3]))
+            r[5]["output_error"] = chk
+            if chk["ok"]:
+                gated.append(r)
+            else:
+                self._note_gated(r[0].name, chk)
+            if tested is not None:
+                for t in tested:
+                    if t["candidate"] == r[0].name:
+                        t["status"] = "passes" if chk["ok"] else "rejected by output error"
+                        t["output_error"] = chk
+        eq_passing = passing
+        passing = gated
+        if not passing:
+            return None
+        best = passing[0]
+        entry = {"candidate": best[0].name, "family": best[0].family, "label": best[0].label,
+                 "formula": best[0].formula, "signature": best[0].signature,
+                 **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in best[5].items()}}
+        rivals = [r for r in eq_passing if r is not best and r[5]["heldout_gain"] >= self.s.ambiguity_ratio
+                  * best[5]["heldout_gain"] and (r[5]["output_error"]["ok"] or self._rollouts_alike(best[3], r[3],
+                                                                                                best[5]["output_error"]))]
+        ambiguous = []
+        for r in rivals:
+            _o3, _e3, f3 = self.fit_candidate(best[1], best[2], r[0]) if r[0].family != best[0].family else (
+                None, None, None)
+            if f3 is None or not self.passes(best[3], f3)[0]:
+                ambiguous.append(r[0].name)
+        if ambiguous:
+            same = all(self._family(a) == best[0].family for a in ambiguous)
+            entry["ambiguous_with"] = ambiguous
+            entry["ambiguity"] = ("form ambiguous between " if same else "ambiguous between ") + ", ".join(
+                [best[0].name] + ambiguous)
+        return best, entry, ambiguous
+
+    def _exchange(self, named: list[dict], opts: ModelOptions, extras: list,
+                  cur: Fit) -> tuple[list[dict], list, Fit, set[str]]:
+        """After the forward selection: each named extra candidate is taken out and its place
+        searched again with the later ones in (one round of :meth:`_select`); a different
+        winner replaces it when the whole fit's BIC_eff is lower by more than ``bic_margin``.
+
+        Forward selection is greedy: a two-parameter body-fixed torque (products of inertia)
+        takes a precession mismatch's roll torque *and* part of a thrust asymmetry's pitch
+        torque first; once the asymmetry is in, the precession mismatch fits the roll torque
+        better (blind-benchmark seed 11 effect37), which only a second look at the first slot
+        can see."""
+        def families(entries: list[dict]) -> set[str]:
+            return {self._family(n) for e in entries for n in [e["candidate"], *e.get("ambiguous_with", [])]}
+
+        # the exchange is among the wrench terms linear in their parameters (the body-fixed
+        # torques, the asymmetry, the wind): an actuator candidate's rivals are its own
+        # alternatives, already weighed by the ambiguity rule, and its nonlinear search is
+        # what would make a second pass costly
+        pool = tuple(c for c in self.library if c.kind == "extra" and c.nonlinear is None)
+        for i in range(len(named)):
+            e = named[i]
+            if "window_s" in e:
+                continue
+            j = next((k for k, (c, _v) in enumerate(extras) if c.name == e["candidate"]), None)
+            if j is None or extras[j][0].nonlinear is not None:
+                continue  # an options candidate (its switch changed the model) or an actuator one
+            others = extras[:j] + extras[j + 1:]
+            f_wo = self.fit(opts, others)
+            sel = self._select(opts, others, f_wo, families(named[:i] + named[i + 1:]), None, pool)
+            if sel is None or sel[0][0].name == e["candidate"]:
+                continue
+            best = sel[0]
+            d_bic = (cur.n_eff * math.log(best[3].sse_train / cur.sse_train)
+                     + (len(best[3].names) + len(best[3].nonlinear) - len(cur.names) - len(cur.nonlinear))
+                     * math.log(cur.n_eff))
+            if d_bic < -self.s.bic_margin:
+                entry = dict(sel[1])
+                entry["replaces"] = e["candidate"]
+                entry["exchange_delta_bic_eff"] = round(d_bic, 4)
+                note = (f"{best[0].name} replaces {e['candidate']} once the later terms are in "
+                        f"(delta BIC_eff {d_bic:.1f})")
+                self.notes.append(note)
+                named = named[:i] + [entry] + named[i + 1:]
+                extras, cur = best[2], best[3]
+        return named, extras, cur, families(named)
+
     def run(self) -> dict:
         """The whole diagnosis; returns the findings (JSON-ready)."""
         out: dict[str, Any] = {"model": _opts_str(self.opts)}
@@ -610,66 +727,16 @@ class Diagnoser:
         tested: list[dict] = []
         used_families: set[str] = set()
         for _round in range(self.s.max_terms):
-            results = []
-            for cand in self.library:
-                if cand.family in used_families:
-                    continue
-                why = cand.reason_not_applicable(opts, self._ctx_for(opts))
-                if why is not None:
-                    if _round == 0:
-                        tested.append({"candidate": cand.name, "status": "not tested", "why": why})
-                    continue
-                o2, ex2, f2 = self.fit_candidate(opts, extras, cand)
-                ok, score = self.passes(cur, f2)
-                if cand.nonlinear is not None and abs(ex2[-1][1]) < self.data.dt:
-                    ok = False  # below the time resolution of the mocap grid: not distinguishable
-                results.append((cand, o2, ex2, f2, ok, score))
-                if _round == 0:
-                    tested.append({"candidate": cand.name, "status": "passes" if ok else "rejected",
-                                   **{k: round(v, 4) for k, v in score.items()}})
-            passing = [r for r in results if r[4]]
-            passing.sort(key=lambda r: -r[5]["heldout_gain"])
-            # the output-error gate: equation error proposes, the held-out rollouts confirm
-            gated = []
-            for r in passing:
-                chk = self._gate((opts, extras, cur), (r[1], r[2], r[3]))
-                r[5]["output_error"] = chk
-                if chk["ok"]:
-                    gated.append(r)
-                else:
-                    self._note_gated(r[0].name, chk)
-                if _round == 0:
-                    for t in tested:
-                        if t["candidate"] == r[0].name:
-                            t["status"] = "passes" if chk["ok"] else "rejected by output error"
-                            t["output_error"] = chk
-            eq_passing = passing
-            passing = gated
-            if not passing:
+            sel = self._select(opts, extras, cur, used_families, tested if _round == 0 else None)
+            if sel is None:
                 break
-            best = passing[0]
-            entry = {"candidate": best[0].name, "family": best[0].family, "label": best[0].label,
-                     "formula": best[0].formula, "signature": best[0].signature,
-                     **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in best[5].items()}}
-            rivals = [r for r in eq_passing if r is not best and r[5]["heldout_gain"] >= self.s.ambiguity_ratio
-                      * best[5]["heldout_gain"] and (r[5]["output_error"]["ok"] or self._rollouts_alike(best[3], r[3],
-                                                                                                    best[5]["output_error"]))]
-            ambiguous = []
-            for r in rivals:
-                _o3, _e3, f3 = self.fit_candidate(best[1], best[2], r[0]) if r[0].family != best[0].family else (
-                    None, None, None)
-                if f3 is None or not self.passes(best[3], f3)[0]:
-                    ambiguous.append(r[0].name)
-            if ambiguous:
-                same = all(self._family(a) == best[0].family for a in ambiguous)
-                entry["ambiguous_with"] = ambiguous
-                entry["ambiguity"] = ("form ambiguous between " if same else "ambiguous between ") + ", ".join(
-                    [best[0].name] + ambiguous)
+            best, entry, ambiguous = sel
             named.append(entry)
             used_families.add(best[0].family)
             for a in ambiguous:
                 used_families.add(self._family(a))
             opts, extras, cur = best[1], best[2], best[3]
+        named, extras, cur, used_families = self._exchange(named, opts, extras, cur)
         out["tested"] = tested
         out["named"] = named
         # an effect active only for a while: where the fallback finds a structured residual,
@@ -1074,6 +1141,11 @@ def _binned_gain(x: np.ndarray, r: np.ndarray, tr: np.ndarray, te: np.ndarray, b
     before = np.sum(r[te] ** 2)
     after = np.sum((r[te] - means[idx[te]]) ** 2)
     return float(1 - after / before) if before > 0 else 0.0
+
+
+def _chance_at_least(k: int, n: int) -> float:
+    """P(at least k of n fair coin flips come up heads)."""
+    return sum(math.comb(n, i) for i in range(k, n + 1)) / 2.0 ** n
 
 
 def _lag1(res: np.ndarray, mask: np.ndarray) -> float:
