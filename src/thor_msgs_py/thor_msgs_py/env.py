@@ -8,14 +8,41 @@ from __future__ import annotations
 
 import os
 from collections.abc import MutableMapping
+from pathlib import Path
+
+#: The project's Fast DDS profile (scheduling of Fast DDS's own threads; no QoS): see the file.
+FASTDDS_PROFILES = Path(__file__).resolve().parent / "config" / "fastdds_profiles.xml"
 
 
 def apply_ros_env(environ: MutableMapping[str, str] | None = None) -> MutableMapping[str, str]:
-    """Force localhost-only DDS discovery in ``environ`` (default: this process)."""
+    """Force localhost-only DDS discovery in ``environ`` (default: this process).
+
+    Also points Fast DDS at the project's profile (:data:`FASTDDS_PROFILES`) unless
+    ``FASTRTPS_DEFAULT_PROFILES_FILE`` is already set (a user's own profile wins) or
+    ``THOR_FASTDDS_PROFILE=0``.
+    """
     env = os.environ if environ is None else environ
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    if env.get("THOR_FASTDDS_PROFILE", "1") != "0" and FASTDDS_PROFILES.is_file():
+        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILES))
     return env
+
+
+def batch_scheduling() -> bool:
+    """Put this process (and the threads it starts afterwards) in Linux's SCHED_BATCH.
+
+    For a node off the lockstep's critical path (the recorder): it keeps its CPU share, but
+    its wake-ups (one per message) no longer preempt the simulator and the controller. Off
+    with ``THOR_SCHED_BATCH=0``; a no-op (False) where the policy does not exist.
+    """
+    if os.environ.get("THOR_SCHED_BATCH", "1") == "0" or not hasattr(os, "SCHED_BATCH"):
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+    except OSError:
+        return False
+    return True
 
 
 apply_ros_env()

@@ -136,16 +136,21 @@ def build_children(args: argparse.Namespace) -> list[Child]:
     rec_params = {"out": str(out), "chunk_size": args.chunk_size, "summary_file": str(logs / "recorder_summary.json")}
     if args.topics:
         rec_params["topics"] = args.topics
-    children = []
+    children: list[Child] = []
+
+    def module(name: str, mod: str) -> list[str]:
+        prof = ["-m", "cProfile", "-o", str(logs / f"{name}.prof")] if getattr(args, "profile", False) else []
+        return [py, *prof, "-m", mod]
+
     if not args.no_record:
-        children.append(Child(NODE_RECORDER, [py, "-m", "thor_msgs_py.record", "--ros-args",
+        children.append(Child(NODE_RECORDER, [*module(NODE_RECORDER, "thor_msgs_py.record"), "--ros-args",
                                               *_ros_args(rec_params)], logs / "recorder.log"))
-    children.append(Child(NODE_SIM, [py, "-m", "thor_dynamics.sim_node", "--ros-args", *extra_file,
+    children.append(Child(NODE_SIM, [*module(NODE_SIM, "thor_dynamics.sim_node"), "--ros-args", *extra_file,
                                      *_ros_args(sim_params)], logs / "sim.log"))
     if args.sequencer:
-        children.append(Child(NODE_SEQUENCER, [py, "-m", "thor_transition.sequencer_node", "--ros-args",
+        children.append(Child(NODE_SEQUENCER, [*module(NODE_SEQUENCER, "thor_transition.sequencer_node"), "--ros-args",
                                                *extra_file, *_ros_args(seq_params)], logs / "sequencer.log"))
-    children.append(Child(NODE_CONTROLLER, [py, "-m", "thor_control.controller_node", "--ros-args",
+    children.append(Child(NODE_CONTROLLER, [*module(NODE_CONTROLLER, "thor_control.controller_node"), "--ros-args",
                                             *extra_file, *_ros_args(ctl_params)], logs / "controller.log"))
     return children
 
@@ -292,6 +297,8 @@ def parser() -> argparse.ArgumentParser:
                    help="--sequencer: cruise heading, rad, paper convention (0 = north, clockwise)")
     f.add_argument("--request-transition-at", type=_finite, default=-1.0,
                    help="--sequencer: request the transition at this sim time, s (< 0: never)")
+    f.add_argument("--profile", action="store_true",
+                   help="run each node under cProfile, writing <out>.logs/<node>.prof (for pstats / snakeviz)")
     f.add_argument("--ft-table", default="", help="--sequencer: FT-b table .npz ('' = the vehicle's shipped one)")
     return p
 

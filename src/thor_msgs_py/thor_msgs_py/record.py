@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
+from thor_msgs_py.env import batch_scheduling
 from thor_msgs_py import names, qos, topics_ext
 from thor_msgs_py.convert import message_class
 from thor_msgs_py.recording import DEFAULT_CHUNK_SIZE, RecordingError, RecordingWriter, recover
@@ -265,6 +266,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
+    batch_scheduling()  # before rclpy starts its threads: they inherit it (docs/nodes.md)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: RecorderNode | None = None
     try:

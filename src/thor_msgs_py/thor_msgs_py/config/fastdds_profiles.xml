@@ -1,0 +1,26 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!--
+  Fast DDS profile of the THOR graph (thor_msgs_py.env points FASTRTPS_DEFAULT_PROFILES_FILE
+  here unless the user has set it). It changes no QoS: rmw_fastrtps still applies the ROS QoS
+  of every publisher and subscription over these defaults.
+
+  timed_events_thread SCHED_BATCH (Linux policy 3, priority 0): every reliable sample sent to
+  a reliable reader restarts that reader proxy's nack-suppression timer, which wakes the
+  participant's event thread; as an ordinary (SCHED_OTHER) thread it preempted the
+  publishing thread and they took turns on the writer's mutex: 4.5 context switches of the
+  publisher's main thread and 3.5 of the event thread per message. A SCHED_BATCH thread
+  does not preempt on wake-up; the timer still runs, on an idle core or the next slice
+  (docs/nodes.md, "Fast DDS profile"; measured there).
+-->
+<dds xmlns="http://www.eprosima.com">
+  <profiles>
+    <participant profile_name="thor_participant" is_default_profile="true">
+      <rtps>
+        <timed_events_thread>
+          <scheduling_policy>3</scheduling_policy>
+          <priority>0</priority>
+        </timed_events_thread>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>

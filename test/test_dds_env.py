@@ -1,0 +1,85 @@
+"""The DDS environment the project sets for its processes: localhost discovery, the Fast DDS
+profile (the event thread in SCHED_BATCH) and the recorder's batch scheduling."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+
+import pytest
+
+from thor_msgs_py.env import FASTDDS_PROFILES, apply_ros_env
+
+NS = {"d": "http://www.eprosima.com"}
+
+
+def test_apply_ros_env_points_fast_dds_at_the_project_profile():
+    env = apply_ros_env({})
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(FASTDDS_PROFILES)
+    assert FASTDDS_PROFILES.is_file()
+
+
+def test_a_users_own_profile_wins_and_the_profile_can_be_switched_off():
+    assert apply_ros_env({"FASTRTPS_DEFAULT_PROFILES_FILE": "/x/mine.xml"})["FASTRTPS_DEFAULT_PROFILES_FILE"] == "/x/mine.xml"
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in apply_ros_env({"THOR_FASTDDS_PROFILE": "0"})
+    # discovery stays local whatever else is set
+    assert apply_ros_env({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+
+
+def test_the_profile_sets_scheduling_only_and_no_qos():
+    root = ET.parse(FASTDDS_PROFILES).getroot()
+    participants = root.findall("d:profiles/d:participant", NS)
+    assert len(participants) == 1 and participants[0].get("is_default_profile") == "true"
+    policy = participants[0].find("d:rtps/d:timed_events_thread/d:scheduling_policy", NS)
+    assert policy is not None and policy.text == "3"  # SCHED_BATCH on Linux
+    # no writer/reader profiles: every QoS stays the ROS one (thor_msgs_py.qos)
+    assert not root.findall("d:profiles/d:data_writer", NS) and not root.findall("d:profiles/d:data_reader", NS)
+
+
+_THREADS = r"""
+import json, os, sys
+from thor_msgs_py.env import batch_scheduling
+if sys.argv[1] == "batch":
+    batch_scheduling()
+import rclpy
+rclpy.init()
+node = rclpy.create_node("thor_env_probe")
+out = {}
+for tid in os.listdir("/proc/self/task"):
+    with open(f"/proc/self/task/{tid}/comm") as f:
+        out.setdefault(f.read().strip(), []).append(os.sched_getscheduler(int(tid)))
+node.destroy_node()
+rclpy.shutdown()
+print(json.dumps(out))
+"""
+
+
+def _thread_policies(mode: str, **env: str) -> dict[str, list[int]]:
+    full = {**os.environ, **env}
+    full.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+    proc = subprocess.run([sys.executable, "-c", _THREADS, mode], capture_output=True, text=True, env=full,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "XMLPARSER" not in proc.stderr, proc.stderr[-2000:]  # Fast DDS rejected the profile
+    return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
+
+
+@pytest.mark.skipif(not hasattr(os, "SCHED_BATCH"), reason="Linux scheduling policies")
+def test_fast_dds_applies_the_profile_to_its_event_thread():
+    threads = _thread_policies("plain")
+    events = [p for name, ps in threads.items() if name.startswith("dds.ev") for p in ps]
+    assert events and all(p == os.SCHED_BATCH for p in events), threads
+    assert all(p == os.SCHED_OTHER for p in threads["python"]), threads  # the node's own thread is untouched
+    off = _thread_policies("plain", THOR_FASTDDS_PROFILE="0")
+    assert all(p == os.SCHED_OTHER for name, ps in off.items() if name.startswith("dds.ev") for p in ps), off
+
+
+@pytest.mark.skipif(not hasattr(os, "SCHED_BATCH"), reason="Linux scheduling policies")
+def test_batch_scheduling_reaches_the_threads_rclpy_starts_after_it():
+    threads = _thread_policies("batch")
+    assert all(p == os.SCHED_BATCH for ps in threads.values() for p in ps), threads
+    threads = _thread_policies("batch", THOR_SCHED_BATCH="0")
+    assert all(p == os.SCHED_OTHER for p in threads["python"]), threads
