@@ -700,3 +700,27 @@ def test_the_exchange_puts_the_true_torque_in_the_place_a_greedy_step_gave_anoth
     assert new_named[0]["replaces"] == "products_of_inertia"
     assert new_fit.values[new_fit.names.index("precession_mismatch.dOmega [rad/s]")] == pytest.approx(5.0, rel=0.05)
     assert {"precession_mismatch", "thrust_asymmetry"} <= fams
+
+
+def test_a_rival_the_data_reject_against_the_winner_is_told_apart_not_ambiguous(null_diagnoser):
+    """On clean synthetic data with a 50 ms motor lag, the time offset explains most of it too
+    (it would pass alone), but its BIC_eff is worse than the lag's by more than bic_margin:
+    told apart. Equal scores are not."""
+    d = null_diagnoser
+    pr = d.problem(d.opts)
+    lag, delay = by_name("motor_lag"), by_name("time_offset")
+    rng = np.random.default_rng(50)
+    offset, _c = d.candidate_columns(lag, 0.05)
+    saved = pr.y
+    try:
+        pr.y = pr.fixed + pr.cols @ pr.theta0 + offset + rng.normal(0.0, 0.3, pr.y.shape) / d.weights
+        before = d.fit(d.opts)
+        s_lag = d.passes(before, d.fit_candidate(d.opts, [], lag)[2])
+        s_delay = d.passes(before, d.fit_candidate(d.opts, [], delay)[2])
+    finally:
+        pr.y = saved
+    assert s_lag[0] and s_delay[0]
+    assert s_delay[1]["heldout_gain"] >= d.s.ambiguity_ratio * s_lag[1]["heldout_gain"]  # a rival by gain
+    assert d._told_apart(s_lag[1], s_delay[1])
+    assert not d._told_apart(s_lag[1], s_lag[1])
+    assert not d._told_apart(s_delay[1], s_lag[1])  # the better one is never told apart from the worse

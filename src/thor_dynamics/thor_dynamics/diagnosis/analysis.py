@@ -655,6 +655,13 @@ class Diagnoser:
         rivals = [r for r in eq_passing if r is not best and r[5]["heldout_gain"] >= self.s.ambiguity_ratio
                   * best[5]["heldout_gain"] and (r[5]["output_error"]["ok"] or self._rollouts_alike(best[3], r[3],
                                                                                                 best[5]["output_error"]))]
+        # told apart: a rival whose own fit the data reject against the winner's as firmly as any
+        # candidate must beat the model without it (BIC_eff worse by more than bic_margin)
+        apart = {r[0].name: round(r[5]["delta_bic_eff"] - best[5]["delta_bic_eff"], 1) for r in rivals
+                 if self._told_apart(best[5], r[5])}
+        if apart:
+            entry["told_apart_delta_bic_eff"] = apart
+        rivals = [r for r in rivals if r[0].name not in apart]
         ambiguous = []
         for r in rivals:
             _o3, _e3, f3 = self.fit_candidate(best[1], best[2], r[0]) if r[0].family != best[0].family else (
@@ -839,7 +846,8 @@ class Diagnoser:
                  **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in score.items()}}
         rivals = [r[0].name for r in eq_results if r[0].family != wc.family
                   and r[3]["heldout_gain"] >= self.s.ambiguity_ratio * score["heldout_gain"]
-                  and (r[3]["output_error"]["ok"] or self._rollouts_alike(f2, r[2], score["output_error"]))]
+                  and (r[3]["output_error"]["ok"] or self._rollouts_alike(f2, r[2], score["output_error"]))
+                  and not self._told_apart(score, r[3])]
         if rivals:
             entry["ambiguous_with"] = rivals
             entry["ambiguity"] = "ambiguous between " + ", ".join([wc.name] + rivals) + f" (active {t0:.1f}-{t1:.1f} s)"
@@ -865,6 +873,17 @@ class Diagnoser:
                 passed, score = self.passes(cur, f2)
                 if passed:
                     results.append((wc, ex2, f2, score, (t0, t1)))
+
+    def _told_apart(self, best_score: dict, rival_score: dict) -> bool:
+        """Whether the data prefer the named candidate to a rival, both fitted on the same
+        model: the rival's BIC_eff exceeds the winner's by more than ``bic_margin`` (the two
+        ``delta_bic_eff`` are against the same fit). Measured on seed 11 single effects
+        (round 1, BIC_eff of the rival minus that of the truth): a 44 ms motor lag against the
+        time offset +113, a 36 ms time offset against the motor lag +85, a thrust asymmetry
+        against the CoM offset +40 and products of inertia +50, a precession mismatch against
+        products of inertia +15 and the CoM offset +22: not one signature, though each rival
+        explains 92-95 % of what the truth explains."""
+        return float(rival_score["delta_bic_eff"]) > float(best_score["delta_bic_eff"]) + self.s.bic_margin
 
     def _rollouts_alike(self, best: Fit, rival: Fit, best_check: dict) -> bool:
         """Whether the held-out rollouts cannot tell a rival that failed the gate from the named
