@@ -721,6 +721,8 @@ def test_a_rival_the_data_reject_against_the_winner_is_told_apart_not_ambiguous(
         pr.y = saved
     assert s_lag[0] and s_delay[0]
     assert s_delay[1]["heldout_gain"] >= d.s.ambiguity_ratio * s_lag[1]["heldout_gain"]  # a rival by gain
-    assert d._told_apart(s_lag[1], s_delay[1])
-    assert not d._told_apart(s_lag[1], s_lag[1])
-    assert not d._told_apart(s_delay[1], s_lag[1])  # the better one is never told apart from the worse
+    assert d._told_apart(s_lag[1], s_delay[1], 1, 1)
+    # a winner with more parameters may hold the rival with another effect: not told apart
+    assert not d._told_apart(s_lag[1], s_delay[1], 2, 1)
+    assert not d._told_apart(s_lag[1], s_lag[1], 1, 1)
+    assert not d._told_apart(s_delay[1], s_lag[1], 1, 1)  # the better one is never told apart from the worse

@@ -658,7 +658,7 @@ class Diagnoser:
         # told apart: a rival whose own fit the data reject against the winner's as firmly as any
         # candidate must beat the model without it (BIC_eff worse by more than bic_margin)
         apart = {r[0].name: round(r[5]["delta_bic_eff"] - best[5]["delta_bic_eff"], 1) for r in rivals
-                 if self._told_apart(best[5], r[5])}
+                 if self._told_apart(best[5], r[5], len(best[0].params), len(r[0].params))}
         if apart:
             entry["told_apart_delta_bic_eff"] = apart
         rivals = [r for r in rivals if r[0].name not in apart]
@@ -847,7 +847,7 @@ class Diagnoser:
         rivals = [r[0].name for r in eq_results if r[0].family != wc.family
                   and r[3]["heldout_gain"] >= self.s.ambiguity_ratio * score["heldout_gain"]
                   and (r[3]["output_error"]["ok"] or self._rollouts_alike(f2, r[2], score["output_error"]))
-                  and not self._told_apart(score, r[3])]
+                  and not self._told_apart(score, r[3], len(wc.params), len(r[0].params))]
         if rivals:
             entry["ambiguous_with"] = rivals
             entry["ambiguity"] = "ambiguous between " + ", ".join([wc.name] + rivals) + f" (active {t0:.1f}-{t1:.1f} s)"
@@ -874,16 +874,22 @@ class Diagnoser:
                 if passed:
                     results.append((wc, ex2, f2, score, (t0, t1)))
 
-    def _told_apart(self, best_score: dict, rival_score: dict) -> bool:
+    def _told_apart(self, best_score: dict, rival_score: dict, k_best: int, k_rival: int) -> bool:
         """Whether the data prefer the named candidate to a rival, both fitted on the same
         model: the rival's BIC_eff exceeds the winner's by more than ``bic_margin`` (the two
-        ``delta_bic_eff`` are against the same fit). Measured on seed 11 single effects
+        ``delta_bic_eff`` are against the same fit), and the winner has no more parameters
+        (``k_best`` <= ``k_rival``). A winner with more parameters can hold the rival in its
+        span together with another effect: products of inertia (two body-fixed torques) beat a
+        precession mismatch (one) by far on seed 11 effect05, whose truth is a precession
+        mismatch *with* a CoM offset; the precession mismatch is then still a possible part of
+        it, not told apart. Measured on seed 11 single effects
         (round 1, BIC_eff of the rival minus that of the truth): a 44 ms motor lag against the
         time offset +113, a 36 ms time offset against the motor lag +85, a thrust asymmetry
         against the CoM offset +40 and products of inertia +50, a precession mismatch against
         products of inertia +15 and the CoM offset +22: not one signature, though each rival
         explains 92-95 % of what the truth explains."""
-        return float(rival_score["delta_bic_eff"]) > float(best_score["delta_bic_eff"]) + self.s.bic_margin
+        worse = float(rival_score["delta_bic_eff"]) - float(best_score["delta_bic_eff"])
+        return k_best <= k_rival and worse > self.s.bic_margin
 
     def _rollouts_alike(self, best: Fit, rival: Fit, best_check: dict) -> bool:
         """Whether the held-out rollouts cannot tell a rival that failed the gate from the named
