@@ -1,5 +1,5 @@
-"""The DDS environment the project sets for its processes: localhost discovery, the Fast DDS
-profile (the event thread in SCHED_BATCH) and the recorder's batch scheduling."""
+"""The DDS environment the project sets for its processes: localhost discovery and the Fast
+DDS profile (the event thread in SCHED_BATCH)."""
 from __future__ import annotations
 
 import json
@@ -29,28 +29,32 @@ def test_a_users_own_profile_wins_and_the_profile_can_be_switched_off():
     assert apply_ros_env({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
 
 
-def test_the_profile_sets_scheduling_only_and_no_qos():
+def test_the_profile_sets_scheduling_and_heartbeats_and_no_ros_qos():
     root = ET.parse(FASTDDS_PROFILES).getroot()
     participants = root.findall("d:profiles/d:participant", NS)
     assert len(participants) == 1 and participants[0].get("is_default_profile") == "true"
     policy = participants[0].find("d:rtps/d:timed_events_thread/d:scheduling_policy", NS)
     assert policy is not None and policy.text == "3"  # SCHED_BATCH on Linux
-    # no writer/reader profiles: every QoS stays the ROS one (thor_msgs_py.qos)
-    assert not root.findall("d:profiles/d:data_writer", NS) and not root.findall("d:profiles/d:data_reader", NS)
+    writers = root.findall("d:profiles/d:data_writer", NS)
+    assert len(writers) == 1 and writers[0].get("is_default_profile") == "true"
+    assert [c.tag.split("}")[1] for c in writers[0]] == ["times"]  # no <qos>: the ROS QoS stay thor_msgs_py.qos's
+    hb = writers[0].find("d:times/d:heartbeatPeriod", NS)
+    assert hb is not None and int(hb.findtext("d:sec", namespaces=NS)) == 0
+    assert 1e-3 <= int(hb.findtext("d:nanosec", namespaces=NS)) * 1e-9 <= 0.2
+    assert not root.findall("d:profiles/d:data_reader", NS)
 
 
 _THREADS = r"""
 import json, os, sys
-from thor_msgs_py.env import batch_scheduling
-if sys.argv[1] == "batch":
-    batch_scheduling()
+import thor_msgs_py.env  # what every THOR process does before rclpy
 import rclpy
 rclpy.init()
 node = rclpy.create_node("thor_env_probe")
 out = {}
 for tid in os.listdir("/proc/self/task"):
     with open(f"/proc/self/task/{tid}/comm") as f:
-        out.setdefault(f.read().strip(), []).append(os.sched_getscheduler(int(tid)))
+        name = "main" if int(tid) == os.getpid() else f.read().strip()
+    out.setdefault(name, []).append(os.sched_getscheduler(int(tid)))
 node.destroy_node()
 rclpy.shutdown()
 print(json.dumps(out))
@@ -72,14 +76,7 @@ def test_fast_dds_applies_the_profile_to_its_event_thread():
     threads = _thread_policies("plain")
     events = [p for name, ps in threads.items() if name.startswith("dds.ev") for p in ps]
     assert events and all(p == os.SCHED_BATCH for p in events), threads
-    assert all(p == os.SCHED_OTHER for p in threads["python"]), threads  # the node's own thread is untouched
+    assert threads["main"] == [os.SCHED_OTHER], threads  # the node's own thread is untouched
     off = _thread_policies("plain", THOR_FASTDDS_PROFILE="0")
     assert all(p == os.SCHED_OTHER for name, ps in off.items() if name.startswith("dds.ev") for p in ps), off
 
-
-@pytest.mark.skipif(not hasattr(os, "SCHED_BATCH"), reason="Linux scheduling policies")
-def test_batch_scheduling_reaches_the_threads_rclpy_starts_after_it():
-    threads = _thread_policies("batch")
-    assert all(p == os.SCHED_BATCH for ps in threads.values() for p in ps), threads
-    threads = _thread_policies("batch", THOR_SCHED_BATCH="0")
-    assert all(p == os.SCHED_OTHER for p in threads["python"]), threads

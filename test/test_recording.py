@@ -770,3 +770,35 @@ def test_core_modules_import_without_rclpy() -> None:
             "import thor_msgs_py.samples, thor_msgs_py.cdr, thor_msgs_py.recording\n"
             "assert 'rclpy' not in [m for m in sys.modules if sys.modules[m] is not None]\n")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_recorder_logs_unstamped_messages_at_the_newest_of_clock_and_tick(tmp_path):
+    """/clock and the lockstep tick are both clocks for the recorder: when one stream is held
+    back (a missed sample waiting for its repair) the other keeps the mode on time."""
+    from thor_msgs_py import topics_ext
+    from thor_msgs_py.convert import SimTick, encode_tick
+    from thor_msgs_py.record import RecorderConfig, RecordingSink
+
+    out = tmp_path / "rec"
+    sink = RecordingSink(RecorderConfig(out=str(out)))
+    mode_t, tick_t, clock_t = "std_msgs/msg/String", "std_msgs/msg/Int64MultiArray", "rosgraph_msgs/msg/Clock"
+
+    def tick(ns: int) -> bytes:
+        return encode_tick(SimTick(ns, ns - 2_000_000, -1, -1, True))
+
+    sink.write(names.TOPIC_MODE, mode_t, "none", cdr.encode(ModeSample(0, "HOVER")))  # before any clock: waits
+    sink.write(names.TOPIC_CLOCK, clock_t, "clock", cdr.encode(ClockSample(4_000_000)))
+    sink.write(topics_ext.TOPIC_SIM_TICK, tick_t, "none", tick(4_000_000))
+    sink.write(topics_ext.TOPIC_SIM_TICK, tick_t, "none", tick(8_000_000))  # /clock 8 ms held back
+    sink.write(names.TOPIC_MODE, mode_t, "none", cdr.encode(ModeSample(0, "FT_A")))
+    sink.write(names.TOPIC_CLOCK, clock_t, "clock", cdr.encode(ClockSample(8_000_000)))
+    sink.write(names.TOPIC_CLOCK, clock_t, "clock", cdr.encode(ClockSample(12_000_000)))  # tick 12 ms held back
+    sink.write(names.TOPIC_MODE, mode_t, "none", cdr.encode(ModeSample(0, "FT_B")))
+    sink.write(topics_ext.TOPIC_SIM_TICK, tick_t, "none", b"\x00\x01\x00\x00garbage")  # not a tick: not a clock
+    sink.write(names.TOPIC_MODE, mode_t, "none", cdr.encode(ModeSample(0, "CRUISE")))
+    sink.close()
+    got = [(topic, t) for topic, _type, t, _p in iter_raw(out)]
+    modes = [t for topic, t in got if topic == names.TOPIC_MODE]
+    ticks = [t for topic, t in got if topic == topics_ext.TOPIC_SIM_TICK]
+    assert modes == [4_000_000, 8_000_000, 12_000_000, 12_000_000]
+    assert ticks == [4_000_000, 8_000_000, 12_000_000]  # each at its own time; the bad one at the newest clock

@@ -29,20 +29,4 @@ def apply_ros_env(environ: MutableMapping[str, str] | None = None) -> MutableMap
     return env
 
 
-def batch_scheduling() -> bool:
-    """Put this process (and the threads it starts afterwards) in Linux's SCHED_BATCH.
-
-    For a node off the lockstep's critical path (the recorder): it keeps its CPU share, but
-    its wake-ups (one per message) no longer preempt the simulator and the controller. Off
-    with ``THOR_SCHED_BATCH=0``; a no-op (False) where the policy does not exist.
-    """
-    if os.environ.get("THOR_SCHED_BATCH", "1") == "0" or not hasattr(os, "SCHED_BATCH"):
-        return False
-    try:
-        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
-    except OSError:
-        return False
-    return True
-
-
 apply_ros_env()

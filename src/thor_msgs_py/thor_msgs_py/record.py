@@ -10,8 +10,11 @@ best-effort hardware driver alike.
 
 Log time (parameter ``log_time``): ``header`` (default) takes the message's own stamp
 (``header.stamp``, or the time of a ``rosgraph_msgs/Clock``), and for a type without one
-(``std_msgs/String`` mode, the lockstep tick) the newest ``/clock`` received, or the wall
-clock if there is none; so a simulated recording is on sim time like the headless one.
+(``std_msgs/String`` mode) the newest clock received, or the wall clock if there is none;
+so a simulated recording is on sim time like the headless one. The clocks are ``/clock``
+and the lockstep tick ``/thor/sim/tick``, whose first value is the sim time, both published
+by the simulator before the controller acts on the tick: one stream held back by a repair
+(a missed sample) does not hold back the recorder's clock.
 ``receive`` takes the wall clock at reception (rosbag2's default).
 
 SIGINT/SIGTERM: the recorder takes what is still queued (up to ``drain_s``), then closes
@@ -32,12 +35,11 @@ import time
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Final
 
 import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
-from thor_msgs_py.env import batch_scheduling
 from thor_msgs_py import names, qos, topics_ext
-from thor_msgs_py.convert import message_class
+from thor_msgs_py.convert import decode_tick, message_class
 from thor_msgs_py.recording import DEFAULT_CHUNK_SIZE, RecordingError, RecordingWriter, recover
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
 
@@ -87,6 +89,10 @@ def topic_matches(topic: str, patterns: Sequence[str]) -> bool:
     return False
 
 
+#: Topics whose stamp is the recorder's clock for unstamped messages.
+_CLOCK_TOPICS: Final = frozenset({names.TOPIC_CLOCK, topics_ext.TOPIC_SIM_TICK})
+
+
 def stamped_kind(msg_cls: Any) -> str:
     """``'header'`` if the type starts with a std_msgs/Header, ``'clock'`` for a type
     starting with a builtin_interfaces/Time (rosgraph_msgs/Clock), else ``'none'``."""
@@ -131,6 +137,7 @@ class RecordingSink:
         self.counts: Counter[str] = Counter()
         self.bytes = 0
         self.clock_ns: int | None = None
+        self._clocks: dict[str, int] = {}
         self.last_receive = time.monotonic()
         # Unstamped messages that come before the first /clock (the latched initial mode)
         # wait for it, so that they are logged on sim time.
@@ -145,9 +152,19 @@ class RecordingSink:
             except ValueError:
                 log_ns = None
         self.last_receive = time.monotonic()
-        if kind == "clock" and topic == names.TOPIC_CLOCK and log_ns is not None:
-            self.clock_ns = log_ns
-            self._flush_early(log_ns)
+        if topic == topics_ext.TOPIC_SIM_TICK and self.cfg.log_time == "header":
+            # The lockstep tick is unstamped (Int64MultiArray) but its first value is the sim time.
+            try:
+                log_ns = decode_tick(payload).stamp_ns
+            except ValueError:
+                log_ns = None
+            kind = "clock" if log_ns is not None else kind
+        if kind == "clock" and topic in _CLOCK_TOPICS and log_ns is not None:
+            # The newest of the two clocks; a clock that goes back (a player looping) is
+            # followed once both have gone back.
+            self._clocks[topic] = log_ns
+            self.clock_ns = max(self._clocks.values())
+            self._flush_early(self.clock_ns)
         if log_ns is None or log_ns < 0:
             if self.cfg.log_time == "header":
                 if self.clock_ns is None and len(self._early) < 10_000:
@@ -266,7 +283,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
-    batch_scheduling()  # before rclpy starts its threads: they inherit it (docs/nodes.md)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: RecorderNode | None = None
     try:
