@@ -37,6 +37,7 @@ import numpy as np
 import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
 from thor_msgs_py import convert, names, qos, topics_ext
 from thor_msgs_py.convert import SimTick
+from thor_msgs_py.node_main import ProcessUsage
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
 from thor_msgs_py.samples import ActuatorSample, ClockSample, Sample
 
@@ -592,7 +593,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         try:
             node = SimNode()
-            cpu_started = time.process_time()  # CPU of imports and start-up, excluded below
+            usage = ProcessUsage()  # imports and start-up excluded
         except (ParameterError, ValueError, FileNotFoundError, ExtraPhysicsError, SimulationError) as exc:
             print(f"thor-sim-node: {exc}", file=sys.stderr)
             return 2
@@ -614,7 +615,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                       file=sys.stderr)
                 code = 3
             flush_publishers(node)
-        summary = {**node.summary(), "cpu_s": time.process_time() - cpu_started}  # process CPU after start-up
+        summary = {**node.summary(), **usage.figures()}
         print("thor_sim summary " + json.dumps(summary), flush=True)
         if node.cfg.summary_file:
             with open(node.cfg.summary_file, "w", encoding="utf-8") as f:

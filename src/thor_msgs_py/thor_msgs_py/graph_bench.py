@@ -66,6 +66,14 @@ def cpu_line(summary: dict[str, Any]) -> str:
     return "CPU per node after start-up (process CPU, % of the node's wall time): " + ", ".join(parts)
 
 
+def per_tick_line(summary: dict[str, Any]) -> str:
+    """CPU and context switches (all threads) per control tick of each node, one line."""
+    ticks = summary["nodes"][topics_ext.NODE_SIM]["ticks"] or 1
+    parts = [f"{name} {1e6 * node['cpu_s'] / ticks:.0f} us, {node.get('context_switches', 0) / ticks:.1f} switches"
+             for name, node in summary["nodes"].items() if node and "cpu_s" in node]
+    return "per control tick (CPU, context switches of all threads): " + ", ".join(parts)
+
+
 def sink_throughput(n: int = 50_000) -> tuple[float, float]:
     """Raw IMU messages per second and MB/s written by the recorder core alone."""
     from thor_msgs_py.record import RecorderConfig, RecordingSink
@@ -173,6 +181,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lockstep simulator: {1e6 * sim['flight_cpu_s'] / sim['ticks']:.0f} us CPU and "
               f"{1e6 * sim['command_wait_s'] / sim['ticks']:.0f} us waiting for the command per control tick")
         print("lockstep " + cpu_line(ls))
+        print("lockstep " + per_tick_line(ls))
         rt = _flight(Path(tmp) / "realtime", "realtime", args.realtime_s, args.domain_id)
         sim = rt["nodes"][topics_ext.NODE_SIM]
         ctl = rt["nodes"][topics_ext.NODE_CONTROLLER]

@@ -2,10 +2,41 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import sys
 import time
 from typing import Any, Callable, Sequence
+
+
+def context_switches() -> int:
+    """Context switches (voluntary and involuntary) of every thread of this process so far;
+    0 where ``/proc`` does not have them. Threads that have ended are not counted."""
+    total = 0
+    try:
+        tasks = os.listdir("/proc/self/task")
+    except OSError:
+        return 0
+    for tid in tasks:
+        try:
+            with open(f"/proc/self/task/{tid}/status", encoding="ascii") as f:
+                total += sum(int(line.split()[1]) for line in f if "ctxt_switches" in line)
+        except (OSError, ValueError, IndexError):
+            continue
+    return total
+
+
+class ProcessUsage:
+    """CPU and context switches of this process from now on (after a node's start-up)."""
+
+    def __init__(self) -> None:
+        self.cpu0 = time.process_time()
+        self.switches0 = context_switches()
+
+    def figures(self) -> dict[str, float]:
+        """``cpu_s`` (process CPU, every thread) and ``context_switches`` since creation."""
+        return {"cpu_s": time.process_time() - self.cpu0,
+                "context_switches": context_switches() - self.switches0}
 
 
 def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], Any],
@@ -34,7 +65,7 @@ def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], A
     try:
         try:
             node = make_node()
-            cpu_started = time.process_time()  # CPU of imports and start-up, excluded below
+            usage = ProcessUsage()  # imports and start-up excluded
         except startup_errors as exc:
             print(f"{prog}: {exc}", file=sys.stderr)
             return 2
@@ -42,7 +73,7 @@ def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], A
         executor.add_node(node)
         while not stop["flag"]:
             executor.spin_once(timeout_sec=0.1)
-        summary = {**node.summary(), "cpu_s": time.process_time() - cpu_started}  # process CPU after start-up
+        summary = {**node.summary(), **usage.figures()}
         print(f"{summary_name} summary " + json.dumps(summary), flush=True)
         if node.cfg.summary_file:
             with open(node.cfg.summary_file, "w", encoding="utf-8") as f:

@@ -40,6 +40,7 @@ from typing import Any, Final
 import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
 from thor_msgs_py import names, qos, topics_ext
 from thor_msgs_py.convert import decode_tick, message_class
+from thor_msgs_py.node_main import ProcessUsage
 from thor_msgs_py.recording import DEFAULT_CHUNK_SIZE, RecordingError, RecordingWriter, recover
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
 
@@ -288,7 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         try:
             node = RecorderNode()
-            cpu_started = time.process_time()  # CPU of imports and start-up, excluded below
+            usage = ProcessUsage()  # imports and start-up excluded
         except (ParameterError, FileExistsError, OSError, ValueError) as exc:
             print(f"thor-record: {exc}", file=sys.stderr)
             return 2
@@ -305,7 +306,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 next_discovery = time.monotonic() + node.cfg.discovery_period_s
         drain(node, executor)
         node.sink.close()
-        summary = {**node.summary(), "cpu_s": time.process_time() - cpu_started}  # process CPU after start-up
+        summary = {**node.summary(), **usage.figures()}
         print("thor_recorder summary " + json.dumps(summary), flush=True)
         if node.cfg.summary_file:
             with open(node.cfg.summary_file, "w", encoding="utf-8") as f:
