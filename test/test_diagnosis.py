@@ -601,7 +601,8 @@ def test_a_brief_residual_is_unexplained_in_time_and_its_spans_hold_the_peak(nul
     entry = [u for u in brief if u["channel"] == "torque_y_body"]
     assert entry and entry[0]["variable"] == "time", brief
     spans = entry[0]["time_spans_s"]
-    assert any(a <= 8.5 and b >= 13.5 and b - a < 9.0 for a, b in spans), spans
+    # the window itself, not widened: a centred 1 s mean crosses half a step at the step
+    assert any(7.6 <= a <= 8.4 and 13.6 <= b <= 14.4 for a, b in spans), spans
     # the plain null residual leaves no such entry
     assert not [u for u in d.fallback(f) if u["variable"] == "time"]
 

@@ -95,6 +95,10 @@ class Settings:
     #: Slow (1 s) residual, weighted units, above which a channel that no measured variable
     #: explains but which lives in one stretch of time is unexplained ("brief").
     brief_slow_rms: float = 1.0
+    #: Margin (s) on each side of a brief residual's half-peak run for the windowed search:
+    #: none, since the centred 1 s mean of a step crosses half its height at the step itself
+    #: (docs/diagnosis.md: 1 s of margin made the window wider than the effect).
+    window_pad_s: float = 0.0
 
 
 class Context:
@@ -844,10 +848,11 @@ class Diagnoser:
         entry = {"candidate": wc.name, "family": wc.family, "label": wc.label, "formula": wc.formula,
                  "signature": wc.signature, "window_s": [round(t0, 2), round(t1, 2)],
                  **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in score.items()}}
-        rivals = [r[0].name for r in eq_results if r[0].family != wc.family
+        rivals = [r[0].name for r in eq_results if r[0].family != wc.family and r[0].name != wc.name
                   and r[3]["heldout_gain"] >= self.s.ambiguity_ratio * score["heldout_gain"]
                   and (r[3]["output_error"]["ok"] or self._rollouts_alike(f2, r[2], score["output_error"]))
                   and not self._told_apart(score, r[3], len(wc.params), len(r[0].params))]
+        rivals = list(dict.fromkeys(rivals))  # one name per rival (two spans may give it twice)
         if rivals:
             entry["ambiguous_with"] = rivals
             entry["ambiguity"] = "ambiguous between " + ", ".join([wc.name] + rivals) + f" (active {t0:.1f}-{t1:.1f} s)"
@@ -1095,7 +1100,7 @@ class Diagnoser:
     def hot_spans(self, slow: np.ndarray) -> list[tuple[float, float]]:
         """Where a brief effect may live: of the runs where ``abs(slow)`` (a 1 s residual, (N,))
         exceeds half its peak, the longest and the one holding the peak (one span if they are
-        the same), each +- 1 s (t0, t1, s); spans longer than 60 % of the flight are left out
+        the same), each widened by ``Settings.window_pad_s`` (t0, t1, s); spans longer than 60 % of the flight are left out
         (not brief: the whole-flight candidates were the test).
 
         Both, because a whole-flight term fitted with the brief effect (the nuisance gyro bias,
@@ -1118,7 +1123,8 @@ class Diagnoser:
         picks += [r for r in runs if r[0] <= peak < r[1] and r not in picks]
         out = []
         for i0, i1 in picks:
-            t0, t1 = float(self.data.t[i0]) - 1.0, float(self.data.t[i1 - 1]) + 1.0
+            pad = self.s.window_pad_s
+            t0, t1 = float(self.data.t[i0]) - pad, float(self.data.t[i1 - 1]) + pad
             if t1 - t0 <= 0.6 * float(self.data.t[-1]):
                 out.append((t0, t1))
         return out
