@@ -1,17 +1,17 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
   Fast DDS profile of the THOR graph (thor_msgs_py.env points FASTRTPS_DEFAULT_PROFILES_FILE
-  here unless the user has set it). It changes no ROS QoS policy: rmw_fastrtps still applies the ROS QoS of
-  every publisher and subscription over these defaults; it sets thread scheduling and the
+  here unless the user has set it). It changes no ROS QoS policy: rmw_fastrtps still
+  applies the ROS QoS of every publisher and subscription over these defaults; it sets thread scheduling and the
   reliable writers' heartbeat period.
 
   timed_events_thread SCHED_BATCH (Linux policy 3, priority 0): every reliable sample sent to
   a reliable reader restarts that reader proxy's nack-suppression timer, which wakes the
   participant's event thread; as an ordinary (SCHED_OTHER) thread it preempted the
-  publishing thread and they took turns on the writer's mutex: 4.5 context switches of the
-  publisher's main thread and 3.5 of the event thread per message. A SCHED_BATCH thread
-  does not preempt on wake-up; the timer still runs, on an idle core or the next slice
-  (docs/nodes.md, "Fast DDS profile"; measured there).
+  publishing thread and they took turns on the writer's mutex (the simulator: 22-52 context
+  switches per control tick, 8-14 with this profile; python -m thor_msgs_py.graph_bench with
+  THOR_FASTDDS_PROFILE=0 and without). A SCHED_BATCH thread does not preempt on wake-up; the
+  timer still runs, on an idle core or the next slice (docs/nodes.md, "Fast DDS profile").
 
   data_writer heartbeatPeriod 50 ms (Fast DDS: 3 s): a sample a reader misses (seen under
   load: one /clock sample, the recorder's /clock stream then held back until the repair) is
