@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -162,14 +163,26 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lockstep-s", type=float, default=10.0, help="sim time of the lockstep flight, s")
     p.add_argument("--realtime-s", type=float, default=60.0, help="duration of the realtime flight, s")
     p.add_argument("--domain-id", type=int, default=None)
+    p.add_argument("--repeat", type=int, default=1,
+                   help="lockstep flights to fly (their factors and the median are printed; the other "
+                        "lockstep lines are of the last)")
     args = p.parse_args(argv)
     if not (args.lockstep_s > 0 and args.realtime_s > 0):
         print("graph_bench: --lockstep-s and --realtime-s must be > 0", file=sys.stderr)
         return 2
+    if args.repeat < 1:
+        print("graph_bench: --repeat must be >= 1", file=sys.stderr)
+        return 2
     import thor_msgs_py.env  # noqa: F401  (before rclpy in executor_throughput)
 
     with tempfile.TemporaryDirectory(prefix="thor_graph_bench_") as tmp:
-        ls = _flight(Path(tmp) / "lockstep", "lockstep", args.lockstep_s, args.domain_id)
+        factors = []
+        for k in range(args.repeat):
+            ls = _flight(Path(tmp) / f"lockstep{k}", "lockstep", args.lockstep_s, args.domain_id)
+            factors.append(ls["nodes"][topics_ext.NODE_SIM]["sim_time_factor"])
+        if args.repeat > 1:
+            print(f"lockstep sim-time factor of {args.repeat} flights: " + ", ".join(f"{f:.2f}" for f in factors)
+                  + f"; median {statistics.median(factors):.2f}, min {min(factors):.2f}, max {max(factors):.2f}")
         sim = ls["nodes"][topics_ext.NODE_SIM]
         rec = ls["nodes"][topics_ext.NODE_RECORDER]
         pub, got, lost = _lost(ls)
