@@ -384,3 +384,42 @@ def test_lockstep_waits_for_the_command_publisher_itself_on_the_tick(ctx):
         for n in (sim, ctl, seq):
             n.destroy_node()
         ex.shutdown()
+
+
+def test_controller_listens_to_the_tick_only_once_its_writers_are_matched_with_the_recorders(ctx, tmp_path):
+    """min_subscribers: the simulator starts when it sees the recorder's readers, but the
+    controller's own writers must be matched with them, or its first commands go unrecorded."""
+    ex = EventsExecutor(context=ctx)
+    ctl = ControllerNode(ControllerNodeConfig(sensor_qos="reliable", min_subscribers=1), context=ctx)
+    sim = SimNode(SimNodeConfig(duration_s=0.1, min_subscribers=0), context=ctx)
+    nodes = [ctl, sim]
+    try:
+        for n in nodes:
+            ex.add_node(n)
+        deadline = time.monotonic() + 1.5
+        while time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert ctl._tick_sub is None  # the simulator alone reads /thor/actuators: not enough
+        assert not ctl._writers_matched()
+        rec = RecorderNode(RecorderConfig(out=str(tmp_path / "rec"), drain_s=0.2), context=ctx)
+        nodes.append(rec)
+        ex.add_node(rec)
+        deadline = time.monotonic() + 10
+        while ctl._tick_sub is None and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+            rec.discover()
+        assert ctl._tick_sub is not None and ctl._writers_matched()
+        assert ctl._pubs[names.TOPIC_ACTUATORS].get_subscription_count() >= 2
+        rec.sink.close()
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        ex.shutdown()
+
+
+def test_controller_without_min_subscribers_listens_to_the_tick_at_once(ctx):
+    ctl = ControllerNode(ControllerNodeConfig(sensor_qos="reliable"), context=ctx)
+    try:
+        assert ctl._tick_sub is not None
+    finally:
+        ctl.destroy_node()

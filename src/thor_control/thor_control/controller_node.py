@@ -68,6 +68,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               "or the 'controller' factory's object with set_phase_setpoint) instead of running a sequencer here"),
     ParamSpec("sequencer_min_subscribers", 1, "follow_sequencer: subscribers besides this node (the recorders) "
               "/thor/sequencer/setpoint needs before this node listens to the tick", 0, 100),
+    ParamSpec("min_subscribers", 0, "readers (the recorders) each writer of this node must be matched with, "
+              "besides the simulator on /thor/actuators, before this node listens to the tick", 0, 100),
 )
 
 
@@ -86,6 +88,7 @@ class ControllerNodeConfig:
     summary_file: str = ""
     follow_sequencer: bool = False
     sequencer_min_subscribers: int = 1
+    min_subscribers: int = 0
 
     def __post_init__(self) -> None:
         for spec in PARAMS:
@@ -437,7 +440,7 @@ class ControllerNode(Node):
         if cfg.follow_sequencer:
             self._setpoint_sub = sub(convert.topic_class(topics_ext.TOPIC_SEQUENCER_SETPOINT),
                                      topics_ext.TOPIC_SEQUENCER_SETPOINT, self._on_phase_setpoint, qos.COMMAND)
-        else:
+        elif self._writers_matched():
             self._subscribe_tick()
         sub(convert.topic_class(topics_ext.TOPIC_TRANSITION_REQUEST), topics_ext.TOPIC_TRANSITION_REQUEST,
             self._on_transition_request, qos.COMMAND)
@@ -473,6 +476,26 @@ class ControllerNode(Node):
         return (self.count_publishers(topic) >= 1
                 and self.count_subscribers(topic) >= 1 + self.cfg.sequencer_min_subscribers)
 
+    def _writers_matched(self) -> bool:
+        """Whether every writer of this node is matched with ``min_subscribers`` readers (and
+        /thor/actuators with the simulator too), so that nothing it publishes goes unrecorded.
+
+        Matched, not merely discovered: the simulator starts when it *sees* the recorder's
+        readers, but this participant may not have matched its writers with them yet, and a
+        volatile writer sends its first commands to nobody (seen: 31 of 500 commands and the
+        first setpoint missing from a recording, under load).
+        """
+        need = self.cfg.min_subscribers
+        if need == 0:
+            return True
+        for topic, pub in self._pubs.items():
+            want = need + (1 if topic == names.TOPIC_ACTUATORS else 0)
+            if topic == names.TOPIC_MODE:
+                continue  # latched (transient local): a reader matched late still gets the mode
+            if pub.get_subscription_count() < want:
+                return False
+        return True
+
     def _publish(self, topic: str, sample: Any) -> None:
         self._pubs[topic].publish(convert.to_wire(sample))
         self.published[topic] = self.published.get(topic, 0) + 1
@@ -494,7 +517,7 @@ class ControllerNode(Node):
 
     def _poll(self) -> None:
         if self._tick_sub is None:
-            if not self._sequencer_up():
+            if (self.cfg.follow_sequencer and not self._sequencer_up()) or not self._writers_matched():
                 return
             self._subscribe_tick()
         if not self.loop.ready(time.monotonic(), self.cfg.sensor_wait_s):

@@ -124,6 +124,7 @@ def build_children(args: argparse.Namespace) -> list[Child]:
                   "summary_file": str(logs / "sim_summary.json")}
     ctl_params = {**common_model, "controller": args.controller,
                   "sensor_qos": "reliable" if args.mode == "lockstep" else "best_effort",
+                  "min_subscribers": 0 if args.no_record else 1,
                   "summary_file": str(logs / "controller_summary.json")}
     if args.sequencer:
         ctl_params.update(follow_sequencer=True, sequencer_min_subscribers=0 if args.no_record else 1)
