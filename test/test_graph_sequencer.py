@@ -507,3 +507,45 @@ def _decode(payload):
     from rclpy.serialization import deserialize_message
 
     return deserialize_message(bytes(payload), convert.topic_class(topics_ext.TOPIC_SEQUENCER_SETPOINT))
+
+
+def test_sequencer_node_listens_to_the_tick_only_once_its_writers_are_matched(tmp_path):
+    """min_subscribers: the setpoint (controller + recorders) and diagnostics writers are
+    matched before the node takes ticks, so its first setpoints are recorded."""
+
+    from thor_msgs_py.record import RecorderConfig, RecorderNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    ex = EventsExecutor(context=ctx)
+    seq = SequencerNode(SequencerNodeConfig(min_subscribers=1), context=ctx)
+    nodes = [seq]
+    try:
+        ex.add_node(seq)
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert seq._tick_sub is None  # nobody reads its setpoint yet
+        ctl = rclpy.create_node("stand_in_controller", context=ctx)
+        nodes.append(ctl)
+        ctl.create_subscription(convert.topic_class(topics_ext.TOPIC_SEQUENCER_SETPOINT),
+                                topics_ext.TOPIC_SEQUENCER_SETPOINT, lambda _m: None, qos.COMMAND)
+        ex.add_node(ctl)
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert seq._tick_sub is None  # the controller alone: the recorder is still missing
+        rec = RecorderNode(RecorderConfig(out=str(tmp_path / "rec"), drain_s=0.2), context=ctx)
+        nodes.append(rec)
+        ex.add_node(rec)
+        deadline = time.monotonic() + 10
+        while seq._tick_sub is None and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+            rec.discover()
+        assert seq._tick_sub is not None
+        rec.sink.close()
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        ex.shutdown()
+        rclpy.shutdown(context=ctx)

@@ -473,8 +473,14 @@ class ControllerNode(Node):
     def _sequencer_up(self) -> bool:
         """follow_sequencer: the sequencer publishes its setpoint and the recorders listen to it."""
         topic = topics_ext.TOPIC_SEQUENCER_SETPOINT
-        return (self.count_publishers(topic) >= 1
-                and self.count_subscribers(topic) >= 1 + self.cfg.sequencer_min_subscribers)
+        if not (self.count_publishers(topic) >= 1
+                and self.count_subscribers(topic) >= 1 + self.cfg.sequencer_min_subscribers):
+            return False
+        # and the sequencer itself listens to the tick (it subscribes once its writers are matched)
+        sequencers = {(i.node_namespace, i.node_name) for i in self.get_publishers_info_by_topic(topic)}
+        on_tick = {(i.node_namespace, i.node_name)
+                   for i in self.get_subscriptions_info_by_topic(topics_ext.TOPIC_SIM_TICK)}
+        return sequencers <= on_tick
 
     def _writers_matched(self) -> bool:
         """Whether every writer of this node is matched with ``min_subscribers`` readers (and

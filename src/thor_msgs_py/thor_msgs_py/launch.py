@@ -131,6 +131,7 @@ def build_children(args: argparse.Namespace) -> list[Child]:
     seq_params = {"vehicle": args.vehicle, "target_heading_rad": float(args.target_heading),
                   "request_transition_at_s": float(args.request_transition_at),
                   "sensor_qos": "reliable" if args.mode == "lockstep" else "best_effort",
+                  "min_subscribers": 0 if args.no_record else 1,
                   "summary_file": str(logs / "sequencer_summary.json")}
     if args.ft_table:
         seq_params["table"] = args.ft_table

@@ -74,6 +74,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               choices=("best_effort", "reliable")),
     ParamSpec("sensor_wait_s", 0.5, "lockstep: wall time to wait for a tick's sensor samples, s", 0.0, 60.0),
     ParamSpec("summary_file", "", "write a JSON summary (phases, requests, messages) here at exit"),
+    ParamSpec("min_subscribers", 0, "readers (the recorders) the setpoint and diagnostics writers must be matched "
+              "with, besides the controller on the setpoint, before this node listens to the tick", 0, 100),
 )
 
 
@@ -96,6 +98,7 @@ class SequencerNodeConfig:
     sensor_qos: str = "best_effort"
     sensor_wait_s: float = 0.5
     summary_file: str = ""
+    min_subscribers: int = 0
 
     def __post_init__(self) -> None:
         specs = {s.name: s for s in PARAMS}
@@ -299,9 +302,12 @@ class SequencerNode(Node):
         # Raw, decoded by the project's codec, as the controller node does (docs/nodes.md, "On the wire").
         self.bad_messages: dict[str, int] = {}
         for topic, store, profile in ((names.TOPIC_IMU, self.loop.on_imu, sensor_qos),
-                                      (names.TOPIC_MOCAP_POSE, self.loop.on_pose, sensor_qos),
-                                      (topics_ext.TOPIC_SIM_TICK, self._on_tick, qos.COMMAND)):
+                                      (names.TOPIC_MOCAP_POSE, self.loop.on_pose, sensor_qos)):
             sub(convert.topic_class(topic), topic, self._raw_handler(topic, store), profile, raw=True)
+        # The tick once this node's writers are matched with the recorders (as the controller
+        # node does, docs/nodes.md "Parameters"): what it publishes before would go unrecorded.
+        self._tick_sub: Any = None
+        self._subscribe_tick_when_matched()
         sub(convert.topic_class(topics_ext.TOPIC_TRANSITION_REQUEST), topics_ext.TOPIC_TRANSITION_REQUEST,
             self._on_request_msg, qos.COMMAND)
         self.create_service(Trigger, topics_ext.SERVICE_REQUEST_TRANSITION, self._on_trigger)
@@ -310,6 +316,19 @@ class SequencerNode(Node):
         self._publish_mode(0)
         self._next_diag_ns = 0
         self.create_timer(0.01, self._poll)
+
+    def _writers_matched(self) -> bool:
+        """Setpoint (the controller too) and diagnostics writers matched with ``min_subscribers``."""
+        need = self.cfg.min_subscribers
+        return need == 0 or (
+            self._pubs[topics_ext.TOPIC_SEQUENCER_SETPOINT].get_subscription_count() >= need + 1
+            and self._pubs[topics_ext.TOPIC_DIAGNOSTICS].get_subscription_count() >= need)
+
+    def _subscribe_tick_when_matched(self) -> None:
+        if self._tick_sub is None and self._writers_matched():
+            self._tick_sub = self.create_subscription(
+                convert.topic_class(topics_ext.TOPIC_SIM_TICK), topics_ext.TOPIC_SIM_TICK,
+                self._raw_handler(topics_ext.TOPIC_SIM_TICK, self._on_tick), qos.COMMAND, raw=True)
 
     def _publish(self, topic: str, sample: Any) -> None:
         self._pubs[topic].publish(convert.to_msg(sample))
@@ -351,6 +370,7 @@ class SequencerNode(Node):
         return response
 
     def _poll(self) -> None:
+        self._subscribe_tick_when_matched()
         if not self.loop.ready(time.monotonic(), self.cfg.sensor_wait_s):
             return
         sp, changed, timed = self.loop.compute()
