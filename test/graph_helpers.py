@@ -96,3 +96,16 @@ def private_domain():
     participants of killed processes linger (lease duration) and would count as
     subscribers in the next test's graph."""
     return (int(os.environ.get("ROS_DOMAIN_ID", "0")) + 33) % 233
+
+
+def spin(executor, seconds, until=None, each=None):
+    """Spin ``executor`` for ``seconds`` of wall time, or until ``until()`` holds (True then);
+    ``each()`` after every spin (e.g. a recorder's discovery)."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if until is not None and until():
+            return True
+        executor.spin_once(timeout_sec=0.05)
+        if each is not None:
+            each()
+    return until is not None and until()

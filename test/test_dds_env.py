@@ -80,3 +80,19 @@ def test_fast_dds_applies_the_profile_to_its_event_thread():
     off = _thread_policies("plain", THOR_FASTDDS_PROFILE="0")
     assert all(p == os.SCHED_OTHER for name, ps in off.items() if name.startswith("dds.ev") for p in ps), off
 
+
+
+def test_writers_matched_needs_every_listed_writer_matched_enough():
+    from thor_msgs_py.qos import writers_matched
+
+    class Pub:
+        def __init__(self, n: int) -> None:
+            self.n = n
+
+        def get_subscription_count(self) -> int:
+            return self.n
+
+    pubs = {"/a": Pub(2), "/b": Pub(1), "/mode": Pub(0)}
+    assert writers_matched(pubs, {"/a": 2, "/b": 1})  # /mode not asked for
+    assert not writers_matched(pubs, {"/a": 3, "/b": 1})
+    assert not writers_matched(pubs, {"/a": 2, "/mode": 1})

@@ -19,7 +19,7 @@ import thor_msgs_py.env  # noqa: F401  (before rclpy)
 import rclpy
 from rclpy.experimental import EventsExecutor
 
-from graph_helpers import cleanup_shm, env as child_env, launch, shm_files, summary_line
+from graph_helpers import cleanup_shm, env as child_env, launch, shm_files, spin, summary_line
 from thor_control.controller_node import ControlLoop, ControllerNodeConfig, PhaseFollower, build_controller
 from thor_dynamics.model import ModelOptions
 from thor_dynamics.scenarios import SensorSnapshot, run_scenario
@@ -522,27 +522,19 @@ def test_sequencer_node_listens_to_the_tick_only_once_its_writers_are_matched(tm
     nodes = [seq]
     try:
         ex.add_node(seq)
-        deadline = time.monotonic() + 1.0
-        while time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.05)
+        spin(ex, 1.0)
         assert seq._tick_sub is None  # nobody reads its setpoint yet
         ctl = rclpy.create_node("stand_in_controller", context=ctx)
         nodes.append(ctl)
         ctl.create_subscription(convert.topic_class(topics_ext.TOPIC_SEQUENCER_SETPOINT),
                                 topics_ext.TOPIC_SEQUENCER_SETPOINT, lambda _m: None, qos.COMMAND)
         ex.add_node(ctl)
-        deadline = time.monotonic() + 1.0
-        while time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.05)
+        spin(ex, 1.0)
         assert seq._tick_sub is None  # the controller alone: the recorder is still missing
         rec = RecorderNode(RecorderConfig(out=str(tmp_path / "rec"), drain_s=0.2), context=ctx)
         nodes.append(rec)
         ex.add_node(rec)
-        deadline = time.monotonic() + 10
-        while seq._tick_sub is None and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.05)
-            rec.discover()
-        assert seq._tick_sub is not None
+        assert spin(ex, 10, until=lambda: seq._tick_sub is not None, each=rec.discover)
         rec.sink.close()
     finally:
         for n in nodes:

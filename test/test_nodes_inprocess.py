@@ -13,7 +13,7 @@ import thor_msgs_py.env  # noqa: F401  (before rclpy)
 import rclpy
 from rclpy.experimental import EventsExecutor
 
-from graph_helpers import env as child_env
+from graph_helpers import env as child_env, spin
 from thor_control.controller_node import (
     ControlLoop, ControllerNode, ControllerNodeConfig, build_controller, load_factory,
 )
@@ -396,19 +396,14 @@ def test_controller_listens_to_the_tick_only_once_its_writers_are_matched_with_t
     try:
         for n in nodes:
             ex.add_node(n)
-        deadline = time.monotonic() + 1.5
-        while time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.05)
+        spin(ex, 1.5)
         assert ctl._tick_sub is None  # the simulator alone reads /thor/actuators: not enough
         assert not ctl._writers_matched()
         rec = RecorderNode(RecorderConfig(out=str(tmp_path / "rec"), drain_s=0.2), context=ctx)
         nodes.append(rec)
         ex.add_node(rec)
-        deadline = time.monotonic() + 10
-        while ctl._tick_sub is None and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.05)
-            rec.discover()
-        assert ctl._tick_sub is not None and ctl._writers_matched()
+        assert spin(ex, 10, until=lambda: ctl._tick_sub is not None, each=rec.discover)
+        assert ctl._writers_matched()
         assert ctl._pubs[names.TOPIC_ACTUATORS].get_subscription_count() >= 2
         rec.sink.close()
     finally:

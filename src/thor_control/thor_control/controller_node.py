@@ -483,24 +483,12 @@ class ControllerNode(Node):
         return sequencers <= on_tick
 
     def _writers_matched(self) -> bool:
-        """Whether every writer of this node is matched with ``min_subscribers`` readers (and
-        /thor/actuators with the simulator too), so that nothing it publishes goes unrecorded.
-
-        Matched, not merely discovered: the simulator starts when it *sees* the recorder's
-        readers, but this participant may not have matched its writers with them yet, and a
-        volatile writer sends its first commands to nobody (seen: 31 of 500 commands and the
-        first setpoint missing from a recording, under load).
-        """
+        """:func:`thor_msgs_py.qos.writers_matched` with ``min_subscribers`` readers on each
+        writer, the simulator too on /thor/actuators; the mode is latched (a reader matched
+        late still gets it)."""
         need = self.cfg.min_subscribers
-        if need == 0:
-            return True
-        for topic, pub in self._pubs.items():
-            want = need + (1 if topic == names.TOPIC_ACTUATORS else 0)
-            if topic == names.TOPIC_MODE:
-                continue  # latched (transient local): a reader matched late still gets the mode
-            if pub.get_subscription_count() < want:
-                return False
-        return True
+        return need == 0 or qos.writers_matched(self._pubs, {
+            t: need + (1 if t == names.TOPIC_ACTUATORS else 0) for t in self._pubs if t != names.TOPIC_MODE})
 
     def _publish(self, topic: str, sample: Any) -> None:
         self._pubs[topic].publish(convert.to_wire(sample))

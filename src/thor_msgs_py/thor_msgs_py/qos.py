@@ -26,7 +26,8 @@ The rule (docs/nodes.md, "QoS"):
 """
 from __future__ import annotations
 
-from typing import Final
+from collections.abc import Mapping
+from typing import Any, Final
 
 from rclpy.qos import (
     QoSDurabilityPolicy,
@@ -89,6 +90,18 @@ PUBLISHER_QOS: Final = {
     topics_ext.TOPIC_DIAGNOSTICS: DIAGNOSTICS,
 }
 """Topic -> the QoS a THOR publisher (simulator, controller, player) offers on it."""
+
+
+def writers_matched(pubs: Mapping[str, Any], need: Mapping[str, int]) -> bool:
+    """Whether each publisher ``pubs[topic]`` is *matched* with at least ``need[topic]`` readers.
+
+    Matched, not merely discovered: a node's start condition may see the recorder's readers
+    (graph information) before this participant has matched its writers with them, and a
+    volatile writer sends its first samples to nobody (seen: 31 of 500 commands and the first
+    setpoint missing from a recording, under load). The controller and sequencer nodes take
+    ticks only once this holds (their ``min_subscribers``, docs/nodes.md "Parameters").
+    """
+    return all(pubs[topic].get_subscription_count() >= n for topic, n in need.items())
 
 
 def publisher_qos(topic: str) -> QoSProfile:

@@ -318,11 +318,11 @@ class SequencerNode(Node):
         self.create_timer(0.01, self._poll)
 
     def _writers_matched(self) -> bool:
-        """Setpoint (the controller too) and diagnostics writers matched with ``min_subscribers``."""
+        """:func:`thor_msgs_py.qos.writers_matched`: setpoint (the controller too) and
+        diagnostics writers with ``min_subscribers`` readers; the mode is latched."""
         need = self.cfg.min_subscribers
-        return need == 0 or (
-            self._pubs[topics_ext.TOPIC_SEQUENCER_SETPOINT].get_subscription_count() >= need + 1
-            and self._pubs[topics_ext.TOPIC_DIAGNOSTICS].get_subscription_count() >= need)
+        return need == 0 or qos.writers_matched(
+            self._pubs, {topics_ext.TOPIC_SEQUENCER_SETPOINT: need + 1, topics_ext.TOPIC_DIAGNOSTICS: need})
 
     def _subscribe_tick_when_matched(self) -> None:
         if self._tick_sub is None and self._writers_matched():
