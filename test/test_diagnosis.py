@@ -328,6 +328,71 @@ def test_printed_ground_effect_truth_is_told_apart_and_c_ge_reported_not_identif
     assert any(n.startswith("c_ge not identifiable: 0 usable samples below z = R/2") for n in f["notes"])
 
 
+# --------------------------------------------------------------------------- c_ge from a lift test from the ground
+
+#: The truth's c_ge for the lift test from the ground: the lift on the skids (c_ge x the free
+#: lift, Eq. 25 as printed) exceeds the weight at 31 rad/s, so the craft flies below R/2.
+GROUND_C_GE = 1.3
+
+
+@pytest.fixture(scope="module")
+def ground_lift(tmp_path_factory, spartan):
+    """``ground_lift_test`` (30 s: on the skids, lift-off, hover, landing, lift-off, hover),
+    truth Eq. (25) as printed with c_ge = 1.3, disc drag and climb inflow; diagnosed against
+    the base model with the table's c_ge = 0.15."""
+    truth = dataclasses.replace(spartan, hover_aero=dataclasses.replace(spartan.hover_aero, c_ge=GROUND_C_GE))
+    rec = tmp_path_factory.mktemp("diag_ground") / "ground_lift"
+    s = run_scenario(truth, "ground_lift_test", 4, rec, duration_s=30.0, options=ModelOptions(ground_effect="printed"))
+    assert s.error is None
+    return diagnose(rec, spartan, "base", out=tmp_path_factory.mktemp("diag_ground_report")).findings, truth
+
+
+def test_ground_lift_test_names_printed_ground_effect_and_disc_drag_and_recovers_c_ge(ground_lift, spartan):
+    f, truth = ground_lift
+    names_ = [e["candidate"] for e in f["named"]]
+    assert "ground_effect_printed" in names_ and "disc_drag" in names_
+    assert "ground_effect_cheeseman_bennett" not in names_
+    for key in ("k_wl", "c_ge", "k_dd"):
+        true = getattr(truth.hover_aero, key)
+        assert abs(_param(f, f"hover_aero.{key}")["value"] / true - 1) < 0.10, key
+    # c_ge comes from the data: the vehicle's table value the fit starts from is 8.7x off
+    assert abs(spartan.hover_aero.c_ge / GROUND_C_GE - 1) > 0.5
+    assert any("usable samples there; fitted with the printed form" in n for n in f["notes"])
+    # climb inflow, whose rollouts alone got worse, came in together with the ground effect
+    joint = {e["candidate"]: e.get("joint_with") for e in f["named"]}
+    assert joint.get("climb_inflow") == "ground_effect_printed"
+    sh = f["short_horizon_heldout"]
+    assert sh["after"]["vel_z"] < 0.5 * sh["before"]["vel_z"]
+
+
+def test_ground_lift_test_stays_on_the_skids_with_the_table_c_ge(tmp_path, spartan):
+    """With c_ge = 0.15 the lift on the skids is 15 % of the free lift: no lift-off, which is
+    why a free flight of this vehicle cannot identify c_ge (docs/diagnosis.md)."""
+    rest = spartan.geometry.rest_height_m
+    s = run_scenario(spartan, "ground_lift_test", 1, tmp_path / "table", duration_s=10.0,
+                     options=ModelOptions(ground_effect="printed"), sensor_noise=False)
+    assert s.error is None and s.max_height_m < rest + 0.01
+    s = run_scenario(spartan, "ground_lift_test", 1, tmp_path / "cb", duration_s=10.0, sensor_noise=False)
+    assert s.error is None and s.max_height_m > rest + 0.1  # Cheeseman-Bennett: it lifts off
+
+
+def test_whole_flight_open_loop_k_wl_is_a_floor_bound_plateau(ground_lift, storyline):
+    """The paper's k_wl by "the lowest RMSE across the flight time" (Sec. 2.4.2): every value
+    that keeps the simulated craft on the floor has the error of the recorded motion itself
+    (bounded); every value that lifts it off climbs away without the ground effect's height
+    stability (unbounded). So the lowest RMSE is a plateau that reaches far below the true
+    k_wl: from the ground, an order of magnitude and more."""
+    for s in (ground_lift[0]["paper_whole_flight_k_wl"], storyline[0].findings["paper_whole_flight_k_wl"]):
+        assert s["ground_contact"]
+        assert s["best_rest_fraction"] > 0.9
+        assert s["best_rmse"] <= 1.01 * s["recorded_rms"]
+        above = [r for r in s["scan"] if r["factor"] > s["plateau_ratio"][1]]
+        assert above and all(r["rmse"] > 1.1 * s["best_rmse"] for r in above)
+        assert max(r["final_height_m"] for r in above) > 5.0
+    g = ground_lift[0]["paper_whole_flight_k_wl"]
+    assert g["plateau_ratio"][0] <= 0.1 and g["recorded_rest_fraction"] > 0.2
+
+
 # --------------------------------------------------------------------------- steady cyclic hover (issue 6 finding)
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,12 @@ Scenarios (``--scenario``):
   ground-effect equilibrium (Sec. 2.4.2).
 * ``drag_test`` — omega_z target steps 28 -> 33 rad/s (the drag test, Fig. 10).
 * ``lift_test`` — omega_z steps near the ground, hand-launched at 0.5 m (Fig. 11).
+* ``ground_lift_test`` — a lift test from the ground: spin up on the skids, omega_z steps
+  that lift off, hold, land and lift off again, so that the craft flies through z < R/2
+  where Eq. (25) as printed applies c_ge (the diagnosis can fit c_ge only there). It
+  lifts off only if the lift on the skids exceeds the weight: with the Cheeseman-Bennett
+  form, or with the printed form and c_ge >~ 1.2 (on THOR-Spartan); with the table's
+  c_ge = 0.15 the lift on the skids is 15 % of the free lift and the craft stays down.
 * ``flap_collective`` — omega_z steps, then both flaps used as collective (Fig. 13).
 * ``open_loop`` — constant throttle from the ground, no controller (omega_z settles where
   the drive torque equals the drag torque of Eq. 21).
@@ -134,6 +140,21 @@ def _lift_test(t: float, p: VehicleParams) -> Setpoints:
     return Setpoints(omega_z_rad_s=_steps(t, [30.0, 31.0, 29.0, 32.0, 30.5, 33.0, 29.5, 31.0], 5.0))
 
 
+#: omega_z targets (rad/s) of ``ground_lift_test``, 5 s each. Sized on THOR-Spartan with the
+#: printed Eq. (25) and c_ge = 1.3 (docs/diagnosis.md): 23-24 rad/s keeps it on its skids
+#: (lift ~0.6 of the weight there) and lands it from a hover (~0.9 at the cap of 2 just
+#: above R/2), 31-32 rad/s lifts it off (~1.07) into a hover at ~0.45-0.7 m, 28-29.5 rad/s
+#: holds a lower hover.
+GROUND_LIFT_STEPS = [24.0, 31.0, 28.0, 23.0, 31.5, 29.0, 23.0, 32.0, 29.5]
+#: Step period (s). Not a multiple of 4 s: the diagnosis holds out alternate 2 s blocks, and
+#: with 4 s steps every lift-off and landing (the only flight below R/2) began in a train block.
+GROUND_LIFT_STEP_S = 5.0
+
+
+def _ground_lift_test(t: float, p: VehicleParams) -> Setpoints:
+    return Setpoints(omega_z_rad_s=_steps(t, GROUND_LIFT_STEPS, GROUND_LIFT_STEP_S))
+
+
 def _flap_collective(t: float, p: VehicleParams) -> Setpoints:
     if t < 25.0:
         return Setpoints(omega_z_rad_s=_steps(t, [30.0, 31.0, 32.0, 31.0, 30.0], 5.0))
@@ -151,6 +172,8 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("hover", "spin up on the skids and hover at the omega_z target", 20.0, _hover),
         Scenario("drag_test", "omega_z steps 28 -> 33 rad/s (Fig. 10)", 42.0, _drag_test),
         Scenario("lift_test", "omega_z steps near the ground (Fig. 11)", 40.0, _lift_test, hand_launch_height_m=0.5),
+        Scenario("ground_lift_test", "spin up on the skids, omega_z steps that lift off, land and lift off again",
+                 GROUND_LIFT_STEP_S * len(GROUND_LIFT_STEPS), _ground_lift_test),
         Scenario("flap_collective", "flaps as collective after omega_z steps (Fig. 13)", 75.0, _flap_collective),
         Scenario("open_loop", "constant throttle 0.45 from the ground, no controller", 15.0, _open_loop),
     )

@@ -221,6 +221,8 @@ class Diagnoser:
         self._sh_after: dict[int, tuple[Fit, dict]] = {}
         #: Rollout initial attitudes on the grid (:func:`.replay.initial_attitude`), once computed.
         self.rollout_attitude: np.ndarray | None = None
+        #: The candidates of the last :meth:`_select` that passed the equation error, not the gate.
+        self._gated_out: list[tuple] = []
 
     # ------------------------------------------------------------------ variants
     def recal_free(self, opts: ModelOptions, ctx: Context | None = None) -> tuple[str, ...]:
@@ -650,6 +652,8 @@ class Diagnoser:
                         t["output_error"] = chk
         eq_passing = passing
         passing = gated
+        # what passed the equation error but not the gate, for a joint step (_select_pair)
+        self._gated_out = [r for r in eq_passing if not any(r is g for g in gated)]
         if not passing:
             return None
         best = passing[0]
@@ -678,6 +682,60 @@ class Diagnoser:
             entry["ambiguity"] = ("form ambiguous between " if same else "ambiguous between ") + ", ".join(
                 [best[0].name] + ambiguous)
         return best, entry, ambiguous
+
+    def _select_pair(self, opts: ModelOptions, extras: list, cur: Fit,
+                     used_families: set[str]) -> tuple[ModelOptions, Fit, list[dict]] | None:
+        """A joint step of two model switches, after a round in which nothing passed.
+
+        Forward selection needs each term to improve the rollouts on its own; two effects of
+        the model (switches: ground effect, climb inflow, disc drag) can need each other for
+        that. On a lift test from the ground (``ground_lift_test``, truth: Eq. 25 as printed,
+        disc drag, climb inflow) climb inflow lowers the held-out equation error by half but
+        its rollouts predict omega_z worse (without the ground effect the lift is wrong, the
+        rollout climbs wrongly and through the inflow the wrong v_z spins the wings wrongly),
+        while the printed ground effect alone does not pass the equation error (the climb
+        inflow's residual in the lift-offs dominates it): docs/diagnosis.md. So: each switch
+        candidate that passed the equation error but missed the gate (``self._gated_out`` of
+        the last :meth:`_select`) is fitted together with each other switch candidate of an
+        unused family. A pair is named when it passes the equation-error tests and the gate
+        against ``cur`` and each of the two passes the equation-error tests on top of the
+        other (neither rides on its partner). The pair with the larger held-out gain wins.
+        Returns (options, fit, two findings entries) or None.
+        """
+        gated_out = [r for r in self._gated_out if r[0].kind == "options"]
+        best: tuple | None = None
+        for ra in gated_out:
+            a = ra[0]
+            for b in self.library:
+                if b.kind != "options" or b.family in used_families or b.family == a.family:
+                    continue
+                if b.reason_not_applicable(opts, self._ctx_for(opts)) is not None:
+                    continue
+                o_b, _e, f_b = self.fit_candidate(opts, extras, b)
+                o_ab = ModelOptions(**{**o_b.__dict__, **a.options})
+                f_ab = self.fit(o_ab, extras)
+                ok, score = self.passes(cur, f_ab)
+                if not (ok and self.passes(ra[3], f_ab)[0] and self.passes(f_b, f_ab)[0]):
+                    continue
+                if best is not None and score["heldout_gain"] <= best[4]["heldout_gain"]:
+                    continue
+                chk = self._gate((opts, extras, cur), (o_ab, extras, f_ab))
+                if not chk["ok"]:
+                    self._note_gated(f"{a.name} with {b.name}", chk)
+                    continue
+                score["output_error"] = chk
+                best = (a, b, o_ab, f_ab, score)
+        if best is None:
+            return None
+        a, b, o_ab, f_ab, score = best
+        entries = []
+        for c, partner in ((b, a), (a, b)):
+            entries.append({"candidate": c.name, "family": c.family, "label": c.label, "formula": c.formula,
+                            "signature": c.signature, "joint_with": partner.name,
+                            **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in score.items()}})
+        self.notes.append(f"{b.name} and {a.name} named together: each passes the equation-error tests on top of "
+                          f"the other, and {a.name} alone improved the equation error but not the rollouts")
+        return o_ab, f_ab, entries
 
     def _exchange(self, named: list[dict], opts: ModelOptions, extras: list,
                   cur: Fit) -> tuple[list[dict], list, Fit, set[str]]:
@@ -737,10 +795,16 @@ class Diagnoser:
         named: list[dict] = []
         tested: list[dict] = []
         used_families: set[str] = set()
-        for _round in range(self.s.max_terms):
-            sel = self._select(opts, extras, cur, used_families, tested if _round == 0 else None)
+        while len(named) < self.s.max_terms:
+            sel = self._select(opts, extras, cur, used_families, tested if not named else None)
             if sel is None:
-                break
+                pair = self._select_pair(opts, extras, cur, used_families) if len(named) + 2 <= self.s.max_terms else None
+                if pair is None:
+                    break
+                opts, cur, entries = pair
+                named += entries
+                used_families |= {e["family"] for e in entries}
+                continue
             best, entry, ambiguous = sel
             named.append(entry)
             used_families.add(best[0].family)

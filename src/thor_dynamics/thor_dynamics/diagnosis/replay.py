@@ -7,7 +7,12 @@
   acceleration (:func:`initial_velocity`), the same rule for every model compared.
 * :func:`open_loop` — the whole recording from its first measured state (Figs. 10-11).
 * :func:`open_loop_scan` — the paper's way of fitting one parameter: the value with the
-  lowest open-loop RMSE of a channel (Sec. 2.4.2 fitted k_wl this way on vel_z).
+  lowest open-loop RMSE of a channel (Sec. 2.4.2 fitted k_wl this way on vel_z), here on
+  5 s windows from measured states.
+* :func:`whole_flight_scan` — the same as the paper did it: one open loop of the whole
+  flight from its first measured state ("the lowest RMSE across the flight time",
+  Sec. 2.4.2), the simulated craft resting on the floor where the model's ground contact
+  holds it.
 
 Rollouts run on the compiled model with the fitted parameters as run-time inputs
 (``theta``: no recompiling). Extra-force candidates enter as an extra wrench evaluated on
@@ -363,6 +368,99 @@ def open_loop_scan(diag: Diagnoser, opts: ModelOptions, fit: Fit, parameter: str
     b = int(np.argmin(rm))
     return {"parameter": parameter, "channel": channel, "best_value": float(thetas[b, j]), "nominal": nominal,
             "best_rmse": float(rm[b]), "scan_values": thetas[:, j].tolist(), "scan_rmse": rm}
+
+
+def flight_time_mask(diag: Diagnoser) -> np.ndarray:
+    """Samples (N,) of bool that count as "the flight time" of :func:`whole_flight_scan`: all
+    but the filters' reach at the ends and around gaps and non-finite samples. Unlike
+    ``data.valid`` the ground contact counts: there the recorded craft rests on its skids,
+    and so does a simulated one that the model's ground contact holds (a floor-bound
+    simulation is compared with a floor-bound flight there, as in the paper's Fig. 11)."""
+    d = diag.data
+    w = d.sg_window
+    m = np.ones(d.n, dtype=bool)
+    m[:w] = False
+    m[-w:] = False
+    for a, b, reason in d.dropped:
+        if reason != "ground contact":
+            m &= ~((d.t >= a - w * d.dt) & (d.t <= b + w * d.dt))
+    return m
+
+
+def whole_flight_scan(diag: Diagnoser, opts: ModelOptions, fit: Fit, parameter: str = "hover_aero.k_wl",
+                      channel: str = "vel_z", factors: np.ndarray | None = None, refine: int = 7) -> dict[str, Any]:
+    """The paper's fit of k_wl as printed (Sec. 2.4.2): "the coefficient with the lowest RMSE
+    across the flight time" of one open-loop simulation of the whole flight.
+
+    One rollout per value from the first sample of :func:`flight_time_mask` to the end, the
+    recorded command throughout, the model ``opts`` with its ground contact (``opts.ground_contact``;
+    a simulated craft that sinks rests on the floor as the simulator's does), the other
+    parameters at ``fit``'s values; RMSE of ``channel`` over the flight-time samples. A
+    geometric scan of ``factors`` x nominal (default 0.05-2.5, 12 values: an order of
+    magnitude below the nominal and more is inside), then ``refine`` values between the
+    best one's neighbours.
+
+    Returns the best value, the range of ratios within 1 % of its RMSE (``plateau_ratio``),
+    the scan, and per value the final height and the fraction of the flight spent on the floor (``rest_fraction``, CoM below rest height + 3 cm), which
+    tell a floor-bound simulation (bounded error: at most the recorded motion itself) from
+    one that climbs away (an error that grows with time).
+    """
+    names, vals = model_parameters(fit)
+    if parameter not in names:
+        return {}
+    d = diag.data
+    j = names.index(parameter)
+    nominal = float(getattr(getattr(diag.p, parameter.split(".")[0]), parameter.split(".")[1]))
+    mask = flight_time_mask(diag)
+    i0 = int(np.argmax(mask))
+    i1 = int(d.n - 1 - np.argmax(mask[::-1]))
+    idx = np.arange(i0, i1 + 1)
+    ok = mask[idx]
+    t_fine, u_fine = actuated_command(diag, opts)
+    steps = int(round((d.t[i1] - d.t[i0]) / DT)) + 1
+    j0 = int(round((d.t[i0] - t_fine[0]) / DT))
+    seg = u_fine[j0:j0 + steps]
+    if seg.shape[0] < steps:
+        seg = np.vstack([seg, np.repeat(seg[-1:], steps - seg.shape[0], axis=0)])
+    x0 = _measured_state(diag, i0)
+    pred = ThorPredictor(diag.p, opts, names)
+    cm = pred.compiled()
+    k = np.clip(np.round((d.t[idx] - d.t[i0]) / DT).astype(int) - 1, 0, steps - 1)
+    rest = diag.p.geometry.rest_height_m + 0.03
+
+    def run(f: np.ndarray) -> list[dict[str, float]]:
+        thetas = np.tile(vals, (f.size, 1))
+        thetas[:, j] = nominal * f
+        xs, _sf, _rc = cm.rollout_batch(np.tile(x0, (f.size, 1)), np.tile(seg[None], (f.size, 1, 1)), DT,
+                                        integrator="rk4-mid", theta=thetas)
+        out = []
+        for b in range(f.size):
+            x = np.nan_to_num(xs[b, k], nan=1e3)
+            e = _errors(diag, x, idx)
+            out.append({"factor": float(f[b]), "value": float(thetas[b, j]),
+                        "rmse": float(np.sqrt(np.mean(e[channel][ok] ** 2))),
+                        "final_height_m": float(x[-1, 2]), "rest_fraction": float(np.mean(x[ok, 2] < rest))})
+        return out
+
+    f = np.geomspace(0.05, 2.5, 12) if factors is None else np.asarray(factors, dtype=float)
+    scan = run(f)
+    b = int(np.argmin([r["rmse"] for r in scan]))
+    if refine > 0:
+        lo, hi = f[max(b - 1, 0)], f[min(b + 1, f.size - 1)]
+        scan += run(np.linspace(lo, hi, refine + 2)[1:-1])
+        scan.sort(key=lambda r: r["factor"])
+    best = min(scan, key=lambda r: r["rmse"])
+    # the values that fit as well as the best (within 1 %): a floor-bound simulation has the
+    # same error, that of the recorded motion itself, for every value that keeps it down,
+    # so the minimum is a plateau and its argmin is decided by the last digits
+    plateau = [r["factor"] for r in scan if r["rmse"] <= 1.01 * best["rmse"]]
+    rec = d.velocity[idx, 2] if channel == "vel_z" else None
+    return {"parameter": parameter, "channel": channel, "best_value": best["value"], "nominal": nominal,
+            "best_ratio": best["value"] / nominal, "best_rmse": best["rmse"],
+            "plateau_ratio": [min(plateau), max(plateau)],
+            "best_rest_fraction": best["rest_fraction"], "recorded_rest_fraction": float(np.mean(d.position[idx, 2][ok] < rest)),
+            "recorded_rms": None if rec is None else float(np.sqrt(np.mean(rec[ok] ** 2))),
+            "t0_s": float(d.t[i0]), "t1_s": float(d.t[i1]), "ground_contact": bool(opts.ground_contact), "scan": scan}
 
 
 def attitude_error(q_pred: np.ndarray, q_meas: np.ndarray) -> np.ndarray:

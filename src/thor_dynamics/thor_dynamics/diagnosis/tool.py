@@ -14,7 +14,7 @@ from ..params import VehicleParams, load_vehicle
 from .analysis import Diagnoser, Settings
 from .data import FlightData, load_flight
 from .replay import (ROLLOUT_CHANNELS, UNITS, extra_body_wrench, model_parameters, open_loop, open_loop_rmse,
-                     open_loop_scan, short_horizon)
+                     open_loop_scan, short_horizon, whole_flight_scan)
 
 #: Models the CLI knows by name (``--model``).
 MODELS: dict[str, ModelOptions] = {
@@ -90,6 +90,7 @@ def diagnose(recording: str | Path | FlightData, vehicle: str | VehicleParams = 
         series["open_loop"] = ol
         if paper_scan and "hover_aero.k_wl" in nominal_names:
             f["paper_open_loop_k_wl"] = open_loop_scan(diag, opts, recal)
+            f["paper_whole_flight_k_wl"] = whole_flight_scan(diag, opts, recal)
     f["analysis_time_s"] = round(time.perf_counter() - t_start, 2)
     result = Diagnosis(f, diag, series)
     if out is not None:
@@ -143,7 +144,17 @@ def write_report(res: Diagnosis, out: Path) -> None:
         s = f["paper_open_loop_k_wl"]
         lines += ["", f"The paper's way (Sec. 2.4.2): the k_wl with the lowest open-loop RMSE of vel_z on the "
                       f"base model is **{s['best_value']:.4g}** (nominal {s['nominal']:.4g}, "
-                      f"ratio {s['best_value'] / s['nominal']:.2f})."]
+                      f"ratio {s['best_value'] / s['nominal']:.2f}; 5 s windows from measured states)."]
+    if f.get("paper_whole_flight_k_wl"):
+        s = f["paper_whole_flight_k_wl"]
+        lo, hi = s["plateau_ratio"]
+        lines += ["", f"As the paper did it, one open loop of the whole flight ({s['t0_s']:.1f}-{s['t1_s']:.1f} s, "
+                      f"ground contact {'on' if s['ground_contact'] else 'off'}): lowest vel_z RMSE "
+                      f"{s['best_rmse']:.3g} m/s at k_wl = **{s['best_value']:.4g}** (ratio {s['best_ratio']:.2f}; "
+                      f"ratios {lo:.2f}-{hi:.2f} within 1 % of it); the best simulation spends "
+                      f"{100 * s['best_rest_fraction']:.0f} % of the flight on the floor (the recorded craft "
+                      f"{100 * s['recorded_rest_fraction']:.0f} %; recorded vel_z rms {s['recorded_rms']:.3g} m/s). "
+                      "A simulation that sinks to the floor has a bounded error, one that climbs away an unbounded one."]
     lines += ["", "## 2. Where the residual lives (recalibrated base model)", "",
               "| channel | affects | weighted rms | slow rms | time spans (s) | correlates with (eta^2) |",
               "|---|---|---|---|---|---|"]
