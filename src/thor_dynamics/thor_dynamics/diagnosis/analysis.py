@@ -99,6 +99,9 @@ class Settings:
     #: none, since the centred 1 s mean of a step crosses half its height at the step itself
     #: (docs/diagnosis.md: 1 s of margin made the window wider than the effect).
     window_pad_s: float = 0.0
+    #: The windowed search also tries the run holding the peak of the slow residual above this
+    #: fraction of the peak (besides the half-peak runs; see Diagnoser.hot_spans).
+    window_low_fraction: float = 0.25
 
 
 class Context:
@@ -1164,7 +1167,7 @@ class Diagnoser:
     def hot_spans(self, slow: np.ndarray) -> list[tuple[float, float]]:
         """Where a brief effect may live: of the runs where ``abs(slow)`` (a 1 s residual, (N,))
         exceeds half its peak, the longest and the one holding the peak (one span if they are
-        the same), each widened by ``Settings.window_pad_s`` (t0, t1, s); spans longer than 60 % of the flight are left out
+        the same), and the run holding the peak above ``Settings.window_low_fraction`` of it, each widened by ``Settings.window_pad_s`` (t0, t1, s); spans longer than 60 % of the flight are left out
         (not brief: the whole-flight candidates were the test).
 
         Both, because a whole-flight term fitted with the brief effect (the nuisance gyro bias,
@@ -1185,6 +1188,19 @@ class Diagnoser:
             return []
         picks = [max(runs, key=lambda r: r[1] - r[0])]
         picks += [r for r in runs if r[0] <= peak < r[1] and r not in picks]
+        # and the run holding the peak where abs(slow) exceeds a quarter of it: a residual
+        # that grows within the effect's window (a brief wind: the part the recalibrated
+        # whole-flight terms do not take grows as the craft is blown along) exceeds half its
+        # peak over the late part of the window only (blind-benchmark seed 7 effect24, wind
+        # at 6.2-12.2 s: half-peak run 9.4-12.2 s, quarter-peak run 6.3-12.4 s)
+        low = ok & (a > self.s.window_low_fraction * float(a[peak]))
+        i0, i1 = peak, peak + 1
+        while i0 > 0 and low[i0 - 1]:
+            i0 -= 1
+        while i1 < low.size and low[i1]:
+            i1 += 1
+        if (i0, i1) not in picks:
+            picks.append((i0, i1))
         out = []
         for i0, i1 in picks:
             pad = self.s.window_pad_s
