@@ -672,6 +672,22 @@ def test_a_brief_residual_is_unexplained_in_time_and_its_spans_hold_the_peak(nul
     assert not [u for u in d.fallback(f) if u["variable"] == "time"]
 
 
+def test_the_spans_of_a_growing_residual_include_its_quarter_peak_run(null_diagnoser):
+    """A residual that grows within its window (a brief wind blowing the craft along, seed 7
+    effect24) exceeds half its peak over the late part only; the quarter-peak run holding
+    the peak is the window."""
+    d = null_diagnoser
+    t = d.data.t
+    inside = (t >= 6.0) & (t < 12.0)
+    slow = np.where(inside, 2.0 + (t - 6.0), 0.0)  # 2 at 6 s rising to 8 at 12 s
+    spans = d.hot_spans(slow)
+    half = [(a, b) for a, b in spans if a > 7.9]
+    assert half and all(b <= 12.1 for _a, b in half), spans  # the half-peak run: 8-12 s
+    assert any(5.9 <= a <= 6.1 and 11.8 <= b <= 12.1 for a, b in spans), spans
+    d2 = Diagnoser(d.data, d.p, d.opts, dataclasses.replace(d.s, window_low_fraction=0.5))
+    assert not any(a < 7.5 for a, _b in d2.hot_spans(slow))
+
+
 def test_a_side_channel_is_worse_only_beyond_the_segment_noise(null_diagnoser):
     """The side-channel rule of the gate: one segment much worse among others unchanged is not
     "worse" (blind-benchmark seed 11 effect13: a wind's omega_z side channel, 3 segments, one
