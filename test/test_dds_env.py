@@ -1,5 +1,6 @@
-"""The DDS environment the project sets for its processes: localhost discovery and the Fast
-DDS profile (the event thread in SCHED_BATCH)."""
+"""The DDS environment the project sets for its processes: localhost discovery, the Fast
+DDS profile (the event thread in SCHED_BATCH) and the nodes' scheduling policy
+(``THOR_SCHED_POLICY``, batch in lockstep flights)."""
 from __future__ import annotations
 
 import json
@@ -10,7 +11,7 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from thor_msgs_py.env import FASTDDS_PROFILES, apply_ros_env
+from thor_msgs_py.env import FASTDDS_PROFILES, SCHED_ENV, apply_ros_env, apply_scheduling
 
 NS = {"d": "http://www.eprosima.com"}
 
@@ -47,6 +48,8 @@ def test_the_profile_sets_scheduling_and_heartbeats_and_no_ros_qos():
 _THREADS = r"""
 import json, os, sys
 import thor_msgs_py.env  # what every THOR process does before rclpy
+if sys.argv[1] == "node-main":  # what a node's main() does first
+    thor_msgs_py.env.apply_scheduling()
 import rclpy
 rclpy.init()
 node = rclpy.create_node("thor_env_probe")
@@ -64,6 +67,8 @@ print(json.dumps(out))
 def _thread_policies(mode: str, **env: str) -> dict[str, list[int]]:
     full = {**os.environ, **env}
     full.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+    if SCHED_ENV not in env:
+        full.pop(SCHED_ENV, None)
     proc = subprocess.run([sys.executable, "-c", _THREADS, mode], capture_output=True, text=True, env=full,
                           timeout=60)
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -96,3 +101,36 @@ def test_writers_matched_needs_every_listed_writer_matched_enough():
     assert writers_matched(pubs, {"/a": 2, "/b": 1})  # /mode not asked for
     assert not writers_matched(pubs, {"/a": 3, "/b": 1})
     assert not writers_matched(pubs, {"/a": 2, "/mode": 1})
+
+
+@pytest.mark.skipif(not hasattr(os, "SCHED_BATCH"), reason="Linux scheduling policies")
+def test_a_node_in_batch_has_every_thread_in_batch_and_other_leaves_the_profile_alone():
+    batch = _thread_policies("node-main", **{SCHED_ENV: "batch"})
+    assert len(batch) > 2 and all(p == os.SCHED_BATCH for ps in batch.values() for p in ps), batch
+    other = _thread_policies("node-main", **{SCHED_ENV: "other"})
+    assert other["main"] == [os.SCHED_OTHER]
+    assert any(p == os.SCHED_OTHER for name, ps in other.items() if name.startswith("dds.shm") for p in ps), other
+    assert all(p == os.SCHED_BATCH for name, ps in other.items() if name.startswith("dds.ev") for p in ps), other
+
+
+def test_a_bad_sched_policy_is_refused_naming_the_variable_and_a_node_exits_2():
+    with pytest.raises(ValueError, match=f"{SCHED_ENV}='fifo': must be one of batch, other"):
+        apply_scheduling({SCHED_ENV: "fifo"})
+    if hasattr(os, "sched_getscheduler"):
+        before = os.sched_getscheduler(0)
+        apply_scheduling({SCHED_ENV: ""})
+        assert os.sched_getscheduler(0) == before  # unset or empty: nothing changes
+    proc = subprocess.run([sys.executable, "-m", "thor_dynamics.sim_node"], capture_output=True, text=True,
+                          env={**os.environ, SCHED_ENV: "realtime"}, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        f"thor-sim-node: {SCHED_ENV}='realtime': must be one of batch, other (or unset)"], proc.stderr
+
+
+def test_the_launcher_schedules_lockstep_in_batch_and_realtime_as_other():
+    from thor_msgs_py.launch import sched_policy_for
+
+    assert sched_policy_for("auto", "lockstep") == "batch"
+    assert sched_policy_for("auto", "realtime") == "other"
+    assert sched_policy_for("other", "lockstep") == "other"
+    assert sched_policy_for("batch", "realtime") == "batch"

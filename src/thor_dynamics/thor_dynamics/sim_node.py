@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
+from thor_msgs_py.env import apply_scheduling  # (DDS stays on this machine; before rclpy)
 from thor_msgs_py import convert, names, qos, topics_ext
 from thor_msgs_py.convert import SimTick
 from thor_msgs_py.node_main import ProcessUsage
@@ -585,6 +585,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     def _stop(_signum: int, _frame: Any) -> None:
         stop["flag"] = True
 
+    try:
+        apply_scheduling()
+    except (ValueError, OSError) as exc:
+        print(f"thor-sim-node: {exc}", file=sys.stderr)
+        return 2
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)

@@ -34,9 +34,9 @@ from thor_msgs_py.env import apply_ros_env
 from thor_msgs_py.samples import ImuSample
 
 
-def _flight(out: Path, mode: str, duration: float, domain: int | None) -> dict[str, Any]:
+def _flight(out: Path, mode: str, duration: float, domain: int | None, sched: str = "auto") -> dict[str, Any]:
     cmd = [sys.executable, "-m", "thor_msgs_py.launch", "flight", "--out", str(out), "--mode", mode,
-           "--duration", str(duration), "--timeout", str(10 * duration + 60)]
+           "--duration", str(duration), "--timeout", str(10 * duration + 60), "--sched", sched]
     if domain is not None:
         cmd += ["--domain-id", str(domain)]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=apply_ros_env(dict(os.environ)))
@@ -163,6 +163,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lockstep-s", type=float, default=10.0, help="sim time of the lockstep flight, s")
     p.add_argument("--realtime-s", type=float, default=60.0, help="duration of the realtime flight, s")
     p.add_argument("--domain-id", type=int, default=None)
+    p.add_argument("--sched", choices=("auto", "batch", "other", "both"), default="auto",
+                   help="the launcher's --sched for the flights; both: alternate other and batch "
+                        "lockstep flights (--repeat of each) and print the two medians")
     p.add_argument("--repeat", type=int, default=1,
                    help="lockstep flights to fly (their factors and the median are printed; the other "
                         "lockstep lines are of the last)")
@@ -176,13 +179,17 @@ def main(argv: list[str] | None = None) -> int:
     import thor_msgs_py.env  # noqa: F401  (before rclpy in executor_throughput)
 
     with tempfile.TemporaryDirectory(prefix="thor_graph_bench_") as tmp:
-        factors = []
+        policies = ("other", "batch") if args.sched == "both" else (args.sched,)
+        factors: dict[str, list[float]] = {s: [] for s in policies}
         for k in range(args.repeat):
-            ls = _flight(Path(tmp) / f"lockstep{k}", "lockstep", args.lockstep_s, args.domain_id)
-            factors.append(ls["nodes"][topics_ext.NODE_SIM]["sim_time_factor"])
-        if args.repeat > 1:
-            print(f"lockstep sim-time factor of {args.repeat} flights: " + ", ".join(f"{f:.2f}" for f in factors)
-                  + f"; median {statistics.median(factors):.2f}, min {min(factors):.2f}, max {max(factors):.2f}")
+            for sched in policies:  # alternated, so that a change of load hits both alike
+                ls = _flight(Path(tmp) / f"lockstep{k}_{sched}", "lockstep", args.lockstep_s, args.domain_id, sched)
+                factors[sched].append(ls["nodes"][topics_ext.NODE_SIM]["sim_time_factor"])
+        for sched, fs in factors.items():
+            if args.repeat > 1 or len(policies) > 1:
+                print(f"lockstep sim-time factor of {args.repeat} flights (--sched {sched}, nodes "
+                      f"{ls['sched_policy'] if sched == 'auto' else sched}): " + ", ".join(f"{f:.2f}" for f in fs)
+                      + f"; median {statistics.median(fs):.2f}, min {min(fs):.2f}, max {max(fs):.2f}")
         sim = ls["nodes"][topics_ext.NODE_SIM]
         rec = ls["nodes"][topics_ext.NODE_RECORDER]
         pub, got, lost = _lost(ls)
@@ -195,7 +202,10 @@ def main(argv: list[str] | None = None) -> int:
               f"{1e6 * sim['command_wait_s'] / sim['ticks']:.0f} us waiting for the command per control tick")
         print("lockstep " + cpu_line(ls))
         print("lockstep " + per_tick_line(ls))
-        rt = _flight(Path(tmp) / "realtime", "realtime", args.realtime_s, args.domain_id)
+        print(f"lockstep nodes' scheduling policy (last flight): " + ", ".join(
+            f"{name} {node.get('sched_policy', '?')}" for name, node in ls["nodes"].items() if node))
+        rt = _flight(Path(tmp) / "realtime", "realtime", args.realtime_s, args.domain_id,
+                     "auto" if args.sched == "both" else args.sched)
         sim = rt["nodes"][topics_ext.NODE_SIM]
         ctl = rt["nodes"][topics_ext.NODE_CONTROLLER]
         pub, got, lost = _lost(rt)

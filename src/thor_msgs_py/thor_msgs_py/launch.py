@@ -45,7 +45,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from thor_msgs_py.cli_args import non_negative, positive
-from thor_msgs_py.env import apply_ros_env
+from thor_msgs_py.env import SCHED_ENV, apply_ros_env
 from thor_msgs_py.topics_ext import NODE_CONTROLLER, NODE_RECORDER, NODE_SEQUENCER, NODE_SIM
 
 
@@ -197,6 +197,8 @@ def run_flight(args: argparse.Namespace) -> int:
     apply_ros_env(env)
     if args.domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(args.domain_id)
+    sched = sched_policy_for(args.sched, args.mode)
+    env[SCHED_ENV] = sched
     children = build_children(args)
     logs = children[0].log_path.parent
     stop: dict[str, int | None] = {"signal": None}
@@ -239,7 +241,7 @@ def run_flight(args: argparse.Namespace) -> int:
         for s, h in old.items():
             signal.signal(s, h)
     summary = {
-        "out": str(out), "stopped_by_signal": stop["signal"],
+        "out": str(out), "sched_policy": sched, "stopped_by_signal": stop["signal"],
         "exit_codes": {c.name: c.returncode for c in children},
         "events": {c.name: c.events for c in children if c.events},
         "wall_time_s": time.monotonic() - t0,
@@ -253,6 +255,15 @@ def run_flight(args: argparse.Namespace) -> int:
     print("thor-launch summary " + json.dumps(summary), flush=True)
     clean = all(c.returncode == 0 and not c.events for c in children)
     return 0 if clean else 1
+
+
+def sched_policy_for(choice: str, mode: str) -> str:
+    """The nodes' scheduling policy for ``--sched`` (``auto``: ``batch`` in lockstep, where
+    the graph is CPU-bound and a thread woken by a message should not preempt the one
+    computing; ``other`` in realtime, where the simulator's 1 ms steps must start on time)."""
+    if choice != "auto":
+        return choice
+    return "batch" if mode == "lockstep" else "other"
 
 
 def _finite(text: str) -> float:
@@ -299,6 +310,9 @@ def parser() -> argparse.ArgumentParser:
                    help="--sequencer: cruise heading, rad, paper convention (0 = north, clockwise)")
     f.add_argument("--request-transition-at", type=_finite, default=-1.0,
                    help="--sequencer: request the transition at this sim time, s (< 0: never)")
+    f.add_argument("--sched", choices=("auto", "batch", "other"), default="auto",
+                   help="the nodes' scheduling policy (THOR_SCHED_POLICY); auto: batch in lockstep, "
+                        "other in realtime (docs/nodes.md, Scheduling)")
     f.add_argument("--profile", action="store_true",
                    help="run each node under cProfile, writing <out>.logs/<node>.prof (for pstats / snakeviz)")
     f.add_argument("--ft-table", default="", help="--sequencer: FT-b table .npz ('' = the vehicle's shipped one)")

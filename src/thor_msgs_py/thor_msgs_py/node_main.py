@@ -33,10 +33,14 @@ class ProcessUsage:
         self.cpu0 = time.process_time()
         self.switches0 = context_switches()
 
-    def figures(self) -> dict[str, float]:
-        """``cpu_s`` (process CPU, every thread) and ``context_switches`` since creation."""
+    def figures(self) -> dict[str, Any]:
+        """``cpu_s`` (process CPU, every thread) and ``context_switches`` since creation, and
+        ``sched_policy``, the main thread's scheduling policy."""
+        from thor_msgs_py.env import sched_policy_name
+
         return {"cpu_s": time.process_time() - self.cpu0,
-                "context_switches": context_switches() - self.switches0}
+                "context_switches": context_switches() - self.switches0,
+                "sched_policy": sched_policy_name()}
 
 
 def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], Any],
@@ -47,7 +51,7 @@ def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], A
     clean stop the node's ``summary()`` is printed as ``"<summary_name> summary {json}"`` and
     written to ``node.cfg.summary_file`` when set. Returns the exit code.
     """
-    import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine)
+    from thor_msgs_py.env import apply_scheduling  # (DDS stays on this machine)
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -58,6 +62,11 @@ def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], A
     def _stop(_signum: int, _frame: Any) -> None:
         stop["flag"] = True
 
+    try:
+        apply_scheduling()
+    except (ValueError, OSError) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
