@@ -127,10 +127,25 @@ def test_a_bad_sched_policy_is_refused_naming_the_variable_and_a_node_exits_2():
         f"thor-sim-node: {SCHED_ENV}='realtime': must be one of batch, other (or unset)"], proc.stderr
 
 
-def test_the_launcher_schedules_lockstep_in_batch_and_realtime_as_other():
-    from thor_msgs_py.launch import sched_policy_for
+def test_the_launcher_schedules_lockstep_in_batch_unless_others_hold_the_cores(tmp_path):
+    from thor_msgs_py.launch import busy_cores, sched_policy_for
 
-    assert sched_policy_for("auto", "lockstep") == "batch"
-    assert sched_policy_for("auto", "realtime") == "other"
-    assert sched_policy_for("other", "lockstep") == "other"
-    assert sched_policy_for("batch", "realtime") == "batch"
+    assert sched_policy_for("auto", "lockstep", 0.0)[0] == "batch"
+    assert sched_policy_for("auto", "lockstep", None)[0] == "batch"  # no /proc/stat
+    policy, why = sched_policy_for("auto", "lockstep", 1.2)
+    assert policy == "other" and "1.2 cores busy" in why
+    assert sched_policy_for("auto", "realtime", 0.0)[0] == "other"
+    assert sched_policy_for("other", "lockstep", 0.0) == ("other", "--sched other")
+    assert sched_policy_for("batch", "realtime", 2.0)[0] == "batch"
+    # busy_cores from a /proc/stat that advances: 1 core of 2 in user time, nice'd time ignored
+    stat = tmp_path / "stat"
+    samples = iter(["cpu  100 500 0 1000 0 0 0 0 0 0\n", "cpu  200 700 0 1000 0 0 0 0 0 0\n"])
+
+    class Advancing:
+        def __fspath__(self) -> str:
+            stat.write_text(next(samples))
+            return str(stat)
+
+    busy = busy_cores(0.0, stat=Advancing())
+    assert busy == pytest.approx(100 / 300 * (os.cpu_count() or 1))
+    assert busy_cores(0.0, stat=str(tmp_path / "missing")) is None

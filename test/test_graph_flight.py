@@ -46,9 +46,10 @@ def test_flight_has_the_mode_sequence_and_every_published_message(flight):
     assert summary["exit_codes"] == {topics_ext.NODE_RECORDER: 0, topics_ext.NODE_SIM: 0,
                                      topics_ext.NODE_CONTROLLER: 0}
     assert sim["sim_time_s"] == pytest.approx(DURATION_S) and sim["command_timeouts"] == 0
-    # lockstep: the launcher puts every node in SCHED_BATCH (docs/nodes.md, Scheduling)
-    assert summary["sched_policy"] == "batch"
-    assert [n["sched_policy"] for n in (sim, ctl, rec)] == ["batch"] * 3
+    # lockstep: the launcher puts every node in SCHED_BATCH unless other, not nice'd work
+    # holds the cores (docs/nodes.md, Scheduling); the nodes run in what it chose
+    assert summary["sched_policy"] == "batch" or "cores busy" in summary["sched_reason"], summary["sched_reason"]
+    assert [n["sched_policy"] for n in (sim, ctl, rec)] == [summary["sched_policy"]] * 3
     published = defaultdict(int)
     for node in (sim, ctl):
         for topic, n in node["published"].items():

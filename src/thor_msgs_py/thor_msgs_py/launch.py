@@ -197,8 +197,10 @@ def run_flight(args: argparse.Namespace) -> int:
     apply_ros_env(env)
     if args.domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(args.domain_id)
-    sched = sched_policy_for(args.sched, args.mode)
+    busy = busy_cores() if args.sched == "auto" and args.mode == "lockstep" else None
+    sched, sched_why = sched_policy_for(args.sched, args.mode, busy)
     env[SCHED_ENV] = sched
+    print(f"thor-launch: nodes scheduled {sched} ({sched_why})", flush=True)
     children = build_children(args)
     logs = children[0].log_path.parent
     stop: dict[str, int | None] = {"signal": None}
@@ -241,7 +243,8 @@ def run_flight(args: argparse.Namespace) -> int:
         for s, h in old.items():
             signal.signal(s, h)
     summary = {
-        "out": str(out), "sched_policy": sched, "stopped_by_signal": stop["signal"],
+        "out": str(out), "sched_policy": sched, "sched_reason": sched_why,
+        "stopped_by_signal": stop["signal"],
         "exit_codes": {c.name: c.returncode for c in children},
         "events": {c.name: c.events for c in children if c.events},
         "wall_time_s": time.monotonic() - t0,
@@ -257,13 +260,48 @@ def run_flight(args: argparse.Namespace) -> int:
     return 0 if clean else 1
 
 
-def sched_policy_for(choice: str, mode: str) -> str:
-    """The nodes' scheduling policy for ``--sched`` (``auto``: ``batch`` in lockstep, where
-    the graph is CPU-bound and a thread woken by a message should not preempt the one
-    computing; ``other`` in realtime, where the simulator's 1 ms steps must start on time)."""
+#: ``--sched auto`` in lockstep picks ``other`` when other work than nice'd keeps more than
+#: this many cores busy before the flight (:func:`busy_cores`): a woken SCHED_BATCH thread
+#: does not preempt it either (docs/nodes.md, Scheduling).
+BUSY_CORES_FOR_OTHER = 0.3
+
+
+def busy_cores(interval_s: float = 0.3, stat: "str | os.PathLike[str]" = "/proc/stat") -> float | None:
+    """Cores kept busy by work that is not nice'd (user, system, irq time; nice and idle
+    excluded) over ``interval_s``, from ``/proc/stat``; None where it cannot be read."""
+    def sample() -> tuple[int, int] | None:
+        try:
+            with open(stat, encoding="ascii") as f:
+                fields = [int(v) for v in f.readline().split()[1:]]
+        except (OSError, ValueError):
+            return None
+        if len(fields) < 7:
+            return None
+        user, _nice, system, _idle, _iowait, irq, softirq = fields[:7]
+        return user + system + irq + softirq, sum(fields[:8])
+    a = sample()
+    time.sleep(interval_s)
+    b = sample()
+    if a is None or b is None or b[1] <= a[1]:
+        return None
+    return (b[0] - a[0]) / (b[1] - a[1]) * (os.cpu_count() or 1)
+
+
+def sched_policy_for(choice: str, mode: str, busy: float | None = 0.0) -> tuple[str, str]:
+    """The nodes' scheduling policy for ``--sched`` and why.
+
+    ``auto``: ``batch`` in lockstep, where the graph is CPU-bound and a thread woken by a
+    message should not preempt the one computing, unless ``busy`` (:func:`busy_cores`) says
+    that other, not nice'd, work holds the cores; ``other`` in realtime, where the
+    simulator's 1 ms steps must start on time.
+    """
     if choice != "auto":
-        return choice
-    return "batch" if mode == "lockstep" else "other"
+        return choice, "--sched " + choice
+    if mode != "lockstep":
+        return "other", "auto: realtime"
+    if busy is not None and busy > BUSY_CORES_FOR_OTHER:
+        return "other", f"auto: lockstep, but {busy:.1f} cores busy with other work that is not nice'd"
+    return "batch", "auto: lockstep" + (f" ({busy:.1f} cores busy with other work)" if busy else "")
 
 
 def _finite(text: str) -> float:
