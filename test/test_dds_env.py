@@ -137,9 +137,9 @@ def test_the_launcher_schedules_lockstep_in_batch_unless_others_hold_the_cores(t
     assert sched_policy_for("auto", "realtime", 0.0)[0] == "other"
     assert sched_policy_for("other", "lockstep", 0.0) == ("other", "--sched other")
     assert sched_policy_for("batch", "realtime", 2.0)[0] == "batch"
-    # busy_cores from a /proc/stat that advances: 1 core of 2 in user time, nice'd time ignored
+    # busy_cores from a /proc/stat that advances: user + nice 300 of 400 jiffies, iowait idle
     stat = tmp_path / "stat"
-    samples = iter(["cpu  100 500 0 1000 0 0 0 0 0 0\n", "cpu  200 700 0 1000 0 0 0 0 0 0\n"])
+    samples = iter(["cpu  100 500 0 1000 0 0 0 0 0 0\n", "cpu  200 700 0 1050 50 0 0 0 0 0\n"])
 
     class Advancing:
         def __fspath__(self) -> str:
@@ -147,5 +147,5 @@ def test_the_launcher_schedules_lockstep_in_batch_unless_others_hold_the_cores(t
             return str(stat)
 
     busy = busy_cores(0.0, stat=Advancing())
-    assert busy == pytest.approx(100 / 300 * (os.cpu_count() or 1))
+    assert busy == pytest.approx(300 / 400 * (os.cpu_count() or 1))
     assert busy_cores(0.0, stat=str(tmp_path / "missing")) is None

@@ -260,15 +260,15 @@ def run_flight(args: argparse.Namespace) -> int:
     return 0 if clean else 1
 
 
-#: ``--sched auto`` in lockstep picks ``other`` when other work than nice'd keeps more than
-#: this many cores busy before the flight (:func:`busy_cores`): a woken SCHED_BATCH thread
-#: does not preempt it either (docs/nodes.md, Scheduling).
+#: ``--sched auto`` in lockstep picks ``other`` when other work (nice'd or not) keeps more
+#: than this many cores busy before the flight (:func:`busy_cores`): a woken SCHED_BATCH
+#: thread does not preempt it (docs/nodes.md, Scheduling).
 BUSY_CORES_FOR_OTHER = 0.3
 
 
 def busy_cores(interval_s: float = 0.3, stat: "str | os.PathLike[str]" = "/proc/stat") -> float | None:
-    """Cores kept busy by work that is not nice'd (user, system, irq time; nice and idle
-    excluded) over ``interval_s``, from ``/proc/stat``; None where it cannot be read."""
+    """Cores kept busy (user, nice, system, irq time; idle and iowait excluded) over
+    ``interval_s``, from ``/proc/stat``; None where it cannot be read."""
     def sample() -> tuple[int, int] | None:
         try:
             with open(stat, encoding="ascii") as f:
@@ -277,8 +277,8 @@ def busy_cores(interval_s: float = 0.3, stat: "str | os.PathLike[str]" = "/proc/
             return None
         if len(fields) < 7:
             return None
-        user, _nice, system, _idle, _iowait, irq, softirq = fields[:7]
-        return user + system + irq + softirq, sum(fields[:8])
+        user, nice, system, _idle, _iowait, irq, softirq = fields[:7]
+        return user + nice + system + irq + softirq, sum(fields[:8])
     a = sample()
     time.sleep(interval_s)
     b = sample()
@@ -292,7 +292,7 @@ def sched_policy_for(choice: str, mode: str, busy: float | None = 0.0) -> tuple[
 
     ``auto``: ``batch`` in lockstep, where the graph is CPU-bound and a thread woken by a
     message should not preempt the one computing, unless ``busy`` (:func:`busy_cores`) says
-    that other, not nice'd, work holds the cores; ``other`` in realtime, where the
+    that other work holds the cores; ``other`` in realtime, where the
     simulator's 1 ms steps must start on time.
     """
     if choice != "auto":
@@ -300,7 +300,7 @@ def sched_policy_for(choice: str, mode: str, busy: float | None = 0.0) -> tuple[
     if mode != "lockstep":
         return "other", "auto: realtime"
     if busy is not None and busy > BUSY_CORES_FOR_OTHER:
-        return "other", f"auto: lockstep, but {busy:.1f} cores busy with other work that is not nice'd"
+        return "other", f"auto: lockstep, but {busy:.1f} cores busy with other work"
     return "batch", "auto: lockstep" + (f" ({busy:.1f} cores busy with other work)" if busy else "")
 
 
