@@ -13,7 +13,10 @@ Prints, one figure a line:
 * the executor throughput: messages per second from one publisher to one raw subscriber
   in one process, with the EventsExecutor and the SingleThreadedExecutor.
 
-Uses ``ROS_DOMAIN_ID`` of the environment (``--domain-id`` to set one) and temporary folders.
+``--repeat N`` flies N lockstep flights and prints their factors and median; ``--sched
+both`` alternates the nodes' scheduling policies (``other``, ``batch``: docs/nodes.md,
+Scheduling) and prints a median for each. Uses ``ROS_DOMAIN_ID`` of the environment
+(``--domain-id`` to set one) and temporary folders.
 """
 from __future__ import annotations
 
