@@ -34,10 +34,10 @@ from typing import Any
 
 import numpy as np
 
-from thor_msgs_py.env import apply_scheduling  # (DDS stays on this machine; before rclpy)
+import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
 from thor_msgs_py import convert, names, qos, topics_ext
 from thor_msgs_py.convert import SimTick
-from thor_msgs_py.node_main import ProcessUsage
+from thor_msgs_py.node_main import ProcessUsage, schedule_or_say_why
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
 from thor_msgs_py.samples import ActuatorSample, ClockSample, Sample
 
@@ -585,10 +585,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     def _stop(_signum: int, _frame: Any) -> None:
         stop["flag"] = True
 
-    try:
-        apply_scheduling()
-    except (ValueError, OSError) as exc:
-        print(f"thor-sim-node: {exc}", file=sys.stderr)
+    if not schedule_or_say_why("thor-sim-node"):
         return 2
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _stop)

@@ -184,14 +184,16 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="thor_graph_bench_") as tmp:
         policies = ("other", "batch") if args.sched == "both" else (args.sched,)
         factors: dict[str, list[float]] = {s: [] for s in policies}
+        chosen: dict[str, list[str]] = {s: [] for s in policies}  # what the launcher chose, per flight
         for k in range(args.repeat):
             for sched in policies:  # alternated, so that a change of load hits both alike
                 ls = _flight(Path(tmp) / f"lockstep{k}_{sched}", "lockstep", args.lockstep_s, args.domain_id, sched)
                 factors[sched].append(ls["nodes"][topics_ext.NODE_SIM]["sim_time_factor"])
+                chosen[sched].append(ls["sched_policy"])
         for sched, fs in factors.items():
             if args.repeat > 1 or len(policies) > 1:
                 print(f"lockstep sim-time factor of {args.repeat} flights (--sched {sched}, nodes "
-                      f"{ls['sched_policy'] if sched == 'auto' else sched}): " + ", ".join(f"{f:.2f}" for f in fs)
+                      f"{'/'.join(sorted(set(chosen[sched])))}): " + ", ".join(f"{f:.2f}" for f in fs)
                       + f"; median {statistics.median(fs):.2f}, min {min(fs):.2f}, max {max(fs):.2f}")
         sim = ls["nodes"][topics_ext.NODE_SIM]
         rec = ls["nodes"][topics_ext.NODE_RECORDER]

@@ -43,6 +43,19 @@ class ProcessUsage:
                 "sched_policy": sched_policy_name()}
 
 
+def schedule_or_say_why(prog: str) -> bool:
+    """:func:`thor_msgs_py.env.apply_scheduling` for a node's ``main()``, before ``rclpy.init``:
+    False after one line ``<prog>: <what is wrong>`` on stderr (the caller exits 2)."""
+    from thor_msgs_py.env import apply_scheduling
+
+    try:
+        apply_scheduling()
+    except (ValueError, OSError) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
 def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], Any],
                          startup_errors: tuple[type[BaseException], ...], argv: Sequence[str] | None = None) -> int:
     """Init rclpy, build the node, spin it on an EventsExecutor until SIGINT/SIGTERM.
@@ -51,7 +64,7 @@ def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], A
     clean stop the node's ``summary()`` is printed as ``"<summary_name> summary {json}"`` and
     written to ``node.cfg.summary_file`` when set. Returns the exit code.
     """
-    from thor_msgs_py.env import apply_scheduling  # (DDS stays on this machine)
+    import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine)
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -62,10 +75,7 @@ def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], A
     def _stop(_signum: int, _frame: Any) -> None:
         stop["flag"] = True
 
-    try:
-        apply_scheduling()
-    except (ValueError, OSError) as exc:
-        print(f"{prog}: {exc}", file=sys.stderr)
+    if not schedule_or_say_why(prog):
         return 2
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _stop)

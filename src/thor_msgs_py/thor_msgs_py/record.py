@@ -37,10 +37,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Final
 
-from thor_msgs_py.env import apply_scheduling  # (DDS stays on this machine; before rclpy)
+import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
 from thor_msgs_py import names, qos, topics_ext
 from thor_msgs_py.convert import decode_tick, message_class
-from thor_msgs_py.node_main import ProcessUsage
+from thor_msgs_py.node_main import ProcessUsage, schedule_or_say_why
 from thor_msgs_py.recording import DEFAULT_CHUNK_SIZE, RecordingError, RecordingWriter, recover
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
 
@@ -284,10 +284,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
-    try:
-        apply_scheduling()
-    except (ValueError, OSError) as exc:
-        print(f"thor-record: {exc}", file=sys.stderr)
+    if not schedule_or_say_why("thor-record"):
         return 2
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: RecorderNode | None = None

@@ -707,6 +707,7 @@ class Diagnoser:
         """
         gated_out = [r for r in self._gated_out if r[0].kind == "options"]
         best: tuple | None = None
+        alone: dict[str, tuple[ModelOptions, Fit]] = {}  # each partner fitted once, not once per a
         for ra in gated_out:
             a = ra[0]
             for b in self.library:
@@ -714,7 +715,10 @@ class Diagnoser:
                     continue
                 if b.reason_not_applicable(opts, self._ctx_for(opts)) is not None:
                     continue
-                o_b, _e, f_b = self.fit_candidate(opts, extras, b)
+                if b.name not in alone:
+                    o_b, _e, f_b = self.fit_candidate(opts, extras, b)
+                    alone[b.name] = (o_b, f_b)
+                o_b, f_b = alone[b.name]
                 o_ab = ModelOptions(**{**o_b.__dict__, **a.options})
                 f_ab = self.fit(o_ab, extras)
                 ok, score = self.passes(cur, f_ab)
@@ -1181,9 +1185,12 @@ class Diagnoser:
         if not np.any(ok):
             return []
         peak = int(np.argmax(np.where(ok, a, -np.inf)))
-        hot = ok & (a > 0.5 * float(a[peak]))
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], hot.astype(int), [0]])))
-        runs = list(zip(edges[::2], edges[1::2]))
+        def runs_above(fraction: float) -> list[tuple[int, int]]:
+            hot = ok & (a > fraction * float(a[peak]))
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], hot.astype(int), [0]])))
+            return list(zip(edges[::2], edges[1::2]))
+
+        runs = runs_above(0.5)
         if not runs:
             return []
         picks = [max(runs, key=lambda r: r[1] - r[0])]
@@ -1193,14 +1200,7 @@ class Diagnoser:
         # whole-flight terms do not take grows as the craft is blown along) exceeds half its
         # peak over the late part of the window only (blind-benchmark seed 7 effect24, wind
         # at 6.2-12.2 s: half-peak run 9.4-12.2 s, quarter-peak run 6.3-12.4 s)
-        low = ok & (a > self.s.window_low_fraction * float(a[peak]))
-        i0, i1 = peak, peak + 1
-        while i0 > 0 and low[i0 - 1]:
-            i0 -= 1
-        while i1 < low.size and low[i1]:
-            i1 += 1
-        if (i0, i1) not in picks:
-            picks.append((i0, i1))
+        picks += [r for r in runs_above(self.s.window_low_fraction) if r[0] <= peak < r[1] and r not in picks]
         out = []
         for i0, i1 in picks:
             pad = self.s.window_pad_s

@@ -81,6 +81,15 @@ def actuated_command(diag: Diagnoser, opts: ModelOptions,
     return t_fine, u_fine
 
 
+def _command_window(t_fine: np.ndarray, u_fine: np.ndarray, t0: float, steps: int) -> np.ndarray:
+    """``steps`` rows of the 1 ms command from time ``t0`` (s), the last row held past its end."""
+    j0 = int(round((t0 - t_fine[0]) / DT))
+    seg = u_fine[j0:j0 + steps]
+    if seg.shape[0] < steps:
+        seg = np.vstack([seg, np.repeat(seg[-1:], steps - seg.shape[0], axis=0)])
+    return seg
+
+
 def _fine_extra(diag: Diagnoser, extra: np.ndarray | None, t_fine: np.ndarray) -> np.ndarray | None:
     if extra is None:
         return None
@@ -272,11 +281,7 @@ def short_horizon(diag: Diagnoser, opts: ModelOptions, fit: Fit, extra: np.ndarr
     ex = None if extra is None else np.empty((len(starts), steps, 6))
     fine_extra = None
     for b, i in enumerate(starts):
-        j0 = int(round((d.t[i] - t_fine[0]) / DT))
-        seg = u_fine[j0:j0 + steps]
-        if seg.shape[0] < steps:
-            seg = np.vstack([seg, np.repeat(seg[-1:], steps - seg.shape[0], axis=0)])
-        u[b] = seg
+        u[b] = _command_window(t_fine, u_fine, d.t[i], steps)
         if ex is not None:
             tf = d.t[i] + DT * np.arange(steps)
             fine_extra = _fine_extra(diag, extra, tf)
@@ -322,11 +327,7 @@ def open_loop(diag: Diagnoser, opts: ModelOptions, names: tuple[str, ...], vals:
     u = np.empty((nw, steps, 6))
     ex = None if extra is None else np.empty((nw, steps, 6))
     for w, i in enumerate(starts):
-        j0 = int(round((d.t[i] - t_fine[0]) / DT))
-        seg = u_fine[j0:j0 + steps]
-        if seg.shape[0] < steps:
-            seg = np.vstack([seg, np.repeat(seg[-1:], steps - seg.shape[0], axis=0)])
-        u[w] = seg
+        u[w] = _command_window(t_fine, u_fine, d.t[i], steps)
         if ex is not None:
             ex[w] = _fine_extra(diag, extra, d.t[i] + DT * np.arange(steps))
     cm = pred.compiled()
@@ -418,10 +419,7 @@ def whole_flight_scan(diag: Diagnoser, opts: ModelOptions, fit: Fit, parameter: 
     ok = mask[idx]
     t_fine, u_fine = actuated_command(diag, opts)
     steps = int(round((d.t[i1] - d.t[i0]) / DT)) + 1
-    j0 = int(round((d.t[i0] - t_fine[0]) / DT))
-    seg = u_fine[j0:j0 + steps]
-    if seg.shape[0] < steps:
-        seg = np.vstack([seg, np.repeat(seg[-1:], steps - seg.shape[0], axis=0)])
+    seg = _command_window(t_fine, u_fine, d.t[i0], steps)
     x0 = _measured_state(diag, i0)
     pred = ThorPredictor(diag.p, opts, names)
     cm = pred.compiled()
