@@ -1,5 +1,5 @@
-"""Faults of the graph in separate processes: a killed controller, a killed recorder,
-SIGINT to the launcher."""
+"""Faults of the graph in separate processes: a killed controller (with and without the
+sequencer node), a killed recorder, SIGINT to the launcher."""
 from __future__ import annotations
 
 import json
@@ -14,8 +14,11 @@ import pytest
 
 from graph_helpers import (cleanup_shm, env as child_env, kill, launch, private_domain, shm_files, summary_line,
                            wait_for_text)
-from thor_msgs_py import names, topics_ext
-from thor_msgs_py.recording import read_recording
+import thor_msgs_py.env  # noqa: F401  (before rclpy)
+from rclpy.serialization import deserialize_message
+
+from thor_msgs_py import convert, names, topics_ext
+from thor_msgs_py.recording import iter_raw, read_recording
 
 pytestmark = pytest.mark.filterwarnings("ignore:.*no decoder for it", "ignore:.*truncated", "ignore:.*metadata.yaml")
 
@@ -75,6 +78,51 @@ def test_killed_controller_then_killed_recorder(tmp_path):
     assert sum(n for _t, n in r2.topics.values()) == n_before
     assert r2.topics[names.TOPIC_IMU][1] <= sim["published"][names.TOPIC_IMU]
     np.testing.assert_array_equal(r2.imu.gyro, r.imu.gyro)
+
+
+def test_killed_controller_the_sequencer_reports_it_and_goes_to_its_safe_mode(tmp_path):
+    """With the sequencer node: the controller SIGKILLed mid-flight; the simulator runs on,
+    the sequencer reports the lost controller and goes to ABORT, the recorder records on."""
+    before = shm_files()
+    out = tmp_path / "lost"
+    proc = launch(out, "--vehicle", "mini", "--scenario", "ft_a", "--duration", 4.0, "--sequencer",
+                  "--command-timeout", 0.1, "--timeout", 120, "--domain-id", private_domain())
+    try:
+        pids = _pids(out)
+        wait_for_text(Path(str(out) + ".logs") / "sim.log", "lockstep run of")
+        time.sleep(0.3)
+        kill(pids[topics_ext.NODE_CONTROLLER])
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        cleanup_shm(before)
+    assert f"{topics_ext.NODE_CONTROLLER} exited with code -9" in stderr
+    summary = summary_line(stdout, "thor-launch")
+    assert summary["exit_codes"][topics_ext.NODE_SIM] == 0 and summary["exit_codes"][topics_ext.NODE_SEQUENCER] == 0
+    sim, seq = summary["nodes"][topics_ext.NODE_SIM], summary["nodes"][topics_ext.NODE_SEQUENCER]
+    assert sim["sim_time_s"] == pytest.approx(4.0) and sim["command_timeouts"] > 0
+    assert seq["abort_reason"] == "controller_lost" and seq["mode"] == "ABORT"
+    r = read_recording(out)
+    last_command = float(r.actuators.t[-1])
+    # found at the first tick it computed more than the timeout (0.1 s of sim time) after the
+    # last command (with the simulator running free it may skip ticks: counted)
+    assert seq["controller_lost_at_s"] > last_command + 0.1
+    # the stamped setpoints switch to ABORT at the tick the fault was found; the unstamped
+    # /thor/mode is logged at the recorder's clock, which the free-running simulator has moved on
+    sps = [convert.phase_setpoint_from_msg(deserialize_message(bytes(payload), convert.topic_class(
+        topics_ext.TOPIC_SEQUENCER_SETPOINT))) for _t, _ty, _log, payload in iter_raw(
+        out, topics=[topics_ext.TOPIC_SEQUENCER_SETPOINT])]
+    k = next(i for i, sp in enumerate(sps) if sp.phase == "ABORT")
+    first_abort = sps[k]
+    assert k > 0 and sps[k - 1].stamp_ns * 1e-9 <= last_command + 0.1 + 1e-9
+    assert first_abort.stamp_ns - sps[k - 1].stamp_ns == 4_000_000 or seq["skipped_ticks"] > 0
+    assert first_abort.stamp_ns * 1e-9 == pytest.approx(seq["controller_lost_at_s"], abs=1e-9)
+    assert all(sp.phase == "ABORT" for sp in sps if sp.stamp_ns >= first_abort.stamp_ns)
+    assert r.mode.mode[-1] == "ABORT" and r.mode.t[-1] >= seq["controller_lost_at_s"] - 1e-9
+    assert r.imu.t[-1] > last_command + 1.0  # recorded on
+    log = (Path(str(out) + ".logs") / "sequencer.log").read_text()
+    assert "controller lost at t = " in log
 
 
 def test_sigint_to_the_launcher_closes_every_bag_and_loses_nothing(tmp_path):

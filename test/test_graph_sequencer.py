@@ -28,7 +28,7 @@ from thor_msgs_py import convert, names, qos, topics_ext
 from thor_msgs_py.convert import PhaseSetpoint, SimTick
 from thor_msgs_py.recording import iter_raw, read_recording
 from thor_msgs_py.ros_params import ParameterError
-from thor_msgs_py.samples import ImuSample, PoseSample
+from thor_msgs_py.samples import ActuatorSample, ImuSample, PoseSample
 from thor_transition.attitude import quat_about_z, wrap_pi
 from thor_transition.sequencer import measurement_from_snapshot
 from thor_transition.sequencer_node import (
@@ -141,6 +141,35 @@ def test_sequencer_loop_waits_for_gyro_and_pose_and_requests_at_its_time(mini):
     assert loop.sequencer.status.transition_requested
     loop.on_tick(SimTick(12_000_000, 10_000_000, 0, 0, True), now_s=2.0)
     assert not loop.ready(2.1, wait_s=0.5) and loop.ready(2.6, wait_s=0.5) and loop.late_ticks == 1
+
+
+def test_sequencer_loop_goes_to_abort_when_the_controller_stops_answering(mini):
+    loop = SequencerLoop(build_sequencer(SequencerNodeConfig(), mini), controller_timeout_s=0.1)
+    cmd = ActuatorSample(0, (0.5, 0.5, 0.0, 0.0, 0.26, 0.26))
+
+    def tick(t_ns):
+        imu, pose = _snap(t_ns)
+        loop.on_imu(imu)
+        loop.on_pose(pose)
+        loop.on_tick(SimTick(t_ns, t_ns, 0, t_ns, True), now_s=0.0)
+        return loop.compute()[0]
+
+    # before the controller's first command: no fault, however long (it starts after this node)
+    for k in range(1, 60):
+        assert tick(4_000_000 * k).phase == "HOVER"
+    assert loop.controller_lost_at_s is None
+    loop.on_command(replace(cmd, stamp_ns=240_000_000))
+    loop.on_command(replace(cmd, stamp_ns=236_000_000))  # an older one changes nothing
+    assert loop.command_ns == 240_000_000
+    assert tick(340_000_000).phase == "HOVER"  # 0.100 s after the command: not yet
+    assert loop.controller_lost_at_s is None
+    sp = tick(344_000_000)
+    assert sp.phase == "ABORT" and loop.controller_lost_at_s == pytest.approx(0.344)
+    st = loop.sequencer.status
+    assert st.abort_reason.value == "controller_lost"
+    values = dict(loop.status_values())
+    assert values["abort_reason"] == "controller_lost" and values["controller_lost_at_s"] == "0.344"
+    assert not loop.sequencer.controller_lost(0.4, "again")  # already in ABORT: once
 
 
 def test_control_loop_following_waits_for_the_setpoint_of_the_tick(mini):

@@ -73,6 +73,7 @@ class AbortReason(str, Enum):
     ALTITUDE = "altitude_loss"
     TIMEOUT = "timeout"
     STALE_SENSORS = "stale_sensors"
+    CONTROLLER_LOST = "controller_lost"
 
 
 @dataclass(frozen=True)
@@ -435,6 +436,15 @@ class FtSequencer:
         self.status.phase_since_s = t_s
         self.status.history.append((t_s, phase.value))
         self._still_since = None
+
+    def controller_lost(self, t_s: float, detail: str) -> bool:
+        """The controller that flies these setpoints stopped answering (the sequencer node saw
+        no command for its timeout): go to the ABORT safe mode from any other phase, so that a
+        controller that comes back, or a pilot's, flies the safe setpoint. True if it aborted now."""
+        if self.status.phase == FtPhase.ABORT:
+            return False
+        self._abort(t_s, AbortReason.CONTROLLER_LOST, detail)
+        return True
 
     def _abort(self, t_s: float, reason: AbortReason, detail: str) -> None:
         spinning = True

@@ -12,6 +12,12 @@ follows, so in lockstep the setpoint of a seed is the same run after run) and pu
   with it, which the controller node follows (``follow_sequencer:=true``);
 * ``/thor/diagnostics``: phase, FT-b choice (yaw_init, t_f), abort reason, refusal, table.
 
+It also listens to the controller's ``/thor/actuators``: once a command has come, a tick
+more than ``controller_timeout_s`` of sim time after the newest command means the controller
+is gone (killed, hung). The node then reports the fault (an error in its log, ``ERROR`` on
+``/thor/diagnostics``, ``controller_lost_at_s`` in its summary) and the sequencer goes to its
+ABORT safe mode (``abort_reason`` ``controller_lost``).
+
 The transition is requested by a message on ``/thor/command/transition`` (``std_msgs/Empty``),
 the service ``/thor/sequencer/request_transition`` (``std_srvs/Trigger``, answered with the
 reason of a refusal), or the ``request_transition_at_s`` parameter (sim time). A missing,
@@ -41,7 +47,7 @@ from thor_dynamics.scenarios import SensorSnapshot
 from thor_msgs_py import convert, names, qos, topics_ext
 from thor_msgs_py.convert import PhaseSetpoint, SimTick
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
-from thor_msgs_py.samples import ImuSample, ModeSample, PoseSample
+from thor_msgs_py.samples import ActuatorSample, ImuSample, ModeSample, PoseSample
 
 from .sequencer import FtSequencer, FtSetpoint, SequencerConfig, measurement_from_snapshot
 from .tables import default_table_path
@@ -76,6 +82,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("summary_file", "", "write a JSON summary (phases, requests, messages) here at exit"),
     ParamSpec("min_subscribers", 0, "readers (the recorders) the setpoint and diagnostics writers must be matched "
               "with, besides the controller on the setpoint, before this node listens to the tick", 0, 100),
+    ParamSpec("controller_timeout_s", 0.1, "sim time after the newest /thor/actuators command after which the "
+              "controller is taken as lost (fault reported, ABORT safe mode), s", 0.01, 60.0),
 )
 
 
@@ -99,6 +107,7 @@ class SequencerNodeConfig:
     sensor_wait_s: float = 0.5
     summary_file: str = ""
     min_subscribers: int = 0
+    controller_timeout_s: float = 0.1
 
     def __post_init__(self) -> None:
         specs = {s.name: s for s in PARAMS}
@@ -158,8 +167,13 @@ class SequencerLoop:
         Request the transition by itself at this sim time, s; < 0: never.
     """
 
-    def __init__(self, sequencer: FtSequencer, request_at_s: float = -1.0) -> None:
+    def __init__(self, sequencer: FtSequencer, request_at_s: float = -1.0, controller_timeout_s: float = 0.1) -> None:
         self.sequencer = sequencer
+        self.controller_timeout_s = controller_timeout_s
+        #: Stamp of the newest controller command (/thor/actuators), ns; None before the first.
+        self.command_ns: int | None = None
+        #: Sim time the controller was found lost, s (None: it was not).
+        self.controller_lost_at_s: float | None = None
         self.snapshot = SensorSnapshot()
         self.request_at_s = request_at_s
         self.pending: SimTick | None = None
@@ -181,6 +195,11 @@ class SequencerLoop:
 
     def on_pose(self, s: PoseSample) -> None:
         self.snapshot.pose = s
+
+    def on_command(self, s: ActuatorSample) -> None:
+        """A controller command: the controller is alive up to its stamp."""
+        if self.command_ns is None or s.stamp_ns > self.command_ns:
+            self.command_ns = s.stamp_ns
 
     def on_tick(self, tick: SimTick, now_s: float) -> None:
         """A new tick; one still pending is dropped (``skipped_ticks``)."""
@@ -233,6 +252,10 @@ class SequencerLoop:
             self.request_at_s = -1.0
             timed = self.request("request_transition_at_s")
         mode = self.mode
+        if (self.command_ns is not None and self.controller_lost_at_s is None
+                and tick.stamp_ns - self.command_ns > self.controller_timeout_s * 1e9):
+            self.controller_lost_at_s = t
+            self.sequencer.controller_lost(t, f"no /thor/actuators command since t = {self.command_ns * 1e-9:.3f} s")
         sp = self.sequencer.update(measurement_from_snapshot(t, self.snapshot))
         self.computed += 1
         self.last = phase_setpoint(tick.stamp_ns, sp)
@@ -251,7 +274,8 @@ class SequencerLoop:
                 ("refusal", st.refusal), ("transition_requested", str(st.transition_requested)),
                 ("table", "ok" if self.sequencer.table is not None else self.sequencer.table_error),
                 ("computed", str(self.computed)), ("late_ticks", str(self.late_ticks)),
-                ("skipped_ticks", str(self.skipped_ticks)), ("requests", str(len(self.requests))))
+                ("skipped_ticks", str(self.skipped_ticks)), ("requests", str(len(self.requests))),
+                ("controller_lost_at_s", f(self.controller_lost_at_s)))
 
 
 def build_sequencer(cfg: SequencerNodeConfig, p: VehicleParams | None = None) -> FtSequencer:
@@ -289,7 +313,7 @@ class SequencerNode(Node):
             cfg = SequencerNodeConfig(**declare_all(self, PARAMS))
         self.cfg = cfg
         seq = build_sequencer(cfg) if sequencer is None else sequencer
-        self.loop = SequencerLoop(seq, cfg.request_transition_at_s)
+        self.loop = SequencerLoop(seq, cfg.request_transition_at_s, cfg.controller_timeout_s)
         if seq.table is None:
             self.get_logger().error(f"no valid FT table, every transition request will be refused and the craft "
                                     f"stays in HOVER: {seq.table_error}")
@@ -302,7 +326,8 @@ class SequencerNode(Node):
         # Raw, decoded by the project's codec, as the controller node does (docs/nodes.md, "On the wire").
         self.bad_messages: dict[str, int] = {}
         for topic, store, profile in ((names.TOPIC_IMU, self.loop.on_imu, sensor_qos),
-                                      (names.TOPIC_MOCAP_POSE, self.loop.on_pose, sensor_qos)):
+                                      (names.TOPIC_MOCAP_POSE, self.loop.on_pose, sensor_qos),
+                                      (names.TOPIC_ACTUATORS, self.loop.on_command, qos.COMMAND)):
             sub(convert.topic_class(topic), topic, self._raw_handler(topic, store), profile, raw=True)
         # The tick once this node's writers are matched with the recorders (as the controller
         # node does, docs/nodes.md "Parameters"): what it publishes before would go unrecorded.
@@ -373,9 +398,14 @@ class SequencerNode(Node):
         self._subscribe_tick_when_matched()
         if not self.loop.ready(time.monotonic(), self.cfg.sensor_wait_s):
             return
+        lost_before = self.loop.controller_lost_at_s
         sp, changed, timed = self.loop.compute()
         if timed is not None:
             self._log_request(timed)
+        if lost_before is None and self.loop.controller_lost_at_s is not None:
+            self.get_logger().error(f"controller lost at t = {self.loop.controller_lost_at_s:.3f} s: no "
+                                    f"/thor/actuators command for {self.cfg.controller_timeout_s} s of sim time")
+            self._next_diag_ns = 0  # the fault on /thor/diagnostics now
         if changed:
             self._mode = self.loop.mode
             self._publish_mode(sp.stamp_ns)
@@ -389,8 +419,9 @@ class SequencerNode(Node):
         self._publish(topics_ext.TOPIC_SEQUENCER_SETPOINT, sp)
         if sp.stamp_ns >= self._next_diag_ns:
             self._next_diag_ns = sp.stamp_ns + 1_000_000_000
-            level = "WARN" if (self._mode == "ABORT" or self.loop.sequencer.table is None
-                               or self.loop.late_ticks or self.loop.skipped_ticks) else "OK"
+            level = "ERROR" if self.loop.controller_lost_at_s is not None else (
+                "WARN" if (self._mode == "ABORT" or self.loop.sequencer.table is None
+                           or self.loop.late_ticks or self.loop.skipped_ticks) else "OK")
             self._publish(topics_ext.TOPIC_DIAGNOSTICS,
                           convert.Diagnostic(sp.stamp_ns, topics_ext.NODE_SEQUENCER, level, self._mode,
                                              self.loop.status_values()))
@@ -402,6 +433,7 @@ class SequencerNode(Node):
                 "bad_messages": dict(self.bad_messages),
                 "modes": [[t * 1e-9, m] for t, m in self.mode_log], "history": [[t, m] for t, m in st.history], "yaw_init_rad": st.yaw_init_rad, "t_f_s": st.t_f_s,
                 "abort_reason": st.abort_reason.value if st.abort_reason else None,
+                "controller_lost_at_s": self.loop.controller_lost_at_s,
                 "table_error": self.loop.sequencer.table_error,
                 "requests": [{"accepted": r.accepted, "phase": r.phase, "source": r.source, "reason": r.reason,
                               "t_s": r.t_s} for r in self.loop.requests],
