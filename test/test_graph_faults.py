@@ -31,6 +31,16 @@ def _pids(out):
     return json.loads(path.read_text())
 
 
+def _kill_controller_in_flight(out) -> dict:
+    """SIGKILL the controller of the launcher flight recording to ``out`` ~0.3 s of wall time
+    (~1 s of sim time at 2-5x real time) into it; the pids of its nodes."""
+    pids = _pids(out)
+    wait_for_text(Path(str(out) + ".logs") / "sim.log", "lockstep run of")
+    time.sleep(0.3)
+    kill(pids[topics_ext.NODE_CONTROLLER])
+    return pids
+
+
 def test_killed_controller_then_killed_recorder(tmp_path):
     """Controller SIGKILLed mid-flight: the simulator runs on (last command, counted) and the
     recorder records on. Recorder SIGKILLed later: readable up to its last chunk, and
@@ -40,11 +50,8 @@ def test_killed_controller_then_killed_recorder(tmp_path):
     proc = launch(out, "--duration", 6.0, "--chunk-size", 16384, "--command-timeout", 0.1, "--timeout", 120,
                   "--drain", 8.0, "--domain-id", private_domain())
     try:
-        pids = _pids(out)
+        pids = _kill_controller_in_flight(out)
         logs = Path(str(out) + ".logs")
-        wait_for_text(logs / "sim.log", "lockstep run of")
-        time.sleep(0.3)  # ~1 s of the 6 s flight at 2-5x real time
-        kill(pids[topics_ext.NODE_CONTROLLER])
         # the flight goes on to its end; the recorder (kept by --drain) is killed after it
         wait_for_text(logs / "sim.log", "thor_sim summary")
         time.sleep(1.0)
@@ -88,10 +95,7 @@ def test_killed_controller_the_sequencer_reports_it_and_goes_to_its_safe_mode(tm
     proc = launch(out, "--vehicle", "mini", "--scenario", "ft_a", "--duration", 4.0, "--sequencer",
                   "--command-timeout", 0.1, "--timeout", 120, "--domain-id", private_domain())
     try:
-        pids = _pids(out)
-        wait_for_text(Path(str(out) + ".logs") / "sim.log", "lockstep run of")
-        time.sleep(0.3)
-        kill(pids[topics_ext.NODE_CONTROLLER])
+        _kill_controller_in_flight(out)
         stdout, stderr = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
