@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from thor_dynamics.model import ModelOptions, calibrated_chords, derivative_numpy, initial_state
-from thor_dynamics.params import CONFIG_DIR, ParameterError, load_vehicle, source_of
+from thor_dynamics.params import CONFIG_DIR, ParameterError, ParameterWarning, load_vehicle, source_of
 from thor_dynamics.scenarios import trim_throttle
 from thor_dynamics.section import load_table, parametric_coefficients_alpha
 
@@ -90,6 +90,39 @@ def test_loader_refuses_missing_file_and_unknown_vehicle(tmp_path):
         load_vehicle(tmp_path / "nope.yaml")
     with pytest.raises(ParameterError, match="unknown vehicle 'falcon'"):
         load_vehicle("falcon")
+
+
+def test_bad_vehicle_files_get_one_line_naming_the_file(tmp_path):
+    junk = tmp_path / "junk.yaml"
+    junk.write_bytes(bytes(range(256)) * 8)
+    braces = tmp_path / "braces.yaml"
+    braces.write_text("{" * 200_000)
+    huge = tmp_path / "huge.yaml"
+    huge.write_text("{" * 5_000_000)
+    folder = tmp_path / "x.yaml"
+    folder.mkdir()
+    for f, words in ((junk, "not a text"), (braces, "nested too deeply"), (huge, "too large"), (folder, "is a folder")):
+        with pytest.raises(ParameterError) as err:
+            load_vehicle(f)
+        msg = str(err.value)
+        assert str(f) in msg and words in msg and "\n" not in msg, msg
+
+
+def test_exponent_numbers_without_a_dot_are_numbers(tmp_path):
+    # PyYAML's YAML 1.1 resolver reads 5e-7 as a string; the loader reads it as YAML 1.2 does
+    f = _write_modified(tmp_path, lambda r: r["motor"]["rotor_inertia_kg_m2"].update(value="__EXP__"))
+    f.write_text(f.read_text().replace("__EXP__", "5e-7"))
+    assert load_vehicle(f).motor.rotor_inertia_kg_m2 == pytest.approx(5e-7)
+
+
+def test_a_hover_wing_angle_above_the_hand_over_warns(tmp_path):
+    def edit(r):
+        r["actuators"]["hover_wing_angle_rad"]["value"] = 0.52
+        r["actuators"]["wing_angle_min_rad"]["value"] = 0.52
+        r["actuators"]["wing_angle_max_rad"]["value"] = 0.52
+    f = _write_modified(tmp_path, edit)
+    with pytest.warns(ParameterWarning, match="handover_start_rad"):
+        load_vehicle(f)
 
 
 def test_digest_changes_with_a_value(tmp_path):

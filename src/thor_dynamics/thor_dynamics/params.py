@@ -15,12 +15,14 @@ import dataclasses
 import hashlib
 import json
 import math
+import warnings
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, get_type_hints
 
 import numpy as np
-import yaml
+
+from .yaml_io import ConfigFileError, read_yaml_file
 
 CONFIG_DIR = Path(__file__).resolve().parent / "config"
 VEHICLES = ("spartan", "mini")
@@ -28,6 +30,10 @@ VEHICLES = ("spartan", "mini")
 
 class ParameterError(ValueError):
     """A parameter file is malformed or holds an impossible value."""
+
+
+class ParameterWarning(UserWarning):
+    """A parameter file is valid but one of its values has a consequence worth saying."""
 
 
 @dataclass(frozen=True)
@@ -247,11 +253,9 @@ def load_vehicle(name_or_path: str | Path) -> VehicleParams:
     """Load and validate a vehicle file (strict: see module docstring)."""
     path = vehicle_path(name_or_path)
     try:
-        raw = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ParameterError(f"{path}: vehicle file not found") from None
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"{path}: not valid YAML: {exc}") from None
+        raw = read_yaml_file(path, "vehicle file")
+    except ConfigFileError as exc:
+        raise ParameterError(str(exc)) from None
     if not isinstance(raw, dict):
         raise ParameterError(f"{path}: top level must be a mapping")
     expected = {"name", *_GROUPS}
@@ -398,6 +402,12 @@ def validate_vehicle(p: VehicleParams) -> None:
     t = p.transition_aero
     if not t.handover_start_rad < t.handover_end_rad:
         fail("transition_aero.handover_start_rad", t.handover_start_rad, "must be smaller than handover_end_rad")
+    if a.hover_wing_angle_rad > t.handover_start_rad:
+        warnings.warn(
+            f"{f}: actuators.hover_wing_angle_rad = {a.hover_wing_angle_rad:.3f} rad lies above "
+            f"transition_aero.handover_start_rad = {t.handover_start_rad:.3f} rad: in hover the model blends in the "
+            "transition/cruise wing model (Sec. 3.1) by the smoothstep weight, not the hover model alone",
+            ParameterWarning, stacklevel=3)
     e = p.environment
     positive(e, "environment", "air_density_kg_m3", "gravity_m_s2")
     c = p.contact
