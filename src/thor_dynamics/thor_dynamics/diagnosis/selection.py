@@ -1,0 +1,671 @@
+"""Stage 5: selection. Which candidates the data support, and how firmly: the verdict levels.
+
+For one segment (:class:`.setup.Setup`):
+
+1. **Recalibrate first.** The model's calibration parameters are fitted (those the flight
+   can identify: Cramér-Rao bound below the physical bound of their change, else kept at
+   the vehicle's value), with the gyro bias (kinematics + spec prior) where it applies.
+2. **Noise.** An AR model per channel from the recalibrated residual (:mod:`.estimation`);
+   re-estimated after each named term.
+3. **Each candidate** is fitted on top, in its identifiable sub-form (parameters whose
+   Cramér-Rao bound exceeds their physical bound are fixed at 0; of the nested sub-forms the
+   one with the lowest BIC), its nonlinear parameter profiled on its interval. Its evidence:
+   * ``LR`` = chi^2(model) - chi^2(model + candidate) on all whitened rows (a likelihood
+     ratio, chi^2_k under the null); the **naming bar** is the chi^2_k quantile at
+     ``Settings.alpha_name``;
+   * **held out**: two-fold on alternating blocks (fit on one half, score the other);
+     consistent when the held-out chi^2 falls in total and the per-block improvements are
+     positive beyond their spread (t > ``t_min``) or in so many blocks that chance gives it
+     with probability <= ``blocks_chance``;
+   * **plausible**: every fitted parameter within 1.5x its physical bound.
+4. **Named** = all three; the strongest (largest LR) enters the model and the next round
+   starts. A rival of another family within ``ambiguity_lr`` of the winner's LR that no
+   longer passes once the winner is in: "ambiguous between ..."; of the same family: "form
+   ambiguous between ...".
+5. **Suspected** = held-out consistent and LR above the ``alpha_suspect`` quantile but
+   below the naming bar, or above the bar but not consistent held out, or implausible:
+   reported with the bar missed and by how much.
+6. **Unexplained.** What the final model leaves: per channel, the whitened residual against
+   a basis of slow functions of time (a DCT, one function per ``unexplained_period_s``) and
+   once-per-revolution harmonics of the heading, by the same likelihood-ratio test; where it
+   is significant, the variables it correlates with (correlation ratio in bins), and,
+   when those variables move together (time, altitude, throttle), "ambiguous between ...
+   (r = ...)". No family name is given there: "no family in the library explains it".
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+from scipy.stats import chi2 as chi2_dist
+
+from .estimation import ArNoise, Basis, FitResult, Problem, Whitened, block_rows, chance_at_least, chi2_of, identifiable, \
+    marginal_se, solve, whiten_problem
+from .flight import CHANNELS
+from .library import Candidate, switch_candidate
+from .setup import GYRO_BIAS, Setup, heading
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The decision rules (docs/diagnosis.md; chosen on the tuning seeds of the benchmark)."""
+
+    alpha_name: float = 1e-4
+    alpha_suspect: float = 1e-2
+    #: Two candidates whose LR differ by less than this are not told apart (likelihood ratio 100).
+    ambiguity_lr: float = 9.2
+    block_s: float = 2.0
+    t_min: float = 1.0
+    blocks_chance: float = 0.25
+    max_terms: int = 4
+    plausible_factor: float = 1.5
+    ar_order_max: int = 60
+    alpha_unexplained: float = 1e-4
+    unexplained_period_s: float = 2.0
+    #: Recalibrated values outside 1/x .. x of the vehicle's: "may be another vehicle".
+    implausible_ratio: float = 2.5
+    imu_bias_sigmas: float = 4.0
+
+
+@dataclass
+class Term:
+    """A candidate in a model: the candidate, its nonlinear value, its parameter names."""
+
+    cand: Candidate
+    nl: float | None
+    names: list[str]
+    fixed: list[bool]
+
+
+@dataclass
+class Evidence:
+    candidate: str
+    family: str
+    form: list[str]
+    lr: float
+    k: int
+    bar: float
+    p_value: float
+    heldout_gain: float
+    heldout_t: float
+    blocks_better: str
+    consistent: bool
+    plausible: bool
+    values: dict[str, float]
+    se: dict[str, float]
+    nonlinear: dict[str, float]
+    why_not: list[str] = field(default_factory=list)
+
+    @property
+    def passes(self) -> bool:
+        return self.lr > self.bar and self.consistent and self.plausible
+
+    def as_dict(self) -> dict:
+        d = {k: v for k, v in self.__dict__.items()}
+        for k in ("lr", "bar", "heldout_gain", "heldout_t"):
+            d[k] = round(float(d[k]), 3)
+        d["p_value"] = float(f"{self.p_value:.3g}")
+        return d
+
+
+@dataclass
+class RoundState:
+    """One round of the selection: the current model whitened, its fit, its held-out folds."""
+
+    terms: list[Term]
+    pr: Problem
+    fixed: np.ndarray
+    w: Whitened
+    basis: Basis
+    blk: np.ndarray
+    folds: list
+
+
+class Selector:
+    """Runs steps 1-6 of the module docstring on one :class:`Setup`."""
+
+    def __init__(self, setup: Setup, library: tuple[Candidate, ...], settings: Settings = Settings()) -> None:
+        self.s = settings
+        self.setup = setup
+        self.library = library
+        self.base = setup.base_problem()
+        self.block = np.floor(setup.flight.t / settings.block_s).astype(int)
+        self._cols: dict[Any, tuple[np.ndarray | None, np.ndarray]] = {}
+        self.notes: list[str] = []
+
+    # ------------------------------------------------------------------ building problems
+    def candidate_columns(self, cand: Candidate, nl: float | None) -> tuple[np.ndarray | None, np.ndarray]:
+        """Observation-space offset and columns of a candidate (cached)."""
+        key = (cand.name, cand.label, None if nl is None else round(float(nl), 9))
+        if key not in self._cols:
+            st = self.setup
+            if cand.kind == "switch":
+                off, cols = self._switch_columns(cand)
+            else:
+                assert cand.columns is not None
+                off, cols = cand.columns(st, 0.0 if nl is None else float(nl))
+            self._cols[key] = (None if off is None else st.observe(off), st.observe(cols) if cols.shape[2] else
+                               np.zeros((st.n, 6, 0)))
+        return self._cols[key]
+
+    def _switch_columns(self, cand: Candidate) -> tuple[None, np.ndarray]:
+        st = self.setup
+        sw = next(s for s in st.pred.switches() if s.name == cand.switch)
+        p2 = st.pred.with_switch(sw)
+        free = tuple(st.calib_names) + tuple(sw.new_free)
+        th = np.concatenate([st.theta0, [p2.nominal(k) for k in sw.new_free]])
+        lin2 = p2.linearise(st.flight, st.u, free, th, command_jacobians=False, x=st.x)
+        cols = []
+        for pname in cand.params:
+            if pname.startswith("s "):
+                cols.append(lin2.wrench - st.lin.wrench)
+            else:
+                key = next(k for k in sw.new_free if k.split(".")[-1] == pname.split(" ")[0])
+                cols.append(lin2.d_theta[:, :, free.index(key)])
+        return None, np.stack(cols, axis=2)
+
+    def problem(self, terms: list[Term]) -> tuple[Problem, np.ndarray]:
+        pr = self.base
+        fixed = list(self._base_fixed)
+        for t in terms:
+            off, cols = self.candidate_columns(t.cand, t.nl)
+            pr = pr.with_columns(off, cols, t.names)
+            fixed += t.fixed
+        return pr, np.array(fixed, dtype=bool)
+
+    # ------------------------------------------------------------------ steps
+    def recalibrate(self) -> None:
+        """Step 1 and 2: identifiable calibration parameters, then the noise model."""
+        pr = self.base
+        st = self.setup
+        white = {c: ArNoise(np.zeros(0), 1.0) for c in pr.channels}
+        # provisional channel scales: the robust spread of the nominal residual about its 1 s mean
+        r0 = pr.target
+        k = max(3, int(round(1.0 / st.flight.dt)))
+        from .flight import smooth as _smooth
+
+        for c in pr.channels:
+            hf = (r0[:, c] - _smooth(r0[:, c:c + 1], np.ones(k) / k)[:, 0])[pr.mask]
+            white[c] = ArNoise(np.zeros(0), max(float(1.4826 * np.median(np.abs(hf - np.median(hf)))), 1e-9))
+        bounds = np.array([p.bound for p in st.calib] + [np.inf] * (pr.k - len(st.calib)))
+        order = list(range(len(st.calib)))
+        fixed0 = np.zeros(pr.k, dtype=bool)
+        w = whiten_problem(pr, white)
+        self._base_fixed = identifiable(w, pr.names, bounds, fixed0, order, pr.prior)
+        for _ in range(2):
+            fit = solve(w, pr.names, fixed=self._base_fixed, prior=pr.prior)
+            res = pr.target - np.einsum("nck,k->nc", pr.columns, fit.params)
+            self.noise = {c: ArNoise.fit(res[:, c], pr.mask, self.s.ar_order_max) for c in pr.channels}
+            w = whiten_problem(pr, self.noise)
+        self.recal = solve(w, pr.names, fixed=self._base_fixed, prior=pr.prior)
+        self.recal_white = w
+        not_ident = [st.calib[j].name for j in order if self._base_fixed[j]]
+        if not_ident:
+            self.notes.append("not identifiable from this flight, kept at the vehicle's value: " + ", ".join(not_ident))
+
+    def refresh_noise(self, terms: list[Term]) -> None:
+        pr, fixed = self.problem(terms)
+        w = whiten_problem(pr, self.noise)
+        fit = solve(w, pr.names, fixed=fixed, prior=pr.prior)
+        res = pr.target - np.einsum("nck,k->nc", pr.columns, fit.params)
+        self.noise = {c: ArNoise.fit(res[:, c], pr.mask, self.s.ar_order_max) for c in pr.channels}
+
+    def fit(self, terms: list[Term]) -> tuple[FitResult, Whitened, Problem, np.ndarray]:
+        pr, fixed = self.problem(terms)
+        w = whiten_problem(pr, self.noise)
+        return solve(w, pr.names, fixed=fixed, prior=pr.prior), w, pr, fixed
+
+    def applicable(self, cand: Candidate, used: set[str]) -> str | None:
+        st = self.setup
+        if cand.family in used:
+            return "its family is already in the model"
+        if st.regime not in cand.regimes:
+            return f"not a {st.regime.lower()} effect"
+        for need in cand.needs:
+            if need in CHANNELS:
+                if CHANNELS.index(need) not in st.channels:
+                    return f"{need} not assessable: {st.not_assessable.get(need, '')}"
+            elif need == "thor" and not st.vehicle.is_thor:
+                return "needs THOR's rotor data"
+            elif need == "lumped" and st.vehicle.is_thor:
+                return "in THOR's model as a switch"
+            elif need == "two_motors" and len(st.vehicle.motors) < 2:
+                return "one motor only"
+            elif need == "flaps":
+                if not st.vehicle.flaps:
+                    return "no flaps"
+                idx = [st.vehicle.actuator_names.index(f.actuator) for f in st.vehicle.flaps]
+                if float(np.std(st.u[st.mask][:, idx])) < 0.01:
+                    return "flap command not excited"
+        if cand.kind == "actuator" and cand.name == "motor_lag":
+            idx = [st.vehicle.actuator_names.index(m.actuator) for m in st.vehicle.motors]
+            if float(np.std(st.u[st.mask][:, idx])) < 1e-4:
+                return "throttle not excited"
+        return None
+
+    # ------------------------------------------------------------------ one round's state
+    def round_state(self, terms: list[Term]) -> "RoundState":
+        pr, fixed = self.problem(terms)
+        w = whiten_problem(pr, self.noise)
+        blk = block_rows(w, self.block, {c: self.noise[c].order for c in pr.channels})
+        folds = []
+        for fold in (0, 1):
+            train = (blk >= 0) & (blk % 2 == fold)
+            test = (blk >= 0) & (blk % 2 != fold)
+            if np.any(train) and np.any(test):
+                folds.append((train, test, Basis(w, fixed, pr.prior, rows=train)))
+        return RoundState(terms, pr, fixed, w, Basis(w, fixed, pr.prior), blk, folds)
+
+    def whitened_columns(self, rs: "RoundState", cols: np.ndarray) -> np.ndarray:
+        """Observation-space columns (N, 6, k) whitened onto the rows of ``rs.w`` (M, k)."""
+        out = []
+        for c in rs.pr.channels:
+            rows, _idx = self.noise[c].whiten(cols[:, c, :], rs.pr.mask)
+            out.append(rows)
+        cw = np.concatenate(out, axis=0)
+        n_extra = rs.w.y.size - cw.shape[0]
+        if n_extra:
+            cw = np.vstack([cw, np.zeros((n_extra, cw.shape[1]))])
+        return cw
+
+    def heldout(self, rs: "RoundState", cw: np.ndarray) -> tuple[float, float, str, bool]:
+        """Two-fold held-out check of candidate columns ``cw`` (whitened, on ``rs.w``'s rows):
+        (gain, t, 'k of n', consistent)."""
+        d_blocks = []
+        tot0 = tot1 = 0.0
+        for train, test, basis in rs.folds:
+            r0 = basis.residual_on(rs.w, test)
+            r1 = basis.residual_on(rs.w, test, cw[train], cw[test])
+            bt = rs.blk[test]
+            for b in np.unique(bt):
+                m = bt == b
+                c0, c1 = float(r0[m] @ r0[m]), float(r1[m] @ r1[m])
+                d_blocks.append(c0 - c1)
+                tot0 += c0
+                tot1 += c1
+        d = np.array(d_blocks)
+        if d.size == 0 or tot0 <= 0:
+            return 0.0, 0.0, "0 of 0", False
+        gain = 1.0 - tot1 / tot0
+        tstat = float(np.mean(d) / (np.std(d, ddof=1) / math.sqrt(d.size) + 1e-300)) if d.size > 2 else 0.0
+        nb = int(np.sum(d > 0))
+        consistent = bool(np.sum(d) > 0 and (tstat > self.s.t_min or chance_at_least(nb, d.size) <= self.s.blocks_chance))
+        return float(gain), tstat, f"{nb} of {d.size}", consistent
+
+    def evaluate(self, rs: "RoundState", cand: Candidate) -> Evidence | None:
+        """Step 3 for one candidate on top of the round's model."""
+        st = self.setup
+        if cand.kind == "actuator":
+            return self._evaluate_actuator(rs, cand)
+        off, cols = self.candidate_columns(cand, None)
+        k_all = cols.shape[2]
+        names = [f"{cand.name}.{p}" for p in cand.params[:k_all]]
+        bounds = np.array(cand.bound_values(st)[:k_all], dtype=float)
+        cw = self.whitened_columns(rs, cols)
+        cp = rs.basis.perp(cw)
+        g = cp.T @ cp
+        z = math.sqrt(float(chi2_dist.isf(self.s.alpha_name, 1)))
+        ident: list[int] = []
+        for j in range(k_all):
+            sub = ident + [j]
+            try:
+                se_j = math.sqrt(max(float(np.linalg.inv(g[np.ix_(sub, sub)])[-1, -1]), 0.0))
+            except np.linalg.LinAlgError:
+                continue
+            if z * se_j < bounds[j]:
+                ident.append(j)
+        best: tuple | None = None
+        n_rows = max(rs.w.y.size, 10)
+        for m in cand.forms():
+            sub = [j for j in ident if j < m]
+            if not sub:
+                continue
+            lr, beta, cov = rs.basis.test(cw[:, sub])
+            bic = -lr + len(sub) * math.log(n_rows)
+            if best is None or bic < best[0]:
+                best = (bic, lr, beta, cov, sub)
+        if best is None:
+            return None
+        _bic, lr, beta, cov, sub = best
+        k = len(sub)
+        bar = float(chi2_dist.isf(self.s.alpha_name, k))
+        gain, tstat, better, consistent = self.heldout(rs, cw[:, sub])
+        values = {names[j]: float(beta[i]) for i, j in enumerate(sub)}
+        ses = {names[j]: float(math.sqrt(max(cov[i, i], 0.0))) for i, j in enumerate(sub)}
+        plausible = all(abs(values[names[j]]) <= self.s.plausible_factor * bounds[j] for j in sub)
+        why = []
+        if not lr > bar:
+            why.append(f"LR {lr:.1f} below the naming bar {bar:.1f}")
+        if not consistent:
+            why.append(f"held out not consistent (gain {gain:+.4f}, t {tstat:.2f}, blocks better {better})")
+        if not plausible:
+            why.append("a fitted value beyond 1.5x its physical bound")
+        ev = Evidence(cand.name, cand.family, [cand.params[j] for j in sub], lr, k, bar,
+                      float(chi2_dist.sf(max(lr, 0.0), k)), gain, tstat, better, consistent, plausible, values, ses, {},
+                      why)
+        ev._term = Term(cand, None, names, [j not in sub for j in range(k_all)])  # type: ignore[attr-defined]
+        return ev
+
+    # ------------------------------------------------------------------ actuator candidates: IV
+    def _instrument(self, rs: "RoundState", cand: Candidate, nl: float) -> tuple[np.ndarray, np.ndarray]:
+        """Whitened wrench change of an actuator candidate at ``nl`` and its instrument.
+
+        The closed loop feeds the gyro noise into the command (Eq. 22's PI, the cyclic), and the
+        smoothed derivative of the same noise is in the measured torque: a lag or a delay of the
+        command correlates with the equation-error noise even where there is none (a 6 ms "motor
+        lag" at LR 18-22 on every null hover of the tuning seeds). The instrument is the same
+        column D samples earlier, D beyond the smoothing kernel's reach: it follows the
+        command's own slow content (steps, manoeuvres) and is independent of the noise in the
+        kernel's window (two-stage least squares, one instrument). A steady hover, whose
+        throttle moves only with the noise, then has a weak instrument and the candidate is not
+        identifiable, which is the truth of it.
+        """
+        off, _c = self.candidate_columns(cand, float(nl))
+        assert off is not None
+        d = 2 * self.setup.flight.smoother.half_width + 2
+        z = np.zeros_like(off)
+        z[d:] = off[:-d]
+        ow = self.whitened_columns(rs, off[:, :, None])
+        zw = self.whitened_columns(rs, z[:, :, None])
+        return ow, zw
+
+    def _evaluate_actuator(self, rs: "RoundState", cand: Candidate) -> Evidence | None:
+        assert cand.nonlinear is not None
+        _n, lo, hi = cand.nonlinear
+
+        def lr_of(v: float) -> float:
+            _ow, zw = self._instrument(rs, cand, v)
+            return rs.basis.test(zw)[0]
+
+        grid = np.linspace(lo, hi, 11)
+        grid = grid[np.abs(grid) >= self.setup.flight.dt]  # below the grid's time resolution: not distinguishable
+        vals = [lr_of(g) for g in grid]
+        i = int(np.argmax(vals))
+        a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
+        r = minimize_scalar(lambda v: -lr_of(v), bounds=(a, b), method="bounded", options={"xatol": 1e-3 * (hi - lo)})
+        nl = float(r.x) if -r.fun >= vals[i] else float(grid[i])
+        ow, zw = self._instrument(rs, cand, nl)
+        lr, _beta, _cov = rs.basis.test(zw)
+        zp, op = rs.basis.perp(zw)[:, 0], rs.basis.perp(ow)[:, 0]
+        zz = float(zp @ zp)
+        beta1 = float(zp @ op) / max(zz, 1e-300)
+        r2 = beta1 * beta1 * zz / max(float(op @ op), 1e-300)
+        s_val = float(zp @ rs.basis.resid[: zp.size]) / max(beta1 * zz, 1e-300) if abs(beta1) > 0 else 0.0
+        s_se = 1.0 / max(abs(beta1) * math.sqrt(zz), 1e-300)
+        k = 2
+        bar = float(chi2_dist.isf(self.s.alpha_name, k))
+        gain, tstat, better, consistent = self.heldout(rs, zw)
+        plausible = 0.3 <= s_val <= 3.0
+        why = []
+        weak = r2 < 0.05
+        if weak:
+            why.append(f"weak instrument (first-stage R^2 {r2:.3f}): the command moves only with the closed loop's "
+                       "response to sensor noise, which equation error cannot tell from a lag or a delay")
+        if not lr > bar:
+            why.append(f"LR {lr:.1f} below the naming bar {bar:.1f}")
+        if not consistent:
+            why.append(f"held out not consistent (gain {gain:+.4f}, t {tstat:.2f}, blocks better {better})")
+        if not plausible:
+            why.append(f"its strength s = {s_val:.2f} (1 for the lagged or shifted command itself) is outside 0.3-3")
+        ev = Evidence(cand.name, cand.family, [cand.nonlinear[0], "s [-]"], lr, k, bar,
+                      float(chi2_dist.sf(max(lr, 0), k)), gain, tstat, better, consistent and not weak, plausible,
+                      {f"{cand.name}.s [-]": s_val}, {f"{cand.name}.s [-]": s_se},
+                      {f"{cand.name}.{cand.nonlinear[0]}": nl}, why)
+        ev._term = Term(cand, nl, [], [])  # type: ignore[attr-defined]
+        return ev
+
+    # ------------------------------------------------------------------ the whole selection
+    def candidates(self) -> list[Candidate]:
+        out = list(self.library)
+        for sw in self.setup.pred.switches():
+            out.append(switch_candidate(sw.name))
+        return out
+
+    def run(self) -> dict:
+        st = self.setup
+        self.recalibrate()
+        terms: list[Term] = []
+        named: list[dict] = []
+        tested: list[dict] = []
+        used: set[str] = set()
+        suspected: list[dict] = []
+        for round_ in range(self.s.max_terms):
+            if round_:
+                self.refresh_noise(terms)
+            rs = self.round_state(terms)
+            evs: list[Evidence] = []
+            for cand in self.candidates():
+                why = self.applicable(cand, used)
+                if why is not None:
+                    if round_ == 0:
+                        tested.append({"candidate": cand.name, "status": "not tested", "why": why})
+                    continue
+                ev = self.evaluate(rs, cand)
+                if ev is None:
+                    if round_ == 0:
+                        tested.append({"candidate": cand.name, "status": "not identifiable",
+                                       "why": "no parameter of it is identifiable from this flight"})
+                    continue
+                evs.append(ev)
+                if round_ == 0:
+                    tested.append({"status": "passes" if ev.passes else "rejected", **ev.as_dict()})
+            passing = sorted([e for e in evs if e.passes], key=lambda e: -e.lr)
+            if not passing:
+                suspected = self._suspects(evs)
+                break
+            best = passing[0]
+            entry = self._entry(best)
+            rivals = [e for e in passing[1:] if e.family != best.family and e.lr >= best.lr - self.s.ambiguity_lr]
+            same = [e for e in evs if e is not best and e.family == best.family and e.lr > e.bar
+                    and e.lr >= best.lr - self.s.ambiguity_lr]
+            new_terms = terms + [best._term]  # type: ignore[attr-defined]
+            amb = []
+            if rivals:
+                rs2 = self.round_state(new_terms)
+                for r in rivals:
+                    cand = next(c for c in self.candidates() if c.name == r.candidate)
+                    ev2 = self.evaluate(rs2, cand)
+                    if ev2 is None or not ev2.passes:
+                        amb.append(r)
+            if amb or same:
+                names_amb = [best.candidate] + [r.candidate for r in same + amb]
+                entry["ambiguous_with"] = [r.candidate for r in same + amb]
+                entry["ambiguity"] = ("form ambiguous between " if not amb else "ambiguous between ") + ", ".join(
+                    names_amb) + f" (LR {best.lr:.1f} vs " + ", ".join(f"{r.lr:.1f}" for r in same + amb) + ")"
+                for r in amb:
+                    used.add(r.family)
+            named.append(entry)
+            used.add(best.family)
+            terms = new_terms
+        self.terms = terms
+        self.refresh_noise(terms)
+        final, final_w, final_pr, final_fx = self.fit(terms)
+        self.final = final
+        unexplained = self.unexplained(final, final_w, final_pr)
+        return {"regime": st.regime, "model": st.pred.label, "channels_assessed": [CHANNELS[c] for c in st.channels],
+                "not_assessable": st.not_assessable, "recalibration": self.params_report(self.recal),
+                "final_parameters": self.params_report(final), "tested": tested, "named": named,
+                "suspected": suspected, "unexplained": unexplained,
+                "imu": self.imu_report(final), "noise": {CHANNELS[c]: {"ar_order": n.order, "sigma": n.sigma}
+                                                         for c, n in self.noise.items()},
+                "fit": self.fit_improvement(final_w), "plausibility": self.plausibility(self.recal),
+                "notes": list(self.notes)}
+
+    def _entry(self, e: Evidence) -> dict:
+        c = next(x for x in self.candidates() if x.name == e.candidate)
+        return {"candidate": c.name, "family": c.family, "label": c.label, "formula": c.formula,
+                "signature": c.signature, "level": "named", **e.as_dict()}
+
+    def _suspects(self, evs: list[Evidence]) -> list[dict]:
+        out = []
+        for e in sorted(evs, key=lambda e: -e.lr):
+            bar_s = float(chi2_dist.isf(self.s.alpha_suspect, e.k))
+            if (e.consistent and e.lr > bar_s) or (e.lr > e.bar and not e.passes):
+                d = self._entry(e)
+                d["level"] = "suspected"
+                d["why_not_named"] = "; ".join(e.why_not)
+                out.append(d)
+        return out[:3]
+
+    # ------------------------------------------------------------------ reports
+    def params_report(self, f: FitResult) -> list[dict]:
+        st = self.setup
+        out = []
+        for i, nm in enumerate(f.names):
+            nominal = None
+            value = float(f.params[i])
+            if i < len(st.calib):
+                nominal = float(st.theta0[i])
+                value = nominal + value  # the problem's parameters are changes from the nominal
+            out.append({"name": nm, "value": value, "sigma": None if not np.isfinite(f.bse[i]) else float(f.bse[i]),
+                        "nominal": nominal, "fitted": bool(not f.fixed[i])})
+        for t in getattr(self, "terms", []):
+            if t.nl is not None and t.cand.nonlinear is not None:
+                out.append({"name": f"{t.cand.name}.{t.cand.nonlinear[0]}", "value": float(t.nl), "sigma": None,
+                            "nominal": None, "fitted": True})
+        return out
+
+    def plausibility(self, f: FitResult) -> dict:
+        st = self.setup
+        bad = []
+        for i, spec in enumerate(st.calib):
+            if f.fixed[i] or spec.nominal == 0:
+                continue
+            ratio = (spec.nominal + f.params[i]) / spec.nominal
+            if not (1 / self.s.implausible_ratio <= ratio <= self.s.implausible_ratio):
+                bad.append(f"{spec.name} = {spec.nominal + f.params[i]:.4g} is {ratio:.2f}x the vehicle's {spec.nominal:.4g}")
+        return {"implausible": bad, "message": ("fit implausible for this vehicle (" + "; ".join(bad) + "): the recording "
+                                                "may be of another vehicle than the one given") if bad else ""}
+
+    def imu_report(self, f: FitResult) -> dict:
+        if GYRO_BIAS[0] not in f.names:
+            return {"gyro_bias_rad_s": None, "named": []}
+        st = self.setup
+        idx = [f.names.index(n) for n in GYRO_BIAS]
+        est = f.params[idx]
+        se = f.bse[idx]
+        spec = st.vehicle.sensors.gyro_bias_sigma_rad_s
+        flag = (np.abs(est) > self.s.imu_bias_sigmas * spec) & (np.abs(est) > 4 * se)
+        return {"gyro_bias_rad_s": {"estimate": est.tolist(), "se": se.tolist(), "spec_sigma": spec,
+                                    "axes_named": flag.tolist()}, "named": ["gyro_bias"] if np.any(flag) else []}
+
+    def fit_improvement(self, final_w: Whitened) -> dict:
+        """Held-out whitened chi^2 per channel, recalibrated model vs final (two-fold)."""
+        out: dict = {}
+        if not self.terms:
+            return out
+        pr_b, fx_b = self.problem([])
+        pr_f, fx_f = self.problem(self.terms)
+        w_b = whiten_problem(pr_b, self.noise)
+        w_f = whiten_problem(pr_f, self.noise)
+        blk = block_rows(w_f, self.block, {c: self.noise[c].order for c in pr_f.channels})
+        tot = {c: [0.0, 0.0] for c in pr_f.channels}
+        for fold in (0, 1):
+            train = (blk >= 0) & (blk % 2 == fold)
+            test = (blk >= 0) & (blk % 2 != fold)
+            if not np.any(train) or not np.any(test):
+                continue
+            f0 = solve(w_b, pr_b.names, rows=train, fixed=fx_b, prior=pr_b.prior)
+            f1 = solve(w_f, pr_f.names, rows=train, fixed=fx_f, prior=pr_f.prior)
+            _c0, ch0 = chi2_of(w_b, f0.params, test)
+            _c1, ch1 = chi2_of(w_f, f1.params, test)
+            for c in pr_f.channels:
+                tot[c][0] += ch0.get(c, 0.0)
+                tot[c][1] += ch1.get(c, 0.0)
+        for c, (a0, b0) in tot.items():
+            if a0 > 0:
+                out[CHANNELS[c]] = {"heldout_chi2_recalibrated": round(a0, 1), "heldout_chi2_final": round(b0, 1),
+                                    "gain": round(1.0 - b0 / a0, 4)}
+        return out
+
+    # ------------------------------------------------------------------ unexplained
+    def variables(self) -> dict[str, np.ndarray]:
+        st = self.setup
+        f = st.flight
+        v = st.vehicle
+        out = {"altitude": f.position[:, 2], "vel_z": f.velocity[:, 2],
+               "horizontal_speed": np.linalg.norm(f.velocity[:, 0:2], axis=1), "time": f.t}
+        if np.isfinite(f.rates[:, 2]).all():
+            out["omega_z"] = f.rates[:, 2]
+        if np.isfinite(f.rates[:, 0:2]).all():
+            out["tilt_rate"] = np.linalg.norm(f.rates[:, 0:2], axis=1)
+        mi = [v.actuator_names.index(m.actuator) for m in v.motors]
+        out["throttle"] = st.u[:, mi].mean(axis=1)
+        if v.flaps:
+            fi = [v.actuator_names.index(fl.actuator) for fl in v.flaps]
+            out["flap_collective"] = st.u[:, fi].mean(axis=1)
+            if len(fi) == 2:
+                out["flap_deflection"] = np.abs(st.u[:, fi[1]] - st.u[:, fi[0]]) / 2 + np.abs(st.u[:, fi].mean(axis=1))
+        if f.battery_v is not None:
+            out["battery_voltage"] = f.battery_v
+        return out
+
+    def unexplained(self, final: FitResult, w: Whitened, pr: Problem) -> list[dict]:
+        st = self.setup
+        out = []
+        t = st.flight.t
+        m = pr.mask
+        tm = t[m]
+        span = float(tm.max() - tm.min()) if tm.size else 0.0
+        kdct = max(1, int(span / self.s.unexplained_period_s))
+        basis = [np.cos(np.pi * (j + 1) * (t - tm.min()) / max(span, 1e-6)) for j in range(kdct)]
+        psi = heading(st.flight)
+        harm = [np.cos(psi), np.sin(psi)] if st.flight.has_attitude else []
+        res = pr.target - np.einsum("nck,k->nc", pr.columns, final.params)
+        variables = self.variables()
+        k1 = max(3, int(round(1.0 / st.flight.dt)))
+        from .flight import smooth as _smooth
+
+        for c in pr.channels:
+            found = []
+            for label, funcs in (("slow", basis), ("once per revolution", harm)):
+                if not funcs:
+                    continue
+                x = np.column_stack(funcs)
+                both = np.concatenate([x, res[:, c:c + 1]], axis=1)
+                rows, _idx = self.noise[c].whiten(both, m)
+                if rows.shape[0] < 10 * x.shape[1]:
+                    continue
+                a, b = rows[:, :-1], rows[:, -1]
+                sol, *_ = np.linalg.lstsq(a, b, rcond=None)
+                lr = float(b @ b - (b - a @ sol) @ (b - a @ sol))
+                bar = float(chi2_dist.isf(self.s.alpha_unexplained, x.shape[1]))
+                if lr > bar:
+                    found.append((label, lr, bar))
+            if not found:
+                continue
+            slow = _smooth(np.where(m, res[:, c], 0.0)[:, None], np.ones(k1) / k1)[:, 0]
+            ranked = sorted(((eta2(val[m], slow[m]), nm) for nm, val in variables.items()), reverse=True)
+            top = [(e, nm) for e, nm in ranked if e >= 0.3][:4]
+            entry: dict[str, Any] = {"channel": CHANNELS[c], "structure": [{"kind": k, "lr": round(lr, 1),
+                                                                             "bar": round(bar, 1)} for k, lr, bar in found],
+                                     "correlates_with": [{"variable": nm, "eta2": round(float(e), 3)} for e, nm in top]}
+            if any(k == "once per revolution" for k, _l, _b in found):
+                entry["correlates_with"].insert(0, {"variable": "heading (once per revolution)", "eta2": None})
+            if top:
+                lead = top[0][1]
+                together = [(nm, float(np.corrcoef(variables[lead][m], variables[nm][m])[0, 1])) for _e, nm in top[1:]
+                            if np.std(variables[nm][m]) > 0 and np.std(variables[lead][m]) > 0]
+                together = [(nm, r) for nm, r in together if abs(r) > 0.9]
+                if together:
+                    entry["collinear"] = [{"variable": nm, "r_with_" + lead: round(r, 3)} for nm, r in together]
+            out.append(entry)
+        return out
+
+
+def eta2(x: np.ndarray, y: np.ndarray, bins: int = 10) -> float:
+    """Correlation ratio: share of var(y) explained by the mean of y in quantile bins of x."""
+    if x.size < 5 * bins or np.std(y) == 0 or np.std(x) == 0:
+        return 0.0
+    edges = np.unique(np.quantile(x, np.linspace(0, 1, bins + 1)))
+    if edges.size < 3:
+        return 0.0
+    idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, edges.size - 2)
+    means = np.bincount(idx, weights=y) / np.maximum(np.bincount(idx), 1)
+    return float(np.var(means[idx]) / np.var(y))
+
+
+_ = marginal_se

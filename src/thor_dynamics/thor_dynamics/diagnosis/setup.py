@@ -1,0 +1,274 @@
+"""The equation-error problem of one flight segment under one model (the selection's input).
+
+:class:`Setup` holds, for the samples of a segment: the command averaged over each grid
+interval, the model's states and linearisation, the measured wrench and the observation map
+(world force and body torque, smoothed like the measurements), the recalibration columns,
+the nuisance gyro-bias columns and the attitude-kinematics rows that pin the gyro bias.
+
+Gyro bias. A gyro bias b enters the gyroscopic term of Eq. (3): with omega = gyro - b,
+-omega x I omega gains b x I omega + omega x I b, a body-fixed roll/pitch torque at constant
+spin, the same signature as a CoM offset or a rotor-speed mismatch. What separates them is
+the attitude kinematics: integrated, the biased gyro drifts away from the mocap attitude,
+e(t) = rotvec(q_mocap(t) q_gyro(t)^-1) = c - A(t) b + noise with A(t) = int R(s) ds (world
+frame), a circle of radius |b| / omega_z for the x/y components of a spinning craft. These
+rows (per 2 s window, its mean removed: the integrated gyro noise is a random walk) are
+fitted jointly with the dynamics, with the sensor's bias spec as a prior, so the bias gets
+the weight the data give it and a body-fixed torque keeps what the kinematics deny the bias.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..monocopter import MonocopterDescription
+from .estimation import Problem, runs
+from .flight import CHANNELS, Flight, assessable_channels, exp_quat, quat_conj, quat_mul, rotation_vector, smooth, \
+    slerp
+from .predictors import Linearisation, ParamSpec, body_to_world
+
+GYRO_BIAS = ("nuisance.gyro_bias_x", "nuisance.gyro_bias_y", "nuisance.gyro_bias_z")
+
+
+@dataclass(frozen=True)
+class SetupOptions:
+    #: Window (s) of the attitude-kinematics rows (their mean is removed per window).
+    kinematic_window_s: float = 2.0
+    #: Use the attitude kinematics and the bias prior for the gyro bias (else: no bias terms).
+    gyro_bias: bool = True
+
+
+class Setup:
+    """One segment of one flight under one predictor (see the module docstring)."""
+
+    def __init__(self, flight: Flight, vehicle: MonocopterDescription, predictor: Any, regime: str,
+                 segment: np.ndarray | None = None, options: SetupOptions = SetupOptions()) -> None:
+        self.flight = flight
+        self.vehicle = vehicle
+        self.pred = predictor
+        self.regime = regime
+        self.options = options
+        self.n = flight.n
+        self.mask = flight.valid & (np.ones(flight.n, dtype=bool) if segment is None else segment)
+        self._fine: tuple[np.ndarray, np.ndarray] | None = None
+        # the command averaged over each grid interval, not sampled at the stamps: the 250 Hz
+        # command (gyro noise through the rate gains, the once-per-revolution cyclic) changes
+        # within an 8 ms interval, the measured motion integrates it, and a point sample
+        # aliases the fast part into a residual that a lag or a delay then "explains"
+        self.u = self.grid_average(self.fine_command()[1])
+        self.x = predictor.states(model_inputs(flight), self.u)
+        self.rot = body_to_world(flight)
+        self.rates = np.nan_to_num(flight.rates)
+        self.rates_dot = np.nan_to_num(flight.rates_dot)
+        self.calib: tuple[ParamSpec, ...] = tuple(predictor.calibration(regime))
+        self.calib_names = tuple(c.name for c in self.calib)
+        self.theta0 = np.array([c.nominal for c in self.calib])
+        self.lin: Linearisation = predictor.linearise(flight, self.u, self.calib_names, self.theta0,
+                                                      command_jacobians=True, x=self.x)
+        why = assessable_channels(flight)
+        self.not_assessable = {c: w for c, w in why.items() if w is not None}
+        self.channels = [i for i, c in enumerate(CHANNELS) if why[c] is None]
+        self.opts_precession = bool(getattr(getattr(predictor, "opts", None), "precession", False))
+        self.lift_part = self._lift_part()
+        self._kin: np.ndarray | None = None
+        self._kin_sample = np.zeros(0, dtype=int)
+
+    # -- commands
+    def fine_command(self) -> tuple[np.ndarray, np.ndarray]:
+        """The (clamped) command as a zero-order hold on a 1 ms grid: (t (M,), u (M, nu))."""
+        if self._fine is None:
+            f = self.flight
+            tf = np.arange(min(f.raw_command_t[0], 0.0), f.t[-1] + 1e-3, 1e-3)
+            k = np.clip(np.searchsorted(f.raw_command_t, tf, side="right") - 1, 0, f.raw_command_t.size - 1)
+            u = f.raw_command[k]
+            clamp = getattr(self.pred, "clamp_commands", None)
+            self._fine = (tf, clamp(u) if clamp is not None else u)
+        return self._fine
+
+    def grid_average(self, fine: np.ndarray) -> np.ndarray:
+        """Mean of a 1 ms-grid signal (M, k) over each grid interval centred on the samples."""
+        tf, _u = self.fine_command()
+        cs = np.vstack([np.zeros((1, fine.shape[1])), np.cumsum(fine, axis=0)])
+        half = 0.5 * self.flight.dt
+        lo = np.clip(np.searchsorted(tf, self.flight.t - half - 1e-9), 0, tf.size - 1)
+        hi = np.clip(np.searchsorted(tf, self.flight.t + half - 1e-9), 1, tf.size)
+        hi = np.maximum(hi, lo + 1)
+        return (cs[hi] - cs[lo]) / (hi - lo)[:, None]
+
+    # -- observation space
+    def observe(self, w_body: np.ndarray) -> np.ndarray:
+        """Body wrench(es) (N, 6[, k]) -> world force and body torque, smoothed like the data."""
+        flat = w_body if w_body.ndim == 3 else w_body[:, :, None]
+        f = np.einsum("nij,njk->nik", self.rot, flat[:, 0:3, :])
+        sm = self.flight.smoother
+        out = np.concatenate([smooth(f, sm.force), smooth(flat[:, 3:6, :], sm.torque)], axis=1)
+        return out if w_body.ndim == 3 else out[:, :, 0]
+
+    def measured(self) -> np.ndarray:
+        """The wrench the measured motion needs: world m (a + g e_z), body I w_dot (N, 6)."""
+        v = self.vehicle
+        y = np.zeros((self.n, 6))
+        y[:, 0:3] = v.mass_kg * self.flight.acceleration
+        y[:, 2] += v.mass_kg * v.gravity_m_s2
+        y[:, 3:6] = self.rates_dot @ v.inertia.T
+        return y
+
+    def gyro_term(self) -> np.ndarray:
+        """-omega x I omega (body), on the model's side of Eq. (3)."""
+        g = np.zeros((self.n, 6))
+        g[:, 3:6] = -np.cross(self.rates, self.rates @ self.vehicle.inertia.T)
+        return g
+
+    def _lift_part(self) -> np.ndarray:
+        if "lumped.lift_scale" in self.calib_names:
+            return self.lin.d_theta[:, :, self.calib_names.index("lumped.lift_scale")]
+        if "hover_aero.k_wl" in self.calib_names:
+            j = self.calib_names.index("hover_aero.k_wl")
+            return self.lin.d_theta[:, :, j] * self.theta0[j]
+        return np.zeros((self.n, 6))
+
+    @property
+    def has_bias_terms(self) -> bool:
+        f = self.flight
+        return bool(self.options.gyro_bias and f.has_attitude and all(f.gyro_axes) and f.rates_source.startswith("gyro")
+                    and 3 in self.channels and 4 in self.channels)
+
+    def base_problem(self) -> Problem:
+        """Recalibration columns (+ gyro-bias columns and kinematic rows) around the nominal."""
+        y = self.measured()
+        # parameters are changes from the nominal: a parameter held fixed keeps the vehicle's value
+        fixed = self.observe(self.lin.wrench) + self.observe(self.gyro_term())
+        cols = self.observe(self.lin.d_theta) if self.calib_names else np.zeros((self.n, 6, 0))
+        names = [f"{c}" for c in self.calib_names]
+        prior: list[tuple[int, float, float]] = []
+        extra = None
+        extra_sample = None
+        if self.has_bias_terms:
+            nuis = np.zeros((self.n, 6, 3))
+            iw = self.rates @ self.vehicle.inertia.T
+            for j in range(3):
+                e = np.zeros(3)
+                e[j] = 1.0
+                nuis[:, 3:6, j] = np.cross(e, iw) + np.cross(self.rates, self.vehicle.inertia @ e)
+            if self.lin.d_rates is not None:
+                # the model's wrench at the true rates gyro - b: its rate damping by -b
+                nuis -= self.lin.d_rates
+            cols = np.concatenate([cols, self.observe(nuis)], axis=2)
+            k0 = len(names)
+            names += list(GYRO_BIAS)
+            spec = max(self.vehicle.sensors.gyro_bias_sigma_rad_s, 1e-4)
+            prior = [(k0 + j, 0.0, spec) for j in range(3)]
+            kin = self.kinematic_rows()
+            if kin is not None and kin.shape[0]:
+                extra = np.zeros((kin.shape[0], len(names) + 1))
+                extra[:, k0:k0 + 3] = kin[:, :3]
+                extra[:, -1] = kin[:, 3]
+                extra_sample = self._kin_sample
+        return Problem(y - fixed, cols, names, list(self.channels), self.mask, extra, prior,
+                       extra_sample if extra is not None else None)
+
+    # -- the attitude kinematics of the gyro bias
+    def kinematic_rows(self) -> np.ndarray | None:
+        """Rows [d e / d b (3 columns), e] (3 per sample, in units of their noise) of the
+        attitude kinematics: e(t) = rotvec(q_mocap q_gyro^-1) = c_w - A(t) b, per window w."""
+        if self._kin is not None:
+            return self._kin
+        f = self.flight
+        if f.quaternion is None or f.imu_t.size < 10:
+            return None
+        ti = f.imu_t
+        g = f.imu_gyro
+        ok = np.all(np.isfinite(g), axis=1)
+        ti, g = ti[ok], g[ok]
+        inc = exp_quat(0.5 * (g[1:] + g[:-1]) * np.diff(ti)[:, None])
+        q = np.empty((ti.size, 4))
+        q[0] = (1.0, 0.0, 0.0, 0.0)
+        for k in range(inc.shape[0]):
+            a, b = q[k], inc[k]
+            q[k + 1] = (a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+                        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+                        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+                        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0])
+            if k % 256 == 255:
+                q[k + 1] /= np.linalg.norm(q[k + 1])
+        t = f.t
+        k1 = np.clip(np.searchsorted(ti, t, side="right"), 1, ti.size - 1)
+        s = np.clip((t - ti[k1 - 1]) / (ti[k1] - ti[k1 - 1]), 0.0, 1.0)
+        qg = slerp(q[k1 - 1], q[k1], s)
+        rows = []
+        samples = []
+        win = max(int(round(self.options.kinematic_window_s / f.dt)), 10)
+        rot = self.rot
+        for a, b in runs(self.mask):
+            for w0 in range(a, b, win):
+                w1 = min(w0 + win, b)
+                if w1 - w0 < win // 2:
+                    continue
+                # align the gyro attitude with the mocap at the window start
+                o = quat_mul(f.quaternion[w0:w1], quat_conj(qg[w0:w1]))
+                o = np.where(np.sum(o * o[:1], axis=1, keepdims=True) < 0, -o, o)
+                e = rotation_vector(quat_mul(o, quat_conj(np.repeat(o[:1], o.shape[0], axis=0))))
+                am = np.concatenate([np.zeros((1, 3, 3)), np.cumsum(0.5 * (rot[w0 + 1:w1] + rot[w0:w1 - 1]) * f.dt,
+                                                                    axis=0)], axis=0)
+                e = e - e.mean(axis=0)
+                am = am - am.mean(axis=0)
+                rows.append(np.concatenate([-am.reshape(-1, 3), e.reshape(-1, 1)], axis=1))
+                samples.append(np.repeat(np.arange(w0, w1), 3))
+        if not rows:
+            return None
+        r = np.concatenate(rows, axis=0)
+        # noise level: the attitude-noise spec, or the scatter of the rows (whichever is larger)
+        b_ls = np.linalg.lstsq(r[:, :3], r[:, 3], rcond=None)[0]
+        res = r[:, 3] - r[:, :3] @ b_ls
+        sig = max(float(1.4826 * np.median(np.abs(res - np.median(res)))), self.vehicle.sensors.attitude_noise_rad * 0.5,
+                  1e-6)
+        self._kin = r / sig
+        self._kin_sample = np.concatenate(samples)
+        return self._kin
+
+
+def model_inputs(flight: Flight) -> Flight:
+    """The flight with the states the model is evaluated at denoised where the signal allows.
+
+    Errors in the variables: the model's wrench at a *measured* state carries that state's
+    noise through the model's nonlinear terms, and the recalibration columns carry the same
+    noise (the lift column is L(z, omega_z) / k_wl): the fit then "explains" noise with a
+    combination of columns. Measured on null hovers: white noise of 0.5 mm added to the
+    positions of a noise-free recording made a vertical force of 3.4 N (with k_wl 30 % low)
+    pass at LR 627, through the ground-effect ratio at the noisy height; 5 mrad/s on the gyro
+    did the same at LR 145 through omega_z^2, and the velocity's noise (the derivative of the
+    same position noise as the measured acceleration) did it through the climb inflow. Height,
+    vertical speed and spin rate are slow signals, so the model sees the position smoothed by
+    the force kernel, omega_z by the rate kernel and the velocity by a further cubic
+    Savitzky-Golay of 0.5 s (LR of the vertical force on four null hovers 12-14 -> 0.0-0.6);
+    the roll/pitch rates stay raw (their once-per-revolution nutation drives the gyroscopic
+    terms of Eq. 3)."""
+    import dataclasses
+
+    from scipy.signal import savgol_coeffs
+
+    sm = flight.smoother
+    pos = smooth(flight.position, sm.force)
+    rates = flight.rates.copy()
+    if np.isfinite(rates[:, 2]).all():
+        rates[:, 2] = smooth(rates[:, 2:3], sm.torque)[:, 0]
+    # the velocity (a derivative of the position noise) once more through a cubic
+    # Savitzky-Golay of 0.5 s, flat to ~1.5 Hz: its noise, correlated with the measured
+    # acceleration's, otherwise enters the lift through the climb inflow (Eqs. 18-20)
+    k = max(int(round(0.5 / flight.dt)) | 1, 7)
+    vel = smooth(flight.velocity, savgol_coeffs(k, 3, use="conv"))
+    return dataclasses.replace(flight, position=pos, rates=rates, velocity=vel)
+
+
+def heading(flight: Flight) -> np.ndarray:
+    """Body heading (rad, ENU, of body x) on the grid, unwrapped; zeros without attitude."""
+    if flight.quaternion is None:
+        return np.zeros(flight.n)
+    w, x, y, z = flight.quaternion.T
+    bx = np.column_stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z)])
+    return np.unwrap(np.arctan2(bx[:, 1], bx[:, 0]))
+
+
+_ = math
