@@ -177,7 +177,8 @@ def test_schemas_and_hashes_match_rosbags() -> None:
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_JAZZY)
-    assert set(cdr.MSGDEFS) == set(names.TOPIC_TYPES.values()) == set(cdr.SAMPLE_TYPE_NAMES.values())
+    all_types = set(names.TOPIC_TYPES.values()) | set(names.IMPORT_TOPIC_TYPES.values())
+    assert set(cdr.MSGDEFS) == all_types == set(cdr.SAMPLE_TYPE_NAMES.values())
     for type_name, text in cdr.MSGDEFS.items():
         assert text == store.generate_msgdef(type_name, ros_version=2)[0], type_name
         assert cdr.TYPE_HASHES[type_name] == store.hash_rihs01(type_name), type_name
@@ -530,7 +531,8 @@ def test_write_raw_and_unknown_types(tmp_path: Path, ros: object) -> None:
     with pytest.warns(RecordingWarning) as caught:
         rec = read_recording(path)
     text = " ".join(str(w.message) for w in caught)
-    assert "/thor/battery" in text and "wing_port" in text
+    # BatteryState has a codec now (imported recordings), so it is no "no decoder" warning.
+    assert "wing_port" in text and "/thor/battery" not in text
     assert rec.topics[names.TOPIC_BATTERY] == ("sensor_msgs/msg/BatteryState", 1)
     assert np.array_equal(rec.actuators.positions,
                           [[0.6, 0.7, 0.1, -0.1, np.nan, 0.2], [1, 2, 3, 4, 5, 6]], equal_nan=True)

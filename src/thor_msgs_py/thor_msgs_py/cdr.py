@@ -14,10 +14,16 @@ Types and their samples (:mod:`thor_msgs_py.samples`):
 ROS type                       sample             notes
 =============================  =================  ==============================
 sensor_msgs/msg/Imu            ImuSample          ``orientation_covariance[0] = -1``
-                                                  when ``orientation_wxyz`` is None
+                                                  when ``orientation_wxyz`` is None;
+                                                  ``angular_velocity_covariance[0]`` /
+                                                  ``linear_acceleration_covariance[0]``
+                                                  = -1 when that vector is all NaN
 sensor_msgs/msg/MagneticField  MagSample
 geometry_msgs/msg/PoseStamped  PoseSample         frame ``world``
 sensor_msgs/msg/JointState     ActuatorSample     names = ``ACTUATOR_NAMES``
+sensor_msgs/msg/JointState     JointStateSample   any names (imported vehicles)
+geometry_msgs/msg/PointStamped PointSample        frame ``world`` (position only)
+sensor_msgs/msg/BatteryState   BatterySample      float32 on the wire; NaN unknown
 nav_msgs/msg/Odometry          OdomSample         twist in child frame ``thor/base_link``
 std_msgs/msg/String            ModeSample         no header: stamp is the log time
 rosgraph_msgs/msg/Clock        ClockSample
@@ -27,6 +33,7 @@ Messages carry quaternions as (x, y, z, w); samples as (w, x, y, z).
 """
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from collections.abc import Callable
@@ -35,6 +42,9 @@ from typing import Any, NamedTuple
 from thor_msgs_py.names import (
     ACTUATOR_NAMES,
     BODY_FRAME,
+    IMPORT_TOPIC_TYPES,
+    TOPIC_BATTERY,
+    TOPIC_MOCAP_POSITION,
     TOPIC_ACTUATORS,
     TOPIC_CLOCK,
     TOPIC_GROUND_TRUTH,
@@ -47,11 +57,14 @@ from thor_msgs_py.names import (
 )
 from thor_msgs_py.samples import (
     ActuatorSample,
+    BatterySample,
     ClockSample,
     ImuSample,
+    JointStateSample,
     MagSample,
     ModeSample,
     OdomSample,
+    PointSample,
     PoseSample,
     Quat,
     Sample,
@@ -65,6 +78,8 @@ __all__ = [
     "decode_imu", "decode_joint_state", "decode_mag", "decode_mode", "decode_odom",
     "decode_pose", "encode", "encode_actuators", "encode_clock", "encode_imu", "encode_mag",
     "encode_mode", "encode_odom", "encode_pose",
+    "BATTERY_STATE", "POINT_STAMPED", "decode_battery", "decode_joint_state_sample",
+    "decode_point", "encode_battery", "encode_joint_state", "encode_point",
 ]
 
 
@@ -80,6 +95,8 @@ JOINT_STATE: str = TOPIC_TYPES[TOPIC_ACTUATORS]
 ODOMETRY: str = TOPIC_TYPES[TOPIC_GROUND_TRUTH]
 STRING: str = TOPIC_TYPES[TOPIC_MODE]
 CLOCK: str = TOPIC_TYPES[TOPIC_CLOCK]
+POINT_STAMPED: str = IMPORT_TOPIC_TYPES[TOPIC_MOCAP_POSITION]
+BATTERY_STATE: str = IMPORT_TOPIC_TYPES[TOPIC_BATTERY]
 
 SAMPLE_TYPE_NAMES: dict[type, str] = {
     ImuSample: IMU,
@@ -89,6 +106,9 @@ SAMPLE_TYPE_NAMES: dict[type, str] = {
     OdomSample: ODOMETRY,
     ModeSample: STRING,
     ClockSample: CLOCK,
+    JointStateSample: JOINT_STATE,
+    PointSample: POINT_STAMPED,
+    BatterySample: BATTERY_STATE,
 }
 """Sample class -> ROS type name it is encoded as."""
 
@@ -152,6 +172,27 @@ MSGDEFS: dict[str, str] = {
         "geometry_msgs/TwistWithCovariance", "geometry_msgs/Twist", "geometry_msgs/Vector3"),
     STRING: "string data\n",
     CLOCK: _msgdef("builtin_interfaces/Time clock\n", "builtin_interfaces/Time"),
+    POINT_STAMPED: _msgdef(
+        "std_msgs/Header header\n"
+        "geometry_msgs/Point point\n",
+        "std_msgs/Header", "builtin_interfaces/Time", "geometry_msgs/Point"),
+    BATTERY_STATE: _msgdef(
+        "".join(f"uint8 POWER_SUPPLY_{name}={value}\n" for name, value in (
+            ("STATUS_UNKNOWN", 0), ("STATUS_CHARGING", 1), ("STATUS_DISCHARGING", 2),
+            ("STATUS_NOT_CHARGING", 3), ("STATUS_FULL", 4),
+            ("HEALTH_UNKNOWN", 0), ("HEALTH_GOOD", 1), ("HEALTH_OVERHEAT", 2), ("HEALTH_DEAD", 3),
+            ("HEALTH_OVERVOLTAGE", 4), ("HEALTH_UNSPEC_FAILURE", 5), ("HEALTH_COLD", 6),
+            ("HEALTH_WATCHDOG_TIMER_EXPIRE", 7), ("HEALTH_SAFETY_TIMER_EXPIRE", 8),
+            ("TECHNOLOGY_UNKNOWN", 0), ("TECHNOLOGY_NIMH", 1), ("TECHNOLOGY_LION", 2),
+            ("TECHNOLOGY_LIPO", 3), ("TECHNOLOGY_LIFE", 4), ("TECHNOLOGY_NICD", 5),
+            ("TECHNOLOGY_LIMN", 6), ("TECHNOLOGY_TERNARY", 7), ("TECHNOLOGY_VRLA", 8)))
+        + "std_msgs/Header header\n"
+        "float32 voltage\nfloat32 temperature\nfloat32 current\nfloat32 charge\n"
+        "float32 capacity\nfloat32 design_capacity\nfloat32 percentage\n"
+        "uint8 power_supply_status\nuint8 power_supply_health\nuint8 power_supply_technology\n"
+        "bool present\nfloat32[] cell_voltage\nfloat32[] cell_temperature\n"
+        "string location\nstring serial_number\n",
+        "std_msgs/Header", "builtin_interfaces/Time"),
 }
 """ROS type name -> ros2msg schema text (MCAP schema data)."""
 
@@ -163,6 +204,8 @@ TYPE_HASHES: dict[str, str] = {
     ODOMETRY: "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0",
     STRING: "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18",
     CLOCK: "RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564",
+    POINT_STAMPED: "RIHS01_4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897",
+    BATTERY_STATE: "RIHS01_4bee5dfce981c98faa6828b868307a0a73f992ed0789f374ee96c8f840e69741",
 }
 """ROS type name -> RIHS01 type description hash (metadata.yaml ``type_description_hash``)."""
 
@@ -205,9 +248,9 @@ def _aligned_blob(blob: bytes, offset: int, alignment: int) -> tuple[bytes, int]
 
 
 # Imu: header, orientation 4d, covariance 9d, angular_velocity 3d, covariance 9d,
-# linear_acceleration 3d, covariance 9d.
+# linear_acceleration 3d, covariance 9d. Only covariance[0] of each is written (the -1 flag).
 _IMU_FRAME, _off = _aligned_blob(*_header_prefix(BODY_FRAME), 8)
-_IMU = struct.Struct(f"<4siI{len(_IMU_FRAME)}s4dd64x3d72x3d72x")
+_IMU = struct.Struct(f"<4siI{len(_IMU_FRAME)}s4dd64x3dd64x3dd64x")
 # MagneticField: header, magnetic_field 3d, covariance 9d.
 _MAG_FRAME, _off = _aligned_blob(*_header_prefix(BODY_FRAME), 8)
 _MAG = struct.Struct(f"<4siI{len(_MAG_FRAME)}s3d72x")
@@ -232,7 +275,36 @@ _part, _off = _cdr_u32(len(ACTUATOR_NAMES), _off)
 _JOINTS_PREFIX, _off = _aligned_blob(_blob + _part, _off, 8)
 _JOINTS = struct.Struct(f"<4siI{len(_JOINTS_PREFIX)}s{len(ACTUATOR_NAMES)}d8x")
 _CLOCK = struct.Struct("<4siI")
+# PointStamped: header, point 3d.
+_POINT_FRAME, _off = _aligned_blob(*_header_prefix(WORLD_FRAME), 8)
+_POINT = struct.Struct(f"<4siI{len(_POINT_FRAME)}s3d")
+# BatteryState: header (empty frame id), 7 float32, 3 uint8 + bool, two empty float32[]
+# (bare zero counts), location "" and serial_number "" (count 1 + NUL each, 4-aligned).
+_blob, _off = _aligned_blob(*_header_prefix(""), 4)
+_BATTERY_PREFIX = _blob
+_BATTERY_TAIL = _U32.pack(0) + _U32.pack(0) + _U32.pack(1) + b"\x00" + b"\x00" * 3 + _U32.pack(1) + b"\x00"
+_BATTERY = struct.Struct(f"<4siI{len(_BATTERY_PREFIX)}s7f4B{len(_BATTERY_TAIL)}s")
 del _blob, _child, _off, _part, _name
+
+
+@functools.lru_cache(maxsize=64)
+def _joint_layout(names: tuple[str, ...]) -> tuple[bytes, struct.Struct]:
+    """(constant bytes after the stamp, whole-message struct) of a JointState with ``names``.
+
+    Same layout as the THOR actuators' (empty frame id, empty velocity and effort); the
+    position elements are 8-aligned only when there are some (Fast-CDR).
+    """
+    blob, off = _header_prefix("")
+    part, off = _cdr_u32(len(names), off)
+    blob += part
+    for name in names:
+        part, off = _cdr_string(name, off)
+        blob += part
+    part, off = _cdr_u32(len(names), off)
+    blob += part
+    if names:
+        blob, off = _aligned_blob(blob, off, 8)
+    return blob, struct.Struct(f"<4siI{len(blob)}s{len(names)}d8x")
 
 
 def _stamp_parts(stamp_ns: int) -> tuple[int, int]:
@@ -277,13 +349,15 @@ def encode_imu(sample: ImuSample) -> bytes:
     g = sample.gyro_rad_s
     a = sample.specific_force_m_s2
     q = sample.orientation_wxyz
+    # REP 145: covariance[0] = -1 marks "no such estimate" (all axes NaN for the vectors).
+    cg = -1.0 if all(v != v for v in g) else 0.0
+    ca = -1.0 if all(v != v for v in a) else 0.0
     try:
         if q is None:
-            # REP 145: orientation_covariance[0] = -1 marks "no orientation estimate".
             return _IMU.pack(_ENCAP, sec, nsec, _IMU_FRAME, 0.0, 0.0, 0.0, 1.0, -1.0,
-                             g[0], g[1], g[2], a[0], a[1], a[2])
+                             g[0], g[1], g[2], cg, a[0], a[1], a[2], ca)
         return _IMU.pack(_ENCAP, sec, nsec, _IMU_FRAME, q[1], q[2], q[3], q[0], 0.0,
-                         g[0], g[1], g[2], a[0], a[1], a[2])
+                         g[0], g[1], g[2], cg, a[0], a[1], a[2], ca)
     except struct.error as exc:
         raise _encode_error(IMU, exc) from None
 
@@ -320,6 +394,48 @@ def encode_actuators(sample: ActuatorSample) -> bytes:
         return _JOINTS.pack(_ENCAP, sec, nsec, _JOINTS_PREFIX, *sample.positions)
     except struct.error as exc:
         raise _encode_error(JOINT_STATE, exc) from None
+
+
+def encode_joint_state(sample: JointStateSample) -> bytes:
+    """Encode a :class:`JointStateSample` as sensor_msgs/msg/JointState (its own names).
+
+    ``velocity`` and ``effort`` empty, ``header.frame_id`` empty, as
+    :func:`encode_actuators`.
+    """
+    sec, nsec = _stamp_parts(sample.stamp_ns)
+    prefix, layout = _joint_layout(sample.names)
+    try:
+        return layout.pack(_ENCAP, sec, nsec, prefix, *sample.positions)
+    except struct.error as exc:
+        raise _encode_error(JOINT_STATE, exc) from None
+
+
+def encode_point(sample: PointSample) -> bytes:
+    """Encode a :class:`PointSample` as geometry_msgs/msg/PointStamped (frame ``world``)."""
+    sec, nsec = _stamp_parts(sample.stamp_ns)
+    p = sample.position_m
+    try:
+        return _POINT.pack(_ENCAP, sec, nsec, _POINT_FRAME, p[0], p[1], p[2])
+    except struct.error as exc:
+        raise _encode_error(POINT_STAMPED, exc) from None
+
+
+def encode_battery(sample: BatterySample) -> bytes:
+    """Encode a :class:`BatterySample` as sensor_msgs/msg/BatteryState.
+
+    Voltage, current and percentage as float32 (NaN where unknown); temperature, charge,
+    capacity and design capacity NaN (not measured, the message's convention); status,
+    health and technology UNKNOWN (0); ``present`` true; no cells; empty frame id,
+    location and serial number.
+    """
+    sec, nsec = _stamp_parts(sample.stamp_ns)
+    nan = math.nan
+    try:
+        return _BATTERY.pack(_ENCAP, sec, nsec, _BATTERY_PREFIX, sample.voltage_v, nan,
+                             sample.current_a, nan, nan, nan, sample.percentage, 0, 0, 0, 1,
+                             _BATTERY_TAIL)
+    except (struct.error, OverflowError) as exc:
+        raise _encode_error(BATTERY_STATE, exc) from None
 
 
 def encode_odom(sample: OdomSample) -> bytes:
@@ -364,6 +480,9 @@ _ENCODERS: dict[type, Callable[[Any], bytes]] = {
     OdomSample: encode_odom,
     ModeSample: encode_mode,
     ClockSample: encode_clock,
+    JointStateSample: encode_joint_state,
+    PointSample: encode_point,
+    BatterySample: encode_battery,
 }
 
 
@@ -449,7 +568,9 @@ def _truncated(type_name: str, buf: bytes, exc: struct.error) -> RecordingError:
     return _malformed(type_name, f"{len(buf)}-byte payload is too short ({exc}; truncated?)")
 
 
-_IMU_BODY = struct.Struct("<4dd64x3d72x3d72x")
+_IMU_BODY = struct.Struct("<4dd64x3dd64x3dd64x")
+_POINT_BODY = struct.Struct("<3d")
+_BATTERY_BODY = struct.Struct("<7f4B")
 _MAG_BODY = struct.Struct("<3d72x")
 _POSE_BODY = struct.Struct("<7d")
 _ODOM_BODY = struct.Struct("<7d288x6d288x")
@@ -475,10 +596,46 @@ def _fixed_fields(payload: bytes, type_name: str, whole: struct.Struct, frames: 
         raise _truncated(type_name, payload, exc) from None
 
 
+_NAN3 = (math.nan, math.nan, math.nan)
+
+
 def _imu_fields(payload: bytes) -> tuple[int, Vec3, Vec3, Quat | None]:
-    stamp_ns, (qx, qy, qz, qw, c0, gx, gy, gz, ax, ay, az) = _fixed_fields(
+    stamp_ns, (qx, qy, qz, qw, c0, gx, gy, gz, cg, ax, ay, az, ca) = _fixed_fields(
         payload, IMU, _IMU, _IMU_FRAME, _IMU_BODY, False)
-    return stamp_ns, (gx, gy, gz), (ax, ay, az), None if c0 == -1.0 else (qw, qx, qy, qz)
+    return (stamp_ns, _NAN3 if cg == -1.0 else (gx, gy, gz), _NAN3 if ca == -1.0 else (ax, ay, az),
+            None if c0 == -1.0 else (qw, qx, qy, qz))
+
+
+def _point_fields(payload: bytes) -> tuple[int, Vec3]:
+    stamp_ns, point = _fixed_fields(payload, POINT_STAMPED, _POINT, _POINT_FRAME, _POINT_BODY, False)
+    return stamp_ns, point  # type: ignore[return-value]
+
+
+def _battery_fields(payload: bytes) -> tuple[int, float, float, float]:
+    """(stamp_ns, voltage V, current A, percentage 0..1) of a BatteryState."""
+    t = BATTERY_STATE
+    if len(payload) == _BATTERY.size:
+        v = _BATTERY.unpack(payload)
+        if v[0] == _ENCAP and v[3] == _BATTERY_PREFIX and v[2] < _NS:
+            return v[1] * _NS + v[2], v[4], v[6], v[10]
+    try:
+        stamp_ns, _frame, pos = _read_header(payload, t)
+        pos = _align(pos, 4)
+        voltage, _temp, current, _charge, _cap, _design, percentage, *_flags = \
+            _BATTERY_BODY.unpack_from(payload, pos)
+        pos += _BATTERY_BODY.size
+        for field in ("cell_voltage", "cell_temperature"):
+            pos = _align(pos, 4)
+            (n,) = _U32.unpack_from(payload, pos)
+            pos += 4 + 4 * n
+            if pos > len(payload):
+                raise _malformed(t, f"{field}: {n} float32 run past the end of the "
+                                    f"{len(payload)}-byte payload (truncated?)")
+        _location, pos = _read_string(payload, pos, t, "location")
+        _serial, pos = _read_string(payload, pos, t, "serial_number")
+    except struct.error as exc:
+        raise _truncated(t, payload, exc) from None
+    return stamp_ns, voltage, current, percentage
 
 
 def _mag_fields(payload: bytes) -> tuple[int, Vec3]:
@@ -534,6 +691,29 @@ def decode_pose(payload: bytes) -> PoseSample:
         If the payload is truncated or malformed.
     """
     return PoseSample(*_pose_fields(payload))
+
+
+def decode_point(payload: bytes) -> PointSample:
+    """Decode geometry_msgs/msg/PointStamped into a :class:`PointSample`.
+
+    Raises
+    ------
+    RecordingError
+        If the payload is truncated or malformed.
+    """
+    return PointSample(*_point_fields(payload))
+
+
+def decode_battery(payload: bytes) -> BatterySample:
+    """Decode sensor_msgs/msg/BatteryState into a :class:`BatterySample` (voltage, current,
+    percentage; the rest is dropped).
+
+    Raises
+    ------
+    RecordingError
+        If the payload is truncated or malformed.
+    """
+    return BatterySample(*_battery_fields(payload))
 
 
 def decode_odom(payload: bytes) -> OdomSample:
@@ -629,6 +809,24 @@ def actuator_sample_from_joint_state(
     return ActuatorSample(joint_state.stamp_ns, values), missing
 
 
+def decode_joint_state_sample(payload: bytes) -> JointStateSample:
+    """Decode sensor_msgs/msg/JointState into a :class:`JointStateSample` (names as sent).
+
+    Raises
+    ------
+    RecordingError
+        If the payload is truncated or malformed, or ``position`` is neither empty nor as
+        long as ``name`` (an empty one gives NaN values).
+    """
+    js = decode_joint_state(payload)
+    if js.position and len(js.position) != len(js.name):
+        raise _malformed(JOINT_STATE, f"{len(js.name)} names but {len(js.position)} positions")
+    try:
+        return JointStateSample(js.stamp_ns, js.name, js.position or (math.nan,) * len(js.name))
+    except ValueError as exc:
+        raise _malformed(JOINT_STATE, str(exc)) from None
+
+
 def decode_actuators(payload: bytes) -> ActuatorSample:
     """Decode sensor_msgs/msg/JointState into an :class:`ActuatorSample`, reordered by name.
 
@@ -689,6 +887,8 @@ _DECODERS: dict[str, Callable[[bytes], Sample]] = {
     ODOMETRY: decode_odom,
     STRING: decode_mode,
     CLOCK: decode_clock,
+    POINT_STAMPED: decode_point,
+    BATTERY_STATE: decode_battery,
 }
 
 

@@ -49,3 +49,11 @@ TOPIC_TYPES: Final = {
 REQUIRED_TOPICS: Final = (TOPIC_IMU, TOPIC_MAG, TOPIC_MOCAP_POSE, TOPIC_ACTUATORS)
 
 FLIGHT_MODES: Final = ("HOVER", "FT_A", "FT_B", "CRUISE", "ABORT")
+
+# Topics an imported recording may have beyond TOPIC_TYPES (docs/import.md):
+# a position-only motion capture (no attitude), and the battery.
+TOPIC_MOCAP_POSITION: Final = "/thor/mocap/position"
+IMPORT_TOPIC_TYPES: Final = {
+    TOPIC_MOCAP_POSITION: "geometry_msgs/msg/PointStamped",
+    TOPIC_BATTERY: "sensor_msgs/msg/BatteryState",
+}

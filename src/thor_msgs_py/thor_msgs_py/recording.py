@@ -22,13 +22,14 @@ from __future__ import annotations
 
 import bisect
 import functools
+import json
 import mmap
 import os
 import re
 import struct
 import warnings
 import zlib
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Final, Union, cast
@@ -59,6 +60,7 @@ __all__ = [
     "DEFAULT_CHUNK_SIZE", "METADATA_FILE", "ActuatorSeries", "GroundTruthSeries", "ImuSeries",
     "MagSeries", "ModeSeries", "PoseSeries", "Recording", "RecordingError", "RecordingWarning",
     "RecordingWriter", "RecoveryReport", "iter_raw", "read_recording", "recover",
+    "IMPORT_METADATA_NAME", "read_import_metadata", "write_import_metadata",
 ]
 
 PathLike = Union[str, "os.PathLike[str]"]
@@ -217,6 +219,7 @@ class RecordingWriter:
         self._topics: dict[str, _Topic] = {}
         self._schema_ids: dict[str, int] = {}
         self._count = 0
+        self._custom_data: dict[str, str] = {}  # metadata.yaml custom_data (write_import_metadata)
 
     # -- properties -------------------------------------------------------------------
     @property
@@ -325,7 +328,7 @@ class RecordingWriter:
                 message_count=self._count,
                 start_ns=min((e.first_ns for e in self._topics.values() if e.count), default=0),
                 end_ns=max((e.last_ns for e in self._topics.values() if e.count), default=0),
-            )])
+            )], custom_data=self._custom_data)
 
     def __enter__(self) -> RecordingWriter:
         return self
@@ -402,8 +405,12 @@ class _FileSummary:
     end_ns: int
 
 
-def _write_metadata(folder: Path, files: list[_FileSummary]) -> None:
-    """Write ``folder/metadata.yaml`` as rosbag2 (version 9) does, atomically."""
+def _write_metadata(folder: Path, files: list[_FileSummary],
+                    custom_data: Mapping[str, str] | None = None) -> None:
+    """Write ``folder/metadata.yaml`` as rosbag2 (version 9) does, atomically.
+
+    ``custom_data`` is rosbag2's string -> string map (None or empty: ``custom_data: null``).
+    """
     topics: dict[str, list[Any]] = {}
     for f in files:
         for topic, (type_name, type_hash, count) in f.topics.items():
@@ -447,7 +454,7 @@ def _write_metadata(folder: Path, files: list[_FileSummary]) -> None:
             }
             for f in files
         ],
-        "custom_data": None,
+        "custom_data": dict(custom_data) if custom_data else None,
         "ros_distro": ROS_DISTRO,
     }
     text = yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False,
@@ -455,6 +462,100 @@ def _write_metadata(folder: Path, files: list[_FileSummary]) -> None:
     tmp = folder / (METADATA_FILE + ".tmp")
     tmp.write_text(text, encoding="utf-8")
     os.replace(tmp, folder / METADATA_FILE)
+
+
+# =======================================================================================
+# Provenance of an imported recording (docs/import.md, "metadata").
+
+IMPORT_METADATA_NAME: Final = "thor_import"
+"""Name of the MCAP metadata record, and the ``custom_data`` key in metadata.yaml."""
+_JSON_KEYS: Final = "_json_keys"
+
+
+def write_import_metadata(writer: RecordingWriter, metadata: Mapping[str, Any]) -> None:
+    """Record the provenance of an imported recording in ``writer``'s recording.
+
+    Written twice, as the import contract asks: as an MCAP metadata record named
+    :data:`IMPORT_METADATA_NAME` (a string map: strings as they are, every other value as
+    JSON, and the key ``_json_keys`` listing which those are), and, for a folder, in ``metadata.yaml`` under ``custom_data`` as one JSON string
+    of the whole mapping (written when the writer closes). Call it once, before ``close``.
+
+    Parameters
+    ----------
+    writer : RecordingWriter
+        An open writer.
+    metadata : mapping of str to JSON-serialisable values
+        E.g. ``source_file``, ``mapping``, ``gaps``, ``channels``.
+
+    Raises
+    ------
+    ValueError
+        If the writer is closed, metadata was already written, or a value is not JSON.
+    """
+    mcap = writer._require_open()
+    if IMPORT_METADATA_NAME in writer._custom_data:
+        raise ValueError(f"{writer.mcap_path}: import metadata is written once")
+    try:
+        record = {str(k): v if isinstance(v, str) else json.dumps(v, allow_nan=False)
+                  for k, v in metadata.items()}
+        record[_JSON_KEYS] = json.dumps(sorted(str(k) for k, v in metadata.items()
+                                               if not isinstance(v, str)))
+        whole = json.dumps(dict(metadata), allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"import metadata is not JSON-serialisable: {exc}") from None
+    mcap.add_metadata(IMPORT_METADATA_NAME, record)
+    writer._custom_data[IMPORT_METADATA_NAME] = whole
+
+
+def read_import_metadata(path: PathLike) -> dict[str, Any] | None:
+    """The provenance of an imported recording, or None for one that was not imported.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A rosbag2 folder (read from ``metadata.yaml`` ``custom_data``, else from its MCAP
+        files) or a bare MCAP file (its metadata record).
+
+    Returns
+    -------
+    dict or None
+        The mapping given to :func:`write_import_metadata`, structured values decoded.
+
+    Raises
+    ------
+    RecordingError
+        If there is no recording at ``path`` or its metadata cannot be read.
+    """
+    root = Path(path)
+    problems: list[str] = []
+    files = _resolve(root, problems)
+    meta = root / METADATA_FILE
+    if root.is_dir() and meta.is_file():
+        try:
+            info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+            text = (info.get("custom_data") or {}).get(IMPORT_METADATA_NAME)
+            if text is not None:
+                value = json.loads(text)
+                if not isinstance(value, dict):
+                    raise ValueError("not a JSON object")
+                return value
+        except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError, ValueError) as exc:
+            raise RecordingError(f"{meta}: custom_data {IMPORT_METADATA_NAME} cannot be read "
+                                 f"({type(exc).__name__}: {exc})") from None
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    for f in files:
+        try:
+            with open(f, "rb") as stream:
+                for record in make_reader(stream).iter_metadata():
+                    if record.name == IMPORT_METADATA_NAME:
+                        data = dict(record.metadata)
+                        structured = set(json.loads(data.pop(_JSON_KEYS, "[]")))
+                        return {k: json.loads(v) if k in structured else v for k, v in data.items()}
+        except (OSError, McapError, struct.error, ValueError) as exc:
+            raise RecordingError(f"{f}: metadata records cannot be read ({exc})") from None
+    return None
 
 
 # =======================================================================================

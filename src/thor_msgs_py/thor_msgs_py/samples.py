@@ -43,6 +43,12 @@ def _stamp(value: int, cls: str) -> int:
 class ImuSample:
     """One IMU reading (``/thor/imu``), body frame ``thor/base_link``.
 
+    An axis the source does not measure is NaN (an imported spin-rate-only log has gyro
+    ``(nan, nan, omega_z)``). All three gyro axes NaN is written as
+    ``angular_velocity_covariance[0] = -1`` (REP 145: no rate), all three specific-force
+    axes NaN as ``linear_acceleration_covariance[0] = -1``; decoding a message with such a
+    flag gives NaN for that vector whatever the wire values.
+
     Attributes
     ----------
     stamp_ns : int
@@ -217,5 +223,93 @@ class ClockSample:
         object.__setattr__(self, "stamp_ns", _stamp(self.stamp_ns, "ClockSample"))
 
 
-Sample = Union[ImuSample, MagSample, PoseSample, ActuatorSample, OdomSample, ModeSample, ClockSample]
+@dataclass(frozen=True, slots=True)
+class JointStateSample:
+    """Commanded actuator values with the vehicle's own actuator names (``/thor/actuators``).
+
+    :class:`ActuatorSample` is THOR's six actuators in a fixed order; this is any vehicle's
+    (e.g. SAM's single ``motor``), as the vehicle description or an import mapping names them.
+
+    Attributes
+    ----------
+    stamp_ns : int
+        Time the command was issued, ns.
+    names : tuple of str
+        Actuator names, one per value, no duplicates.
+    positions : tuple of float
+        Commanded values in the order of ``names``: motors normalised throttle 0..1,
+        servos rad. NaN where a value is unknown.
+    """
+
+    stamp_ns: int
+    names: tuple[str, ...]
+    positions: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "stamp_ns", _stamp(self.stamp_ns, "JointStateSample"))
+        if isinstance(self.names, str) or not all(isinstance(n, str) for n in self.names):
+            raise ValueError(f"JointStateSample.names: expected a sequence of str, got {self.names!r}")
+        names = tuple(self.names)
+        if len(set(names)) != len(names):
+            raise ValueError(f"JointStateSample.names: duplicate names in {list(names)}")
+        set_(self, "names", names)
+        set_(self, "positions", _vector(self.positions, len(names), "positions", "JointStateSample"))
+
+
+@dataclass(frozen=True, slots=True)
+class PointSample:
+    """A motion-capture position without attitude (``/thor/mocap/position``), frame ``world``.
+
+    Attributes
+    ----------
+    stamp_ns : int
+        Time the sample was taken, ns.
+    position_m : tuple of 3 float
+        Position of the tracked point, world frame (ENU), m.
+    """
+
+    stamp_ns: int
+    position_m: Vec3
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "stamp_ns", _stamp(self.stamp_ns, "PointSample"))
+        object.__setattr__(self, "position_m",
+                           _vector(self.position_m, 3, "position_m", "PointSample"))
+
+
+@dataclass(frozen=True, slots=True)
+class BatterySample:
+    """One battery reading (``/thor/battery``, sensor_msgs/BatteryState).
+
+    Attributes
+    ----------
+    stamp_ns : int
+        Time the sample was taken, ns.
+    voltage_v : float
+        Pack voltage, V; NaN when not logged.
+    current_a : float
+        Current, A (ROS convention: negative while discharging); NaN when not logged.
+    percentage : float
+        Remaining charge as a fraction 0..1; NaN when not logged.
+    """
+
+    stamp_ns: int
+    voltage_v: float
+    current_a: float = float("nan")
+    percentage: float = float("nan")
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "stamp_ns", _stamp(self.stamp_ns, "BatterySample"))
+        for name in ("voltage_v", "current_a", "percentage"):
+            try:
+                set_(self, name, float(getattr(self, name)))
+            except (TypeError, ValueError):
+                raise ValueError(f"BatterySample.{name}: expected a float, "
+                                 f"got {getattr(self, name)!r}") from None
+
+
+Sample = Union[ImuSample, MagSample, PoseSample, ActuatorSample, OdomSample, ModeSample, ClockSample,
+               JointStateSample, PointSample, BatterySample]
 """Any sample the recording layer can encode."""
