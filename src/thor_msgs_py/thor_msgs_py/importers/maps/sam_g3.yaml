@@ -1,0 +1,39 @@
+# SAM, short wing: log generation G3 of the public repository Emmanuel555/Monocopter-OCP.
+# Every field below is described in ../shared/data/monocopter-ocp/README.md ("Fields");
+# nothing here is tuned to one file. MPC_robot/MPC_short_circle_* (2025-08-25) circles; logged
+# only while the trajectory mode was engaged (first sample already airborne).
+format: mat
+vehicle: SAM-short
+description: >-
+  SAM single-wing monocopter, short wing, G3 .mat logs (Monocopter_XYZ (N,6), ref_velocity, motor_cmd, motor_actual_cmd, cmd_bod_acc, stab_bod_acc). Mocap position
+  and the motor command; no attitude, no IMU or spin rate, no battery, no mode are logged.
+actuators: [motor]
+frames:
+  world: ENU   # the mocap world frame of the logs: z up (the floor reads 0.01-0.03 m)
+  body: FLU    # no body attitude is logged; body z is the spin axis, up in hover
+time:
+  field: Data_time   # host-PC clock, s since the control script started
+  unit: s
+channels:
+  position:
+    # Monocopter_XYZ[:, 0:3] is the mocap position (m). Columns 3:6 are a velocity estimate
+    # that lags by 1.0-1.2 s (1 Hz Butterworth): deliberately NOT imported.
+    x: {field: Monocopter_XYZ, index: 0, unit: m}
+    y: {field: Monocopter_XYZ, index: 1, unit: m}
+    z: {field: Monocopter_XYZ, index: 2, unit: m}
+  command:
+    # motor_actual_cmd: the single motor command sent, Crazyflie 16-bit thrust units,
+    # clipped by the controller to [10, 65500]; normalised throttle = / 65535.
+    motor: {field: motor_actual_cmd, scale: 1.5259021896696422e-05}
+free_flight:
+  # README: flight is motor command > 1000 (of 65535) together with z > 0.15 m.
+  command_above: {motor: 0.015259021896696422}   # = 1000 / 65535
+  z_above_m: 0.15
+  # The cyclic terms (at the spin frequency, one revolution 0.1-0.22 s) pull the command
+  # below 1000 for part of a revolution in flight: dips shorter than 0.3 s are kept.
+  bridge_s: 0.3
+  min_span_s: 0.5
+timing:
+  gap_factor: 10
+  gap_min_s: 0.1
+  jitter_factor: 2
