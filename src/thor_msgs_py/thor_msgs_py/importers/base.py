@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import Any
 
 import numpy as np
 
@@ -93,4 +94,5 @@ def index_array(values: np.ndarray, index: tuple[int, ...], what: str, path: str
         if i >= values.shape[axis]:
             raise ImportFailure(f"{path}: {what} has shape {values.shape}: index {list(index)} "
                                 f"is out of range")
-    return values[(slice(None), *index)]
+    key: tuple[Any, ...] = (slice(None), *index)
+    return values[key]

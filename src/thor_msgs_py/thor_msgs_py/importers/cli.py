@@ -27,8 +27,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--trim", default="free-flight", choices=("free-flight", "none"),
                    help="leave out what is not free flight by the mapping's rule (default), or nothing")
     p.add_argument("--require", action="append", default=[], metavar="CHANNEL",
-                   choices=("battery", "mode"),
-                   help="fail if this optional channel (battery, mode) is absent from the source")
+                   choices=("attitude", "onboard_attitude", "gyro", "accel", "battery", "mode"),
+                   help="fail if this channel, optional in the mapping, is absent from the source")
     p.add_argument("--dry-run", action="store_true", help="print the summary, write nothing")
     return p
 
@@ -40,9 +40,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         mapping = load_mapping(args.mapping)
-        optional = tuple(c for c in ("battery", "mode") if c not in args.require)
         result = import_log(args.source, mapping, None if args.dry_run else args.out,
-                            resample=args.resample, trim=args.trim, optional=optional)
+                            resample=args.resample, trim=args.trim, require=tuple(args.require))
     except ImportFailure as exc:
         print(f"thor-import: error: {exc}", file=sys.stderr)
         return 2

@@ -231,19 +231,22 @@ def resolve_channels(source: Source, mapping: Mapping, optional: tuple[str, ...]
     if len(cmd.t_ns) == 0 or not np.isfinite(cmd.values).any():
         raise ImportFailure(f"{source.path}: no command in the log ({', '.join(cmd.used.values())} "
                             "empty or all NaN); a log without commands cannot be diagnosed")
-    # Frames.
+    # Frames: the channel's own, else the mapping's.
+    def axes_for(name: str) -> tuple[np.ndarray, np.ndarray]:
+        return mapping.channel_frames.get(name, (mapping.world_axes, mapping.body_axes))
+
     if "position" in out:
-        out["position"].values = frames.to_our_vectors(mapping.world_axes, out["position"].values)
+        out["position"].values = frames.to_our_vectors(axes_for("position")[0], out["position"].values)
     for name in ("attitude", "onboard_attitude"):
         if name in out:
-            out[name].values = frames.to_our_attitude(mapping.world_axes, mapping.body_axes,
-                                                      out[name].values)
+            out[name].values = frames.to_our_attitude(*axes_for(name), out[name].values)
     for name in ("gyro", "accel"):
         if name in out:
             ch = out[name]
+            body_axes = axes_for(name)[1]
             src_present = np.array([a in ch.present for a in _VECTOR_AXES])
-            ch.values = frames.to_our_vectors(mapping.body_axes, ch.values)
-            m = mapping.body_axes.T
+            ch.values = frames.to_our_vectors(body_axes, ch.values)
+            m = body_axes.T
             ch.present = tuple(a for i, a in enumerate(_VECTOR_AXES)
                                if src_present[np.flatnonzero(m[i])].all())
     if mapping.mode is not None:
@@ -584,8 +587,7 @@ def _missing(present: dict[str, Any]) -> list[str]:
 
 
 def import_log(source_path: str, mapping: Mapping, out: str | None, *, resample: str = "keep",
-               trim: str = "free-flight", optional: tuple[str, ...] = ("battery", "mode"),
-               ) -> ImportResult:
+               trim: str = "free-flight", require: tuple[str, ...] = ()) -> ImportResult:
     """Import ``source_path`` with ``mapping`` into the recording ``out`` (None: dry run).
 
     Parameters
@@ -594,8 +596,8 @@ def import_log(source_path: str, mapping: Mapping, out: str | None, *, resample:
         ``keep`` (the source's stamps) or ``uniform:RATE_HZ``.
     trim : str
         ``free-flight`` (the mapping's rule) or ``none``.
-    optional : tuple of str
-        Channels that may be absent from the source without an error.
+    require : tuple of str
+        Channels that must be present even though the mapping lists them as optional.
 
     Raises
     ------
@@ -608,6 +610,7 @@ def import_log(source_path: str, mapping: Mapping, out: str | None, *, resample:
     if out is not None and Path(out).exists() and (not Path(out).is_dir() or any(Path(out).iterdir())):
         raise ImportFailure(f"{out}: exists; a recording is never overwritten")
     source = open_source(source_path, mapping)
+    optional = tuple(c for c in mapping.optional if c not in require)
     channels, problems = resolve_channels(source, mapping, optional)
     problems = source.problems + problems
     line = analyse(channels, mapping, trim)

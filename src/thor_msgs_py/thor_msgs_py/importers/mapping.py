@@ -39,6 +39,10 @@ UNITS: dict[str, tuple[str, float]] = {
     "1": ("dimensionless", 1.0), "percent": ("dimensionless", 0.01),
 }
 
+_SI_UNIT = {"length": "m", "time": "s", "angle": "rad", "rate": "rad/s", "acceleration": "m/s2",
+            "voltage": "V", "current": "A", "dimensionless": "1"}
+"""The unit a field has when the mapping gives none: the SI unit of the channel's dimension."""
+
 # channel -> dimensions its fields may have
 _DIMENSIONS = {
     "position": ("length",), "attitude": ("dimensionless",), "onboard_attitude": ("dimensionless",),
@@ -158,9 +162,11 @@ class Mapping:
     time_field: FieldSpec | None  # tables: the time column
     time_stamp: str  # ros2bag: "source" or "log"
     channels: dict[str, dict[str, Choice]]
+    channel_frames: dict[str, tuple[np.ndarray, np.ndarray]]  # per-channel (world, body) axes
     mode: ModeSpec | None
     free_flight: FreeFlight | None
     timing: Timing
+    optional: tuple[str, ...] = ()  # channels that may be absent from a source
     raw: dict[str, Any] = field(repr=False, default_factory=dict)
 
 
@@ -220,7 +226,7 @@ class _Loader:
         table = fmt in ("mat", "csv")
         d = self.keys(node, where, ("field",) if table else ("stream", "field"),
                       ("index", "unit", "scale", "offset", "sign", "reject_above", "reject_below"))
-        unit = d.get("unit", "1")
+        unit = d.get("unit", _SI_UNIT[dims[0]])
         if unit not in UNITS:
             raise self.fail(f"{where}.unit", f"unknown unit {unit!r} (known: {', '.join(UNITS)})")
         if UNITS[unit][0] not in dims:
@@ -289,7 +295,7 @@ def parse_mapping(data: Any, source: str) -> Mapping:
     """
     ld = _Loader(source)
     top = ld.keys(data, "mapping", ("format", "vehicle", "actuators", "channels"),
-                  ("description", "frames", "time", "free_flight", "timing"))
+                  ("description", "frames", "time", "free_flight", "timing", "optional"))
     fmt = top["format"]
     if fmt not in FORMATS:
         raise ld.fail("format", f"unknown format {fmt!r} (known: {', '.join(FORMATS)})")
@@ -320,12 +326,18 @@ def parse_mapping(data: Any, source: str) -> Mapping:
     ch = ld.keys(top["channels"], "channels", ("command",),
                  ("position", "attitude", "onboard_attitude", "gyro", "accel", "battery", "mode"))
     channels: dict[str, dict[str, Choice]] = {}
+    channel_frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for name, axes in _CHANNEL_AXES.items():
         if name not in ch:
             continue
         where = f"channels.{name}"
-        d = ld.keys(ch[name], where, _REQUIRED_AXES[name],
-                    tuple(a for a in axes if a not in _REQUIRED_AXES[name]))
+        d = dict(ld.keys(ch[name], where, _REQUIRED_AXES[name],
+                         tuple(a for a in axes if a not in _REQUIRED_AXES[name])
+                         + (("frames",) if name != "battery" else ())))
+        if "frames" in d:  # this channel's own frames (a mocap in ENU beside a PX4 in NED)
+            fr = ld.keys(d.pop("frames"), f"{where}.frames", (), ("world", "body"))
+            channel_frames[name] = (ld.axes(fr.get("world", frames.get("world", "ENU")), f"{where}.frames.world"),
+                                    ld.axes(fr.get("body", frames.get("body", "FLU")), f"{where}.frames.body"))
         if not d:
             raise ld.fail(where, "no field mapped")
         channels[name] = {
@@ -373,10 +385,15 @@ def parse_mapping(data: Any, source: str) -> Mapping:
     timing = Timing(**{k: ld.positive(v, f"timing.{k}") for k, v in tm.items()})
     if timing.jitter_factor <= 1.0:
         raise ld.fail("timing.jitter_factor", f"must exceed 1, got {timing.jitter_factor}")
-    return Mapping(source=source, format=fmt, vehicle=vehicle,
+    optional = top.get("optional", [])
+    known = tuple(_CHANNEL_AXES) + ("mode",)
+    if not isinstance(optional, list) or not all(o in known and o not in ("position",) for o in optional):
+        raise ld.fail("optional", f"expected a list of channels among {', '.join(k for k in known if k != 'position')}, "
+                                  f"got {optional!r}")
+    return Mapping(source=source, format=fmt, vehicle=vehicle, optional=tuple(optional),
                    description=str(top.get("description", "")), actuators=tuple(actuators),
                    world_axes=world, body_axes=body, time_field=time_field, time_stamp=time_stamp,
-                   channels=channels, mode=mode, free_flight=free, timing=timing,
+                   channels=channels, channel_frames=channel_frames, mode=mode, free_flight=free, timing=timing,
                    raw=_jsonable(data))
 
 

@@ -3,7 +3,9 @@
 Foreign schemas are decoded from the bag itself: MCAP files through the mcap reader and
 mcap-ros2-support's dynamic decoder (the ros2msg schema text in the file), sqlite3 bags
 through rosbags' AnyReader (the definitions the bag stores). A stream is a topic; fields
-are message paths: ``pose.position.x``, ``position[2]``, ``q[0]``.
+are message paths: ``pose.position.x``, ``position[2]``, ``q[0]``, and for a JointState
+``position[name=esc_left]`` (the element of ``position`` at the index of ``esc_left`` in
+``name``, looked up in every message).
 
 Stamps (mapping ``time.stamp``): ``source`` (default) takes ``header.stamp`` if the message
 has a header, else a PX4 ``timestamp_sample`` / ``timestamp`` field (µs, the PX4 clock),
@@ -23,7 +25,7 @@ import yaml  # type: ignore[import-untyped]
 from thor_msgs_py.importers.base import Source
 from thor_msgs_py.importers.mapping import FieldSpec, ImportFailure
 
-_STEP = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)")
+_STEP = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[(?:\d+|name=[^\]]+)\])*)")
 
 
 def _children(msg: Any) -> list[str] | None:
@@ -44,11 +46,13 @@ def get_path(msg: Any, path: str) -> Any:
         names = _children(cur)
         if names is None or m.group(1) not in names:
             raise KeyError(path)
-        cur = getattr(cur, m.group(1))
-        for i in re.findall(r"\[(\d+)\]", m.group(2)):
+        parent, cur = cur, getattr(cur, m.group(1))
+        for i in re.findall(r"\[([^\]]+)\]", m.group(2)):
             try:
+                if i.startswith("name="):  # a JointState element by its name
+                    i = str(list(getattr(parent, "name")).index(i[5:]))
                 cur = cur[int(i)]
-            except (IndexError, TypeError):
+            except (IndexError, TypeError, ValueError, AttributeError):
                 raise KeyError(path) from None
     return cur
 
