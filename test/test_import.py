@@ -682,5 +682,5 @@ def test_sam_g4_position_only_columns_and_spin_sign() -> None:
         assert np.array_equal(channels["position"].values, xyz[:, :3])
         gz = channels["gyro"].values[:, 2]
         assert np.nanmax(np.abs(gz)) <= 300 and np.isnan(channels["gyro"].values[:, :2]).all()
-        rate, _yaw, _amp = wobble(f)
+        rate, _yaw, _amp, _ccw = wobble(f)
         assert np.sign(np.nanmedian(gz)) == np.sign(rate), f.name

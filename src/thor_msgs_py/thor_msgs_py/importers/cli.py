@@ -45,6 +45,11 @@ def main(argv: list[str] | None = None) -> int:
     except ImportFailure as exc:
         print(f"thor-import: error: {exc}", file=sys.stderr)
         return 2
+    except (OSError, ValueError, KeyError, IndexError, TypeError) as exc:
+        # A reader library failing on input it could not parse: still one line, naming it.
+        print(f"thor-import: error: {args.source}: cannot import ({type(exc).__name__}: {exc})",
+              file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("thor-import: interrupted", file=sys.stderr)
         return 130

@@ -18,6 +18,7 @@ the G4 mappings.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,15 +72,25 @@ def survey(folder: Path) -> list[Row]:
     return rows
 
 
-def table(rows: list[Row], markdown: bool) -> str:
-    head = ["file", "gen", "vehicle", "log s", "kept free-flight s", "spans", "gaps",
-            "jitter intervals", "channels"]
+def readme_flying(folder: Path) -> dict[str, float]:
+    """The README's "flying" figure per file path (for the cross-check column), if any."""
+    readme = folder / "README.md"
+    if not readme.is_file():
+        return {}
+    rows = re.findall(r"- `([^`]+\.mat)` \([^)]*\) [^;]*; log [\d.]+ s, flying ([\d.]+) s",
+                      readme.read_text(encoding="utf-8"))
+    return {path: float(fly) for path, fly in rows}
+
+
+def table(rows: list[Row], markdown: bool, flying: dict[str, float]) -> str:
+    head = ["file", "gen", "vehicle", "log s", "kept free-flight s", "README flying s", "spans",
+            "gaps", "jitter intervals", "channels"]
     lines = []
     if markdown:
         lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         if r.result is None:
-            cells = [Path(r.file).name, r.generation, "-", "-", "-", "-", "-", "-", f"error: {r.error}"]
+            cells = [Path(r.file).name, r.generation, "-", "-", "-", "-", "-", "-", "-", f"error: {r.error}"]
         else:
             m = r.result.metadata
             gaps = sum(d["gaps"] for d in m["jitter"].values())
@@ -88,15 +99,18 @@ def table(rows: list[Row], markdown: bool) -> str:
             chans = ["position"] if ch["position"] else []
             chans += [f"gyro {''.join(ch['gyro'])}"] if ch["gyro"] else []
             chans += ["command"]
+            fly = flying.get(r.file)
             cells = [Path(r.file).name, r.generation, m["vehicle"], f"{m['log_s']:.1f}",
-                     f"{m['kept_s']:.1f}", str(len(m["kept"])), str(gaps), str(jitter),
+                     f"{m['kept_s']:.1f}", "-" if fly is None else f"{fly:.1f}",
+                     str(len(m["kept"])), str(gaps), str(jitter),
                      ", ".join(chans)]
         lines.append("| " + " | ".join(cells) + " |" if markdown else "  ".join(cells))
     return "\n".join(lines)
 
 
-def wobble(path: Path) -> tuple[float, float, float]:
-    """(signed wobble rate about z up rad/s, median yawrate rad/s or NaN, amplitude m)."""
+def wobble(path: Path) -> tuple[float, float, float, float]:
+    """(signed wobble rate about z up rad/s, median yawrate rad/s or NaN, amplitude m,
+    fraction of time the 1 Hz low-passed position (the trajectory) turns counter-clockwise)."""
     import numpy as np
     import scipy.io
     from scipy.signal import butter, sosfiltfilt
@@ -110,7 +124,10 @@ def wobble(path: Path) -> tuple[float, float, float]:
     xh, yh = sosfiltfilt(sos, x), sosfiltfilt(sos, y)
     rate = float(np.polyfit(tu, np.unwrap(np.arctan2(yh, xh)), 1)[0])
     yaw = d["yawrate"].ravel() if "yawrate" in d else np.array([np.nan])
-    return rate, float(np.median(yaw[~(yaw > 300)])), float(np.median(np.hypot(xh, yh)))
+    low = butter(2, 1.0, fs=250.0, output="sos")
+    xl, yl = sosfiltfilt(low, x), sosfiltfilt(low, y)
+    ccw = float(np.mean(xl * np.gradient(yl, tu) - yl * np.gradient(xl, tu) > 0))
+    return rate, float(np.median(yaw[~(yaw > 300)])), float(np.median(np.hypot(xh, yh))), ccw
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -126,20 +143,21 @@ def main(argv: list[str] | None = None) -> int:
         print(f"survey: error: {args.folder}: not a folder", file=sys.stderr)
         return 2
     if args.spin:
-        print("| file | gen | wobble rate about z up (rad/s) | median yawrate (rad/s) | wobble amplitude (cm) |")
-        print("|---|---|---|---|---|")
+        print("| file | gen | wobble rate about z up (rad/s) | median yawrate (rad/s) | wobble amplitude (cm) "
+              "| trajectory turns counter-clockwise (fraction of time) |")
+        print("|---|---|---|---|---|---|")
         for path in sorted(args.folder.rglob("*.mat")):
             gen = sam_generation(path)
             if gen in ("G3", "G4"):
-                rate, yaw, amp = wobble(path)
+                rate, yaw, amp, ccw = wobble(path)
                 print(f"| {path.name} | {gen} | {rate:+.1f} ({'counter-clockwise' if rate > 0 else 'clockwise'}) "
-                      f"| {yaw:.1f} | {100 * amp:.1f} |")
+                      f"| {yaw:.1f} | {100 * amp:.1f} | {ccw:.2f} |")
         return 0
     rows = survey(args.folder)
     if not rows:
         print(f"survey: error: {args.folder}: no .mat file in it", file=sys.stderr)
         return 2
-    print(table(rows, args.markdown))
+    print(table(rows, args.markdown, readme_flying(args.folder)))
     return 1 if any(r.result is None for r in rows) else 0
 
 
