@@ -330,6 +330,31 @@ def _make_csv(path: Path) -> None:
     path.write_text("\n".join(rows) + "\n")
 
 
+def test_nan_spans_are_trimmed_as_such_and_n_by_1_columns_read(tmp_path: Path) -> None:
+    import scipy.io
+
+    t = np.arange(0.0, 6.0, 0.01)
+    z = np.where(t > 0.5, 1.0, 0.0)
+    z[(t > 2.0) & (t < 3.0)] = np.nan  # tracking lost for a second
+    scipy.io.savemat(tmp_path / "n.mat", {"time": t[:, None], "pos": np.column_stack([t, t, z]),
+                                          "thr": np.full((len(t), 1), 0.5)})
+    mapping = parse_mapping(yaml.safe_load("""
+format: mat
+vehicle: v
+actuators: [motor]
+time: {field: time}
+channels:
+  position: {x: {field: pos, index: 0}, y: {field: pos, index: 1}, z: {field: pos, index: 2}}
+  command: {motor: thr}
+free_flight: {command_above: {motor: 0.1}, z_above_m: 0.15, min_span_s: 0.5}
+"""), "inline")
+    res = import_log(str(tmp_path / "n.mat"), mapping, None)
+    assert [r for _a, _b, r in res.metadata["trimmed"]] == ["on the ground, motor on", "no data (NaN)"]
+    nan_span = res.metadata["trimmed"][1]
+    assert nan_span[0] == pytest.approx(2.0, abs=0.011) and nan_span[1] == pytest.approx(3.0, abs=0.011)
+    assert len(res.metadata["kept"]) == 2 and res.counts[names.TOPIC_MOCAP_POSITION] > 400
+
+
 def test_csv_units_frames_and_uniform_resampling(tmp_path: Path) -> None:
     src = tmp_path / "log.csv"
     _make_csv(src)

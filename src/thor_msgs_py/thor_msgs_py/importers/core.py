@@ -177,7 +177,7 @@ def _read_group(source: Source, mapping: Mapping, name: str, group: dict[str, Ch
     base_axis = next(iter(picked))
     t0, raw0 = source.read(picked[base_axis])
     base_stream = source.stream_of(picked[base_axis])
-    t_ns, order = t0, None
+    t_ns = t0
     cols = np.full((len(t0), len(axes)), np.nan)
     for axis, spec in picked.items():
         t, raw = (t0, raw0) if axis == base_axis else source.read(spec)
@@ -189,7 +189,6 @@ def _read_group(source: Source, mapping: Mapping, name: str, group: dict[str, Ch
     t_ns, cols, dropped = _increasing(t_ns, cols)
     if dropped:
         problems.append(f"{base_stream}: {dropped} samples with a repeated or earlier stamp dropped")
-    del order
     return Channel(name, base_stream, axes, tuple(a for a in axes if a in picked), t_ns, cols,
                    {a: s.describe() for a, s in picked.items()})
 
@@ -292,10 +291,13 @@ class Timeline:
         return self.log_span[1] - self.log_span[0]
 
 
-def _condition_spans(ch: Channel, column: int, above: float, gaps: timing.Spans) -> timing.Spans:
+def _condition_spans(ch: Channel, column: int, above: float, gaps: timing.Spans
+                     ) -> tuple[timing.Spans, timing.Spans]:
+    """(spans where the column is above ``above``, spans where it is NaN)."""
+    v = ch.values[:, column]
     with np.errstate(invalid="ignore"):
-        ok = ch.values[:, column] > above
-    return timing.where_true(ch.t, ok, gaps)
+        ok = v > above
+    return timing.where_true(ch.t, ok, gaps), timing.where_true(ch.t, np.isnan(v), gaps)
 
 
 def analyse(channels: dict[str, Channel], mapping: Mapping, trim: str) -> Timeline:
@@ -323,16 +325,20 @@ def analyse(channels: dict[str, Channel], mapping: Mapping, trim: str) -> Timeli
     cmd = channels["command"]
     gaps_of = {s: streams[s].gaps for s in streams}
     conds: list[tuple[str, timing.Spans]] = []
+    nans: timing.Spans = []
     for act, thr in free.command_above.items():
-        conds.append(("motor off", _condition_spans(cmd, mapping.actuators.index(act), thr,
-                                                    gaps_of[cmd.stream])))
+        ok, nan = _condition_spans(cmd, mapping.actuators.index(act), thr, gaps_of[cmd.stream])
+        conds.append(("motor off", ok))
+        nans += nan
     text = " AND ".join(f"{a} > {v:g}" for a, v in free.command_above.items())
     if free.z_above_m is not None:
         pos = channels.get("position")
         if pos is None:
             raise ImportFailure(f"{mapping.source}: free_flight.z_above_m needs a position, "
                                 "and the source has none")
-        conds.append(("on the ground", _condition_spans(pos, 2, free.z_above_m, gaps_of[pos.stream])))
+        ok, nan = _condition_spans(pos, 2, free.z_above_m, gaps_of[pos.stream])
+        conds.append(("on the ground", ok))
+        nans += nan
         text += f" AND z > {free.z_above_m:g} m"
     flight = whole
     for _label, spans in conds:
@@ -341,20 +347,21 @@ def analyse(channels: dict[str, Channel], mapping: Mapping, trim: str) -> Timeli
     kept, short = timing.drop_short(timing.subtract(flight, gaps), free.min_span_s)
     text += (f"; dips shorter than {free.bridge_s:g} s bridged; gaps cut out; spans shorter than "
              f"{free.min_span_s:g} s dropped")
-    trimmed = _reasons(timing.subtract(whole, kept), conds, gaps, short,
+    trimmed = _reasons(timing.subtract(whole, kept), conds, gaps, timing.merge(nans), short,
                        max(free.bridge_s, 0.25), free.min_span_s)
     return Timeline(streams, (t0, t1), gaps, kept, trimmed, text, gap_text)
 
 
 def _reasons(spans: timing.Spans, conds: list[tuple[str, timing.Spans]], gaps: timing.Spans,
-             short: timing.Spans, absorb_s: float, min_span_s: float) -> list[tuple[float, float, str]]:
+             nans: timing.Spans, short: timing.Spans, absorb_s: float, min_span_s: float
+             ) -> list[tuple[float, float, str]]:
     """Split the trimmed spans where the reason changes; absorb pieces under ``absorb_s``."""
     out: list[tuple[float, float, str]] = []
     for a, b in spans:
         cuts = {a, b}
         for _label, sp in conds:
             cuts |= {x for s in sp for x in s if a < x < b}
-        cuts |= {x for s in gaps + short for x in s if a < x < b}
+        cuts |= {x for s in gaps + short + nans for x in s if a < x < b}
         edges = sorted(cuts)
         pieces: list[list[Any]] = []
         for lo, hi in zip(edges[:-1], edges[1:]):
@@ -363,6 +370,8 @@ def _reasons(spans: timing.Spans, conds: list[tuple[str, timing.Spans]], gaps: t
             failed = {label for label, sp in conds if not inside(sp)}
             if inside(gaps):
                 why = "gap (no samples)"
+            elif inside(nans):
+                why = "no data (NaN)"
             elif failed == {"motor off", "on the ground"}:
                 why = "motor off, on the ground"
             elif failed == {"motor off"}:

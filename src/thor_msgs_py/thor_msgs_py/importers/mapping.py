@@ -312,7 +312,7 @@ def parse_mapping(data: Any, source: str) -> Mapping:
     if fmt in ("mat", "csv"):
         if "time" not in top:
             raise ld.fail("mapping", f"missing key 'time' (a {fmt} log needs its time column)")
-        t = ld.keys(top["time"], "time", ("field",), ("unit", "scale", "offset"))
+        t = ld.keys(top["time"], "time", ("field",), ("index", "unit", "scale", "offset"))
         time_field = ld._one_field(t, "time", fmt, _DIMENSIONS["time"])
     elif "time" in top:
         if fmt == "ulog":

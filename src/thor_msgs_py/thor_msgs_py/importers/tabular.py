@@ -29,6 +29,11 @@ class TableSource(Source):
                                 f"not in the file; it has: {', '.join(self.fields('table'))}")
         t = self._per_sample(spec.field, columns[spec.field], None)
         t = index_array(t, spec.index, spec.field, path) if t.ndim > 1 else t
+        if t.ndim == 2 and t.shape[1] == 1:
+            t = t[:, 0]  # an (N, 1) column
+        if t.ndim != 1:
+            raise ImportFailure(f"{path}: the time column {spec.field!r} has shape {t.shape}; "
+                                "give time.index")
         t_s = spec.convert(t)
         if len(t_s) == 0:
             raise ImportFailure(f"{path}: the time column {spec.field!r} is empty")
@@ -65,6 +70,8 @@ class TableSource(Source):
             raise ImportFailure(f"{self.path}: {spec.field} has {v.shape[0]} samples, the time "
                                 f"column {self.n}; not a per-sample column")
         v = index_array(v, spec.index, spec.field, self.path)
+        if v.ndim == 2 and v.shape[1] == 1:
+            v = v[:, 0]  # an (N, 1) column
         if v.dtype.kind not in "biuf":
             if v.dtype.kind in "US":
                 return self.t_ns, v
