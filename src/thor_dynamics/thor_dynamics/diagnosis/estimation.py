@@ -299,7 +299,15 @@ def identifiable(w: Whitened, names: Sequence[str], bounds: np.ndarray, base_fix
         se = marginal_se(w, cand, prior)[j]
         if np.isfinite(se) and z * se < bounds[j]:
             fixed_now = cand
-    return fixed_now
+    # a parameter freed later can take the information of one freed before: drop, one at a
+    # time, the one furthest from its bound until every kept one is identifiable with the others
+    while True:
+        se = marginal_se(w, fixed_now, prior)
+        ratios = [(z * se[j] / bounds[j], j) for j in order if not fixed_now[j]]
+        bad = [(r, j) for r, j in ratios if not (np.isfinite(r) and r < 1.0)]
+        if not bad:
+            return fixed_now
+        fixed_now[max(bad)[1]] = True
 
 
 # ----------------------------------------------------------------------------- held out

@@ -41,7 +41,7 @@ from thor_msgs_py.recording import RecordingError, iter_raw
 
 from ..monocopter import MonocopterDescription
 
-TOPIC_POSITION = "/thor/mocap/position"
+TOPIC_POSITION = names.TOPIC_MOCAP_POSITION
 READ_TOPICS = (names.TOPIC_MOCAP_POSE, TOPIC_POSITION, names.TOPIC_IMU, names.TOPIC_ACTUATORS, names.TOPIC_BATTERY,
                names.TOPIC_MODE)
 CHANNELS = ("force_x_world", "force_y_world", "force_z_world", "torque_x_body", "torque_y_body", "torque_z_body")
@@ -217,19 +217,12 @@ class _Streams:
     counts: dict = field(default_factory=dict)
 
 
-def _typestore() -> Any:
-    from rosbags.typesys import Stores, get_typestore
-
-    return get_typestore(Stores.ROS2_JAZZY)
-
-
 def read_streams(path: str | Path, actuator_names: tuple[str, ...]) -> _Streams:
     """Decode the topics the diagnosis uses (never the ground truth, never the magnetometer)."""
     path = Path(path)
     if not path.exists():
         raise DiagnosisInputError(f"recording {str(path)!r}: no such file or folder")
     s = _Streams()
-    ts: Any = None
     want = set(READ_TOPICS)
     try:
         for topic, type_name, log_ns, payload in iter_raw(path):
@@ -240,10 +233,8 @@ def read_streams(path: str | Path, actuator_names: tuple[str, ...]) -> _Streams:
                 pp = cdr.decode_pose(payload)
                 s.pos.append((pp.stamp_ns, *pp.position_m, *pp.quaternion_wxyz))
             elif topic == TOPIC_POSITION:
-                ts = ts or _typestore()
-                m = ts.deserialize_cdr(payload, "geometry_msgs/msg/PointStamped")
-                st = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-                s.pos.append((st, m.point.x, m.point.y, m.point.z, math.nan, math.nan, math.nan, math.nan))
+                pt = cdr.decode_point(payload)
+                s.pos.append((pt.stamp_ns, *pt.position_m, math.nan, math.nan, math.nan, math.nan))
             elif topic == names.TOPIC_IMU:
                 im = cdr.decode_imu(payload)
                 s.imu.append((im.stamp_ns, *im.gyro_rad_s, *im.specific_force_m_s2))
@@ -256,10 +247,8 @@ def read_streams(path: str | Path, actuator_names: tuple[str, ...]) -> _Streams:
                         row[actuator_names.index(nm)] = float(v)
                 s.act.append((js.stamp_ns, *row))
             elif topic == names.TOPIC_BATTERY:
-                ts = ts or _typestore()
-                m = ts.deserialize_cdr(payload, "sensor_msgs/msg/BatteryState")
-                st = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-                s.battery.append((st, float(m.voltage)))
+                bt = cdr.decode_battery(payload)
+                s.battery.append((bt.stamp_ns, float(bt.voltage_v)))
             elif topic == names.TOPIC_MODE:
                 s.mode.append((log_ns, cdr.decode_mode(payload, log_ns).mode))
     except RecordingError as exc:
@@ -282,10 +271,8 @@ def read_streams(path: str | Path, actuator_names: tuple[str, ...]) -> _Streams:
 
 def read_provenance(path: str | Path) -> dict | None:
     """The import metadata of a recording imported from a real log (docs/import.md), or None."""
-    try:
-        from thor_msgs_py.recording import read_import_metadata  # type: ignore[attr-defined]
-    except ImportError:
-        return None
+    from thor_msgs_py.recording import read_import_metadata
+
     try:
         meta = read_import_metadata(path)
     except (RecordingError, OSError, ValueError):

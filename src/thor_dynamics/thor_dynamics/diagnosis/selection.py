@@ -200,6 +200,8 @@ class Selector:
             res = pr.target - np.einsum("nck,k->nc", pr.columns, fit.params)
             self.noise = {c: ArNoise.fit(res[:, c], pr.mask, self.s.ar_order_max) for c in pr.channels}
             w = whiten_problem(pr, self.noise)
+            # which calibration parameters the flight identifies, judged under the noise model
+            self._base_fixed = identifiable(w, pr.names, bounds, fixed0, order, pr.prior)
         self.recal = solve(w, pr.names, fixed=self._base_fixed, prior=pr.prior)
         self.recal_white = w
         not_ident = [st.calib[j].name for j in order if self._base_fixed[j]]
