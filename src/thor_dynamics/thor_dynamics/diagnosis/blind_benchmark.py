@@ -1,18 +1,27 @@
-"""``thor-blind-benchmark``: hidden effects drawn at random, the diagnosis run blind.
+"""``thor-blind-benchmark``: concealed effects, drawn at their own detection limits, diagnosed blind.
 
-Each case simulates a ``lift_test`` (omega_z steps near the ground, hand-launched) of the
-Spartan with the full model plus effects from :mod:`.truth_effects` (written apart from the
-candidate library), at magnitudes of 1.5-3x a level near the detection limit, some only
-briefly active (a 6 s window), some two at once, and parameter-error decoys (the truth's
-k_wd, k_wl, k_dd off by up to 15 %, nothing missing), and cyclic-hover null cases
-(``hover_box`` of thor_control: the position hold with the once-per-revolution flap
-cyclic, nothing hidden; diagnosed against the full model and also the base model, which
-may name only physics the truth has and the base lacks). The diagnosis gets the recording
-and the nominal vehicle only, and the full model as the model under test.
+What "concealed" means here, measurably:
 
-Prints: detection rate, false naming on null and decoy cases, the confusion matrix,
-median parameter error of the named effects, equation-error gain on held-out blocks,
-and the wall time.
+* each effect flies the closed loop that would hide it: the position-hold hover
+  (``hover_box``: flaps as the electronic swashplate) for horizontal and tilt effects, the
+  omega_z steps near the ground (``lift_test``) for vertical and actuator effects;
+* its flight never tilts past 0.1 rad nor leaves the 1.5 x 1.5 m box, and its visible
+  imprint (mean position offset, attitude trim, throttle trim, omega_z error: the largest
+  shift against the null flights, in units of their spread) is at most 5; cases beyond that
+  are reported as not concealed and left out of the power figures;
+* its magnitude is drawn in units of its own **detection limit on that flight**, log-uniform
+  over 1-10x: the magnitude at which the likelihood ratio of the effect's true signature,
+  evaluated on the null twin of the flight (same seed, same imperfections, no effect) and
+  whitened by the diagnosis's own noise model, projected off the recalibration and nuisance
+  columns, equals the naming bar (``alpha_name``) of its candidate. An efficient estimator
+  names an effect at 1x about half the time and at 3x almost always;
+* nulls are realistic: every flight, null twin included, has small imperfections within a
+  manufacturing spec (CoM offset, thrust asymmetry, rotor-speed mismatch, k_wl and k_wd off
+  by a few percent) and the simulated sensors' turn-on biases within spec.
+
+Seeds are split: :data:`TUNING_SEEDS` (the thresholds of :class:`.selection.Settings` were
+chosen on them) and :data:`HELDOUT_SEEDS` (frozen, run once at the end, never used to change
+a threshold). Prints the per-family power summary; writes JSON and PNG power curves.
 """
 from __future__ import annotations
 
@@ -23,310 +32,534 @@ import shutil
 import sys
 import tempfile
 import time
-from dataclasses import replace
+import zlib
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
+from scipy.stats import chi2 as chi2_dist
 
 from ..model import ModelOptions
+from ..monocopter import from_thor
 from ..params import VehicleParams, load_vehicle
-from ..scenarios import run_scenario
-from ..sensors import SensorSuite
 from . import truth_effects as te
-from .analysis import Settings
+from .flight import CHANNELS, load, rotations
+from .library import by_name
+from .selection import Selector, Settings
+from .setup import Setup
 from .tool import diagnose
 
-EFFECTS = ("wind", "com_offset", "thrust_asymmetry", "motor_lag", "precession_mismatch", "imu_bias", "time_offset")
-#: Candidate names (and families) that count as naming each truth effect.
-ACCEPT = {
-    "wind": {"constant_wind"},
-    "com_offset": {"com_offset", "products_of_inertia"},
-    "thrust_asymmetry": {"thrust_asymmetry"},
-    "motor_lag": {"motor_lag"},
-    "precession_mismatch": {"precession_mismatch"},
-    "imu_bias": {"imu_bias"},
-    "time_offset": {"time_offset"},
-}
+#: Seeds on which the decision rules were chosen.
+TUNING_SEEDS = tuple(range(101, 113))
+#: Frozen held-out seeds: run once at the end, reported beside the tuning figure.
+HELDOUT_SEEDS = tuple(range(9001, 9013))
+DURATION_S = 20.0
+#: Magnitudes in detection-limit units, log-uniform over this range.
+MAGNITUDE_RANGE = (1.0, 10.0)
+MAX_TILT_RAD = 0.1
+BOX_M = 1.5
+MAX_IMPRINT = 5.0
 
 
-#: The wrench channels in which each effect's residual shows (for "located, not named").
-CHANNEL_OF = {
-    "wind": {"force_x_world", "force_y_world"},
-    "com_offset": {"torque_x_body", "torque_y_body"},
-    "thrust_asymmetry": {"torque_x_body", "torque_y_body"},
-    "precession_mismatch": {"torque_x_body", "torque_y_body"},
-    "motor_lag": {"torque_z_body"},
-    "time_offset": {"torque_z_body"},
-    "imu_bias": set(),
-}
+@dataclass(frozen=True)
+class Family:
+    """One kind of hidden effect: where it flies, how it is made, what names it."""
+
+    name: str
+    scenario: str
+    accept: frozenset
+    #: Candidates that share its signature in this scenario (naming it with them is "within an ambiguity").
+    k: int
+    make: Callable[..., dict]
+    #: model under test (None: the full model)
+    model: ModelOptions | None = None
+    in_library: bool = True
 
 
-def draw_effect(kind: str, p: VehicleParams, rng: np.random.Generator, factor: float) -> dict:
-    """One hidden effect: its plug-in (or recording edit) and its true parameters."""
-    plug: Any
-    if kind == "wind":
-        force = 0.012 * factor
-        ang = rng.uniform(0, 2 * math.pi)
-        c = 0.05
-        speed = math.sqrt(force / c)
-        plug = te.SteadyWind((speed * math.cos(ang), speed * math.sin(ang)), c)
-        f = plug.force_at_rest()
-        return {"kind": kind, "plugin": plug, "truth": {"constant_wind.f_x [N]": f[0], "constant_wind.f_y [N]": f[1]}}
-    if kind == "com_offset":
-        d = 1.5e-3 * factor
-        ang = rng.uniform(0, 2 * math.pi)
-        off = (d * math.cos(ang), d * math.sin(ang))
-        plug = te.CentreOfMassShift(off, p.rigid_body.mass_kg * p.environment.gravity_m_s2, 31.0)
-        return {"kind": kind, "plugin": plug, "truth": {"com_offset.d_x [m]": off[0], "com_offset.d_y [m]": off[1]}}
-    if kind == "thrust_asymmetry":
-        eps = 0.01 * factor * rng.choice([-1.0, 1.0])
-        return {"kind": kind, "plugin": te.MotorMismatch(p, eps), "truth": {"thrust_asymmetry.eps [-]": eps}}
-    if kind == "motor_lag":
-        tau = 0.015 * factor
-        return {"kind": kind, "plugin": te.LaggingMotors(p, tau), "truth": {"motor_lag.tau_motor [s]": tau}}
-    if kind == "precession_mismatch":
-        dw = 2.0 * factor * rng.choice([-1.0, 1.0])
-        return {"kind": kind, "plugin": te.RotorSpeedMismatch(p, dw), "truth": {"precession_mismatch.dOmega [rad/s]": dw}}
-    if kind == "imu_bias":
-        axis = int(rng.integers(0, 3))
-        gb = np.zeros(3)
-        ab = np.zeros(3)
-        if rng.uniform() < 0.5:
-            gb[axis] = 0.012 * factor * rng.choice([-1.0, 1.0])
-        else:
-            ab[axis] = 0.12 * factor * rng.choice([-1.0, 1.0])
-        return {"kind": kind, "edit": {"gyro_bias": tuple(gb), "accel_bias": tuple(ab)},
-                "truth": {"gyro_bias": gb.tolist(), "accel_bias": ab.tolist()}}
-    if kind == "time_offset":
-        s = 0.015 * factor * rng.choice([-1.0, 1.0])
-        return {"kind": kind, "edit": {"actuator_delay_s": s}, "truth": {"time_offset.delta [s]": -s}}
-    raise ValueError(kind)
+def _unit(rng: np.random.Generator) -> np.ndarray:
+    a = rng.uniform(0, 2 * math.pi)
+    return np.array([math.cos(a), math.sin(a)])
 
 
-#: Candidates that name physics the truth (``ModelOptions()``) has and the base model lacks:
-#: on a cyclic-hover null case diagnosed against the base model, only these are not false.
-BASE_MISSING_TRUTH = {"ground_effect_cheeseman_bennett", "disc_drag", "climb_inflow"}
+def _mk_wind(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    d = _unit(rng)
+    c = 0.05
+    speed = math.sqrt(max(m, 1e-12) / c)
+    plug = te.SteadyWind((speed * d[0], speed * d[1]), c)
+    f = plug.force_at_rest()
+    return {"plugin": plug, "truth": {"constant_wind.f_x [N]": f[0], "constant_wind.f_y [N]": f[1]}}
 
 
-def make_cases(n_effect: int, n_null: int, n_decoy: int, seed: int, n_cyclic: int = 0) -> list[dict]:
-    """The case list; the cyclic-hover null cases (``hover_box``: position hold with the
-    electronic-swashplate cyclic, the common real-flight case) are drawn last, so that the
-    other cases do not change with ``n_cyclic``."""
-    rng = np.random.default_rng(seed)
-    cases: list[dict] = []
-    for i in range(n_effect):
-        r = float(rng.uniform())
-        style = "single" if r < 0.45 else ("brief" if r < 0.7 else "pair")
-        kinds = [str(k) for k in rng.choice(EFFECTS, size=2 if style == "pair" else 1, replace=False)]
-        if style == "brief":
-            # a brief window only makes sense for a force; edits and lags stay whole
-            kinds = [k for k in kinds if k in ("wind", "com_offset", "thrust_asymmetry", "precession_mismatch")] or kinds
-        cases.append({"id": f"effect{i:02d}", "style": style, "kinds": kinds, "seed": int(rng.integers(1, 10**6)),
-                      "factor": [float(rng.uniform(1.5, 3.0)) for _ in kinds]})
-    for i in range(n_null):
-        cases.append({"id": f"null{i:02d}", "style": "null", "kinds": [], "seed": int(rng.integers(1, 10**6)),
-                      "factor": []})
-    for i in range(n_decoy):
-        cases.append({"id": f"decoy{i:02d}", "style": "decoy", "kinds": [], "seed": int(rng.integers(1, 10**6)),
-                      "factor": [], "decoy": {"k_wd": float(rng.uniform(0.85, 1.15)), "k_wl": float(rng.uniform(0.9, 1.1)),
-                                               "k_dd": float(rng.uniform(0.8, 1.2))}})
-    for i in range(n_cyclic):
-        cases.append({"id": f"cyclic{i:02d}", "style": "cyclic_null", "kinds": [], "seed": int(rng.integers(1, 10**6)),
-                      "factor": []})
-    return cases
+def _mk_com(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    d = _unit(rng) * m
+    plug = te.CentreOfMassShift((d[0], d[1]), p.rigid_body.mass_kg * p.environment.gravity_m_s2,
+                                p.control.omega_z_target_rad_s)
+    return {"plugin": plug, "truth": {"com_offset.d_x [m]": d[0], "com_offset.d_y [m]": d[1]}}
 
 
-def run_case(case: dict, p: VehicleParams, workdir: Path, duration_s: float, settings: Settings) -> dict:
-    """Simulate one case, diagnose it blind, score it."""
-    rng = np.random.default_rng(case["seed"])
-    effects = [draw_effect(k, p, rng, f) for k, f in zip(case["kinds"], case["factor"])]
-    plugins = []
-    edit: dict[str, Any] = {}
-    for e in effects:
-        if "plugin" in e:
-            plug = e["plugin"]
-            if case["style"] == "brief":
-                t0 = float(rng.uniform(2.0, duration_s - 8.0))
-                plug = te.Window(plug, t0, t0 + 6.0)
-                e["window_s"] = [t0, t0 + 6.0]
-            plugins.append((e["kind"], plug))
-        else:
-            for k, v in e["edit"].items():
-                edit[k] = v
-    truth_p = p
-    if case["style"] == "decoy":
-        h = p.hover_aero
-        d = case["decoy"]
-        truth_p = replace(p, hover_aero=replace(h, k_wd=h.k_wd * d["k_wd"], k_wl=h.k_wl * d["k_wl"], k_dd=h.k_dd * d["k_dd"]))
-    rec = workdir / case["id"]
-    # hover_box comes from thor_control (all_scenarios() merges it in when installed)
-    scenario = "hover_box" if case["style"] == "cyclic_null" else "lift_test"
-    summ = run_scenario(truth_p, scenario, case["seed"], rec, duration_s=duration_s, options=ModelOptions(),
-                        extra_physics=tuple(plugins))
+def _sign(rng: np.random.Generator) -> float:
+    return float(rng.choice([-1.0, 1.0]))
+
+
+def _mk_asym(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    e = m * _sign(rng)
+    return {"plugin": te.MotorMismatch(p, e), "truth": {"thrust_asymmetry.eps [-]": e}}
+
+
+def _mk_prec(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    w = m * _sign(rng)
+    return {"plugin": te.RotorSpeedMismatch(p, w), "truth": {"precession_mismatch.dOmega [rad/s]": w}}
+
+
+def _mk_lag(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    return {"plugin": te.LaggingMotors(p, m), "truth": {"motor_lag.tau_motor [s]": m}}
+
+
+def _mk_offset(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    s = m * _sign(rng)
+    return {"edit": {"actuator_delay_s": s}, "truth": {"time_offset.delta [s]": -s}}
+
+
+def _mk_fade(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    return {"plugin": te.ThrustFade(p, m), "truth": {"thrust_drift.a [-]": -m * DURATION_S}}
+
+
+def _mk_inflow(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    off = replace(ModelOptions(), blade_inflow=False)
+    return {"plugin": te.ScaledSwitch(p, off, ModelOptions(), m), "truth": {"climb_inflow.s [-]": m}, "options": off}
+
+
+def _mk_gyro(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    b = np.zeros(3)
+    b[int(rng.integers(0, 2))] = m * _sign(rng)
+    return {"edit": {"gyro_bias": tuple(b)}, "truth": {"gyro_bias": b.tolist()}}
+
+
+def _mk_flap_sat(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    return {"plugin": te.FlapSaturation(p, m), "truth": {}}
+
+
+def _mk_rev_torque(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    d = _unit(rng) * m
+    return {"plugin": te.WorldFixedTorque((d[0], d[1])), "truth": {}}
+
+
+BODY_TORQUE = frozenset({"com_offset", "products_of_inertia", "precession_mismatch"})
+FAMILIES: dict[str, Family] = {f.name: f for f in (
+    Family("constant_wind", "hover_box", frozenset({"constant_wind"}), 2, _mk_wind),
+    Family("com_offset", "hover_box", frozenset({"com_offset"}), 2, _mk_com),
+    Family("thrust_asymmetry", "hover_box", frozenset({"thrust_asymmetry"}), 1, _mk_asym),
+    Family("precession_mismatch", "hover_box", frozenset({"precession_mismatch"}), 1, _mk_prec),
+    Family("gyro_bias", "hover_box", frozenset({"gyro_bias"}), 1, _mk_gyro),
+    Family("motor_lag", "lift_test", frozenset({"motor_lag"}), 2, _mk_lag),
+    Family("time_offset", "lift_test", frozenset({"time_offset"}), 2, _mk_offset),
+    Family("thrust_drift", "lift_test", frozenset({"thrust_drift"}), 1, _mk_fade),
+    Family("climb_inflow", "lift_test", frozenset({"climb_inflow"}), 1, _mk_inflow,
+           model=replace(ModelOptions(), blade_inflow=False)),
+    Family("flap_saturation", "hover_box", frozenset(), 1, _mk_flap_sat, in_library=False),
+    Family("once_per_rev_torque", "hover_box", frozenset(), 2, _mk_rev_torque, in_library=False),
+)}
+#: Names that count as "within an ambiguity" of a family (they share its signature here).
+SHARED = {"com_offset": BODY_TORQUE, "precession_mismatch": BODY_TORQUE}
+
+
+# ----------------------------------------------------------------------------- imperfections
+
+def imperfections(p: VehicleParams, rng: np.random.Generator) -> tuple[VehicleParams, list[Any], dict]:
+    """Small asymmetries within a manufacturing spec (below the detection limits measured
+    on the tuning seeds, docs/diagnosis.md) and a few percent of calibration error."""
+    d = np.array([rng.normal(0, 5e-5), rng.normal(0, 5e-6)])
+    eps = float(rng.normal(0, 5e-4))
+    dw = float(rng.normal(0, 0.1))
+    h = p.hover_aero
+    kwl, kwd = float(rng.uniform(0.97, 1.03)), float(rng.uniform(0.97, 1.03))
+    truth_p = replace(p, hover_aero=replace(h, k_wl=h.k_wl * kwl, k_wd=h.k_wd * kwd))
+    plugs = [te.CentreOfMassShift((d[0], d[1]), p.rigid_body.mass_kg * p.environment.gravity_m_s2,
+                                  p.control.omega_z_target_rad_s),
+             te.MotorMismatch(p, eps), te.RotorSpeedMismatch(p, dw)]
+    return truth_p, plugs, {"com_offset_m": d.tolist(), "thrust_asymmetry": eps, "rotor_speed_mismatch_rad_s": dw,
+                            "k_wl_factor": kwl, "k_wd_factor": kwd}
+
+
+# ----------------------------------------------------------------------------- detection limits
+
+class _State:
+    __slots__ = ("position", "velocity", "quaternion", "angular_velocity", "height", "wing_angles")
+
+
+def signature(setup: Setup, plugin: Any, names: tuple[str, ...]) -> np.ndarray:
+    """The body wrench (N, 6) a plug-in adds along the measured flight (its signature)."""
+    f = setup.flight
+    out = np.zeros((f.n, 6))
+    st = _State()
+    q = f.quaternion
+    assert q is not None
+    for i in range(f.n):
+        st.position = f.position[i]
+        st.velocity = f.velocity[i]
+        st.quaternion = q[i]
+        st.angular_velocity = np.nan_to_num(f.rates[i])
+        st.height = float(f.position[i, 2])
+        st.wing_angles = setup.x[i, 13:15]
+        cmd = {n: float(setup.u[i, j]) for j, n in enumerate(names)}
+        a, b = plugin(f.t[i], st, cmd)
+        out[i, 0:3] = a
+        out[i, 3:6] = b
+    return out
+
+
+def _detection_limit(sel: Selector, fam: Family, p: VehicleParams, ref: float, seed: int, settings: Settings) -> float:
+    from thor_msgs_py.names import ACTUATOR_NAMES
+
+    rs = sel.round_state([])
+    bar = float(chi2_dist.isf(settings.alpha_name, fam.k))
+    if fam.name == "gyro_bias":
+        se = sel.recal.bse[[sel.recal.names.index(n) for n in ("nuisance.gyro_bias_x", "nuisance.gyro_bias_y")]]
+        spec = sel.setup.vehicle.sensors.gyro_bias_sigma_rad_s
+        return float(max(settings.imu_bias_sigmas * spec, 4.0 * float(np.max(se))))
+    dt = sel.setup.flight.dt
+    if fam.name == "time_offset":
+        # lags and delays shorter than one grid interval are not resolved (selection.Selector._profile)
+        op = rs.basis.perp(sel._actuator_column(rs, by_name("time_offset"), ref))[:, 0]
+        return max(ref * math.sqrt(bar / max(float(op @ op), 1e-300)), dt)
+    made = fam.make(p, ref, np.random.default_rng(seed))
+    plug = made["plugin"]
+    sig = signature(sel.setup, plug, ACTUATOR_NAMES)
+    cw = sel.whitened_columns(rs, sel.setup.observe(sig)[:, :, None])
+    cp = rs.basis.perp(cw)[:, 0]
+    lr1 = float(cp @ cp)
+    dl = ref * math.sqrt(bar / max(lr1, 1e-300))
+    return max(dl, dt) if fam.name == "motor_lag" else dl
+
+
+#: Reference magnitude of each family for the signature (the signature is linear in it to first order).
+REFERENCE = {"constant_wind": 0.005, "com_offset": 5e-4, "thrust_asymmetry": 0.005, "precession_mismatch": 2.0,
+             "gyro_bias": 0.01, "motor_lag": 0.02, "time_offset": 0.02, "thrust_drift": 0.002, "climb_inflow": 0.3,
+             "flap_saturation": 5.0, "once_per_rev_torque": 0.002}
+
+
+# ----------------------------------------------------------------------------- one flight
+
+def _fly(p: VehicleParams, scenario: str, seed: int, out: Path, plugs: list[Any], options: ModelOptions,
+         edit: dict | None, duration_s: float) -> tuple[Path, str | None]:
+    from ..scenarios import run_scenario
+
+    summ = run_scenario(p, scenario, seed, out, duration_s=duration_s, options=options,
+                        extra_physics=(("truth", te.Sum(plugs)),) if plugs else ())
     if summ.error:
-        return {**_public(case), "error": summ.error}
+        return out, summ.error
     if edit:
-        rec2 = workdir / (case["id"] + "_edited")
-        te.rewrite_recording(rec, rec2, **edit)
+        out2 = out.parent / (out.name + "_edited")
+        te.rewrite_recording(out, out2, **edit)
+        shutil.rmtree(out, ignore_errors=True)
+        return out2, None
+    return out, None
+
+
+def imprint_metrics(rec: Path, p: VehicleParams) -> dict:
+    """What a look at the flight shows: mean position offset, attitude trim, throttle trim,
+    omega_z error, and the limits (max tilt, box)."""
+    f = load(rec, from_thor(p))
+    m = f.valid
+    r = rotations(f.quaternion)[m] if f.quaternion is not None else np.zeros((1, 3, 3))
+    z = r[:, :, 2]
+    tilt = np.arccos(np.clip(z[:, 2], -1, 1))
+    return {"pos_x": float(np.mean(f.position[m, 0])), "pos_y": float(np.mean(f.position[m, 1])),
+            "height": float(np.mean(f.position[m, 2])),
+            "tilt_x": float(np.mean(z[:, 0])), "tilt_y": float(np.mean(z[:, 1])),
+            "throttle": float(np.mean(f.command[m, 0:2])),
+            "omega_z": float(np.mean(f.rates[m, 2])), "max_tilt": float(np.max(tilt)) if tilt.size else 0.0,
+            "box": float(max(np.ptp(f.position[m, 0]), np.ptp(f.position[m, 1])))}
+
+
+IMPRINT_KEYS = ("pos_x", "pos_y", "height", "tilt_x", "tilt_y", "throttle", "omega_z")
+
+
+def score(res: Any, fam: Family, truth: dict) -> dict:
+    """Named / outright / within an ambiguity / suspected / located, parameter error, calibration."""
+    seg = next((s for s in res.findings["segments"] if s.get("analysed")), None)
+    if seg is None:
+        return {"named": False, "outright": False, "error": "not analysed"}
+    named_groups = [(e["candidate"], set([e["candidate"]] + e.get("ambiguous_with", []))) for e in seg["named"]]
+    all_named = set().union(*[g for _c, g in named_groups]) if named_groups else set()
+    if seg["imu"]["named"]:
+        all_named.add("gyro_bias")
+        named_groups.append(("gyro_bias", {"gyro_bias"}))
+    hit = bool(fam.accept & all_named)
+    outright = any(c in fam.accept and len(g) == 1 for c, g in named_groups)
+    shared = SHARED.get(fam.name, frozenset()) | fam.accept
+    wrong = sorted(c for c, g in named_groups if not (g & shared))
+    suspected = [e["candidate"] for e in seg["suspected"]]
+    located = [u["channel"] for u in seg["unexplained"]]
+    perr = None
+    calibrated = None
+    values = {r["name"]: (r["value"], r["sigma"]) for r in seg["final_parameters"]}
+    if hit and truth:
+        if fam.name == "gyro_bias":
+            g = seg["imu"]["gyro_bias_rad_s"]
+            tv = np.array(truth["gyro_bias"])
+            ev = np.array(g["estimate"]) - truth.get("own_bias", np.zeros(3))
+            j = int(np.argmax(np.abs(tv)))
+            perr = float(abs(ev[j] - tv[j]) / abs(tv[j]))
+            calibrated = bool(abs(ev[j] - tv[j]) <= 2 * g["se"][j] + 1e-12)
+        else:
+            keys = [k for k in truth if k in values]
+            if len(keys) == len(truth):
+                tv = np.array([truth[k] for k in keys])
+                ev = np.array([values[k][0] for k in keys])
+                sv = np.array([values[k][1] if values[k][1] is not None else np.nan for k in keys])
+                perr = float(np.linalg.norm(ev - tv) / np.linalg.norm(tv))
+                calibrated = bool(np.all(np.abs(ev - tv) <= 2 * sv)) if np.all(np.isfinite(sv)) else None
+    return {"named": hit, "outright": outright, "wrong_names": wrong, "suspected": suspected, "located": located,
+            "param_error": perr, "calibrated": calibrated, "verdict": res.findings["verdict"]}
+
+
+def run_seed(seed: int, scenario: str, families: tuple[str, ...], workdir: str, duration_s: float = DURATION_S,
+             settings: Settings = Settings()) -> list[dict]:
+    """One seed of one scenario: its null twin (a null case, and the detection limits), then
+    one case per family at a magnitude drawn in detection-limit units. Picklable, for engines."""
+    p0 = load_vehicle("spartan")
+    rng = np.random.default_rng(seed)
+    truth_p, base_plugs, imperf = imperfections(p0, rng)
+    wd = Path(workdir)
+    out: list[dict] = []
+    # the null twin
+    t0 = time.perf_counter()
+    null_rec, err = _fly(truth_p, scenario, seed, wd / f"s{seed}_{scenario}_null", base_plugs, ModelOptions(), None,
+                         duration_s)
+    if err:
+        return [{"seed": seed, "scenario": scenario, "family": None, "error": err}]
+    res = diagnose(null_rec, p0, "full", settings=settings, rollouts=False)
+    seg = next(s for s in res.segments if s.selector is not None)
+    null_named = sorted({e["candidate"] for e in seg.findings["named"]} | set(seg.findings["imu"]["named"]))
+    out.append({"seed": seed, "scenario": scenario, "family": None, "style": "null", "imperfections": imperf,
+                "named_any": null_named, "suspected": [e["candidate"] for e in seg.findings["suspected"]],
+                "located": [u["channel"] for u in seg.findings["unexplained"]], "verdict": res.verdict,
+                "imprint": imprint_metrics(null_rec, truth_p), "time_s": round(time.perf_counter() - t0, 2)})
+    for name in families:
+        fam = FAMILIES[name]
+        t1 = time.perf_counter()
+        sel = seg.selector
+        if fam.model is not None:
+            r2 = diagnose(null_rec, p0, fam.model, settings=settings, rollouts=False)
+            sel = next(s for s in r2.segments if s.selector is not None).selector
+        assert sel is not None
+        dl = _detection_limit(sel, fam, p0, REFERENCE[name], seed, settings)
+        lo, hi = MAGNITUDE_RANGE
+        units = float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+        made = fam.make(p0, units * dl, np.random.default_rng(seed * 1000 + zlib.crc32(name.encode()) % 997))
+        plugs = list(base_plugs) + ([made["plugin"]] if "plugin" in made else [])
+        opts = made.get("options", ModelOptions())
+        rec, err = _fly(truth_p, scenario, seed, wd / f"s{seed}_{scenario}_{name}", plugs, opts, made.get("edit"),
+                        duration_s)
+        case = {"seed": seed, "scenario": scenario, "family": name, "style": "effect", "dl": dl, "dl_units": units,
+                "magnitude": units * dl, "imperfections": imperf}
+        if err:
+            case["error"] = err
+            out.append(case)
+            continue
+        model = fam.model if fam.model is not None else "full"
+        r = diagnose(rec, p0, model, settings=settings, rollouts=False)
+        truth = dict(made["truth"])
+        if name == "gyro_bias":
+            from ..sensors import SensorSuite
+
+            truth["own_bias"] = SensorSuite(truth_p, np.random.default_rng(seed)).gyro_bias
+        case.update(score(r, fam, truth))
+        case["imprint"] = imprint_metrics(rec, truth_p)
+        case["time_s"] = round(time.perf_counter() - t1, 2)
+        out.append(case)
         shutil.rmtree(rec, ignore_errors=True)
-        rec = rec2
-    res = diagnose(rec, p, "full", settings=settings, rollouts=False)
-    base_named: list[str] = []
-    if case["style"] == "cyclic_null":
-        # the demo's question (issue 6): the base model on a steady cyclic hover may name
-        # only physics the truth has and the base lacks, or nothing
-        fb = diagnose(rec, p, "base", settings=settings, rollouts=False).findings
-        base_named = sorted({e["candidate"] for e in fb["named"]} | {a for e in fb["named"]
-                                                                     for a in e.get("ambiguous_with", [])})
-    shutil.rmtree(rec, ignore_errors=True)
-    f = res.findings
-    named: set[str] = set()
-    primary: set[str] = {e["candidate"] for e in f["named"]} | ({"imu_bias"} if f["imu"]["named"] else set())
-    truth_kinds = [str(e["kind"]) for e in effects]
-    accepted = set().union(*[ACCEPT[k] for k in truth_kinds]) if truth_kinds else set()
-    false_named = []
-    for e in f["named"]:
-        group = {e["candidate"], *e.get("ambiguous_with", [])}
-        named |= group
-        # an "ambiguous between A, B" that contains the truth names it; otherwise each is wrong
-        if not group & accepted:
-            false_named += sorted(group)
-    if f["imu"]["named"]:
-        named.add("imu_bias")
-        if "imu_bias" not in accepted:
-            false_named.append("imu_bias")
-    unexplained = [u["channel"] for u in f["unexplained"]]
-    hits = {k: bool(ACCEPT[k] & named) for k in truth_kinds}
-    # named outright, not only as one member of an "ambiguous between ..."
-    clear = {k: bool(ACCEPT[k] & primary) and not any(
-        (ACCEPT[k] & {e["candidate"]}) and e.get("ambiguous_with") for e in f["named"]) for k in truth_kinds}
-    perr = {}
-    params = {r["name"]: r["value"] for r in f["final_parameters"]}
-    for e in effects:
-        if not hits[e["kind"]]:
-            continue
-        tr = e["truth"]
-        if e["kind"] == "imu_bias":
-            est_g = np.array(f["imu"]["gyro_bias_rad_s"]["estimate"])
-            est_a = np.array(f["imu"]["accel_bias_m_s2"]["estimate"])
-            # the truth is the added bias plus the simulated sensor's own turn-on bias (the
-            # scenario's generator draws it first: SensorSuite with the case's seed)
-            own = SensorSuite(p, np.random.default_rng(case["seed"]))
-            tg = np.array(tr["gyro_bias"]) + (own.gyro_bias if np.any(tr["gyro_bias"]) else 0.0)
-            ta = np.array(tr["accel_bias"]) + (own.accel_bias if np.any(tr["accel_bias"]) else 0.0)
-            tv, ev = (tg, est_g) if np.any(tg) else (ta, est_a)
-            perr[e["kind"]] = float(np.linalg.norm(ev - tv) / np.linalg.norm(tv))
-            continue
-        keys = [k for k in tr if k in params]
-        if len(keys) == len(tr):
-            tv = np.array([tr[k] for k in keys])
-            ev = np.array([params[k] for k in keys])
-            perr[e["kind"]] = float(np.linalg.norm(ev - tv) / np.linalg.norm(tv))
-    return {**_public(case), "truth": truth_kinds, "named": sorted(named), "hits": hits, "clear": clear,
-            "false_named": false_named, "base_named": base_named,
-            "base_false_named": sorted(set(base_named) - BASE_MISSING_TRUTH),
-            "unexplained": unexplained, "param_error": perr, "gain": f["eqn_error_gain_heldout"],
-            "verdict": f["verdict"], "time_s": f["analysis_time_s"]}
+    shutil.rmtree(null_rec, ignore_errors=True)
+    return out
 
 
-def _public(case: dict) -> dict:
-    return {k: case[k] for k in ("id", "style", "kinds", "seed", "factor")}
+# ----------------------------------------------------------------------------- summary
+
+def concealment(results: list[dict]) -> None:
+    """Imprint of every effect case against the null flights of its scenario (in place)."""
+    for sc in {r["scenario"] for r in results}:
+        nulls = [r["imprint"] for r in results if r["scenario"] == sc and r.get("style") == "null" and "imprint" in r]
+        if len(nulls) < 3:
+            continue
+        mu = {k: float(np.mean([n[k] for n in nulls])) for k in IMPRINT_KEYS}
+        sd = {k: float(np.std([n[k] for n in nulls], ddof=1)) or 1e-12 for k in IMPRINT_KEYS}
+        for r in results:
+            if r["scenario"] != sc or "imprint" not in r:
+                continue
+            ratios = {k: abs(r["imprint"][k] - mu[k]) / sd[k] for k in IMPRINT_KEYS}
+            r["imprint_ratio"] = round(max(ratios.values()), 2)
+            r["imprint_worst"] = max(ratios, key=ratios.get)  # type: ignore[arg-type]
+            r["concealed"] = bool(r["imprint_ratio"] <= MAX_IMPRINT and r["imprint"]["max_tilt"] < MAX_TILT_RAD
+                                  and r["imprint"]["box"] < BOX_M)
+
+
+BINS = ((1.0, 2.0), (2.0, 3.0), (3.0, 5.0), (5.0, 10.0))
 
 
 def summarise(results: list[dict]) -> dict:
-    eff = [r for r in results if r.get("truth") and "error" not in r]
-    null = [r for r in results if r["style"] in ("null", "decoy", "cyclic_null") and "error" not in r]
-    cyclic = [r for r in null if r["style"] == "cyclic_null"]
-    n_truth = sum(len(r["truth"]) for r in eff)
-    n_hit = sum(sum(r["hits"].values()) for r in eff)
-    n_clear = sum(sum(r.get("clear", {}).values()) for r in eff)
-    false_null = [r["id"] for r in null if r["named"] or r.get("base_false_named")]
-    labels = list(EFFECTS)
-    cols = sorted({n for r in results if "named" in r for n in r["named"]} | {"(nothing)"})
-    conf = {k: {c: 0 for c in cols} for k in labels + ["(null)"]}
-    for r in results:
-        if "named" not in r:
+    concealment(results)
+    eff = [r for r in results if r.get("style") == "effect" and "error" not in r and "named" in r]
+    nulls = [r for r in results if r.get("style") == "null" and "error" not in r]
+    out: dict[str, Any] = {"families": {}, "null_cases": len(nulls),
+                           "false_naming_nulls": sum(1 for r in nulls if r["named_any"]),
+                           "false_null_cases": [(r["seed"], r["scenario"], r["named_any"]) for r in nulls if r["named_any"]],
+                           "not_concealed": sum(1 for r in eff if not r.get("concealed", True)),
+                           "errors": [(r["seed"], r.get("family"), r["error"]) for r in results if "error" in r]}
+    use = [r for r in eff if r.get("concealed", True)]
+    out["effect_cases"] = len(use)
+    out["wrong_extra_names"] = sum(1 for r in use if r["wrong_names"])
+    for name, fam in FAMILIES.items():
+        rs = [r for r in use if r["family"] == name]
+        if not rs:
             continue
-        rows = r["truth"] if r.get("truth") else ["(null)"]
-        for k in rows:
-            if not r["named"]:
-                conf[k]["(nothing)"] += 1
-            for n in r["named"]:
-                conf[k][n] += 1
-    # not named, but the generic fallback put an unexplained residual in the effect's channel
-    located = sum(1 for r in eff for k in r["truth"] if not r["hits"][k] and CHANNEL_OF[k] & set(r["unexplained"]))
-    perr = [v for r in eff for v in r["param_error"].values()]
-    extra_names = sum(len(r["false_named"]) for r in eff)
-    return {
-        "effect_cases": len(eff), "null_cases": len(null), "effects_hidden": n_truth, "effects_named": n_hit,
-        "detection_rate": n_hit / n_truth if n_truth else float("nan"),
-        "located_not_named": located,
-        "named_unambiguously": n_clear,
-        "named_or_located_rate": (n_hit + located) / n_truth if n_truth else float("nan"),
-        "false_naming_rate_null": len(false_null) / len(null) if null else float("nan"), "false_null_ids": false_null,
-        "cyclic_null_cases": len(cyclic),
-        "cyclic_base_named": {r["id"]: r.get("base_named", []) for r in cyclic},
-        "wrong_extra_names_in_effect_cases": extra_names,
-        "median_param_error": float(np.median(perr)) if perr else float("nan"),
-        "param_errors": sorted(round(v, 3) for v in perr),
-        "median_heldout_gain_effect_cases": float(np.median([r["gain"] for r in eff])) if eff else float("nan"),
-        "errors": [r["id"] for r in results if "error" in r], "confusion": conf,
-    }
+        row: dict[str, Any] = {"cases": len(rs), "in_library": fam.in_library, "bins": {}}
+        for lo, hi in BINS:
+            b = [r for r in rs if lo <= r["dl_units"] < hi]
+            row["bins"][f"{lo:g}-{hi:g}"] = {"n": len(b), "named": sum(r["named"] for r in b),
+                                             "outright": sum(r["outright"] for r in b),
+                                             "located": sum(bool(r["located"]) or bool(r["suspected"]) for r in b)}
+        above = [r for r in rs if r["dl_units"] >= 3.0]
+        row["above_3x"] = {"n": len(above), "named": sum(r["named"] for r in above),
+                           "outright": sum(r["outright"] for r in above),
+                           "wrong_names": sum(1 for r in above if r["wrong_names"]),
+                           "located_or_suspected": sum(bool(r["located"]) or bool(r["suspected"]) for r in above)}
+        pe = [r["param_error"] for r in rs if r.get("param_error") is not None]
+        row["median_param_error"] = float(np.median(pe)) if pe else None
+        cal = [r["calibrated"] for r in rs if r.get("calibrated") is not None]
+        row["calibrated"] = f"{sum(cal)} of {len(cal)}" if cal else None
+        out["families"][name] = row
+    lib_above = [r for r in use if FAMILIES[r["family"]].in_library and r["dl_units"] >= 3.0]
+    out["above_3x_named"] = (sum(r["named"] for r in lib_above), len(lib_above))
+    out["above_3x_outright"] = (sum(r["outright"] for r in lib_above), len(lib_above))
+    pe = [r["param_error"] for r in use if r.get("param_error") is not None]
+    out["median_param_error"] = float(np.median(pe)) if pe else None
+    cal = [r["calibrated"] for r in use if r.get("calibrated") is not None]
+    out["calibrated"] = (sum(cal), len(cal))
+    return out
+
+
+def plot(results: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [n for n in FAMILIES if any(r.get("family") == n and "named" in r for r in results)]
+    if not names:
+        return
+    cols = 3
+    rows = int(math.ceil(len(names) / cols))
+    fig, axs = plt.subplots(rows, cols, figsize=(4 * cols, 2.8 * rows), squeeze=False)
+    for ax, n in zip(axs.ravel(), names):
+        rs = [r for r in results if r.get("family") == n and "named" in r and r.get("concealed", True)]
+        x = np.array([r["dl_units"] for r in rs])
+        for key, mk, lab in (("named", "o", "named"), ("outright", "s", "outright")):
+            y = np.array([1.0 if r[key] else 0.0 for r in rs])
+            ax.plot(x, y + (0.03 if key == "outright" else 0.0), mk, ms=4, alpha=0.6, label=lab)
+            xs, ys = [], []
+            for lo, hi in BINS:
+                m = (x >= lo) & (x < hi)
+                if np.any(m):
+                    xs.append(math.sqrt(lo * hi))
+                    ys.append(float(np.mean(y[m])))
+            ax.plot(xs, ys, "-", lw=1.5)
+        ax.set_xscale("log")
+        ax.set_ylim(-0.1, 1.15)
+        ax.set_title(n + ("" if FAMILIES[n].in_library else " (not in library)"), fontsize=9)
+        ax.set_xlabel("magnitude / detection limit", fontsize=8)
+    axs.ravel()[0].legend(fontsize=7)
+    for ax in axs.ravel()[len(names):]:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def cases(seeds: tuple[int, ...], families: tuple[str, ...]) -> list[tuple[int, str, tuple[str, ...]]]:
+    """The tasks: (seed, scenario, families flown on it)."""
+    by_sc: dict[str, list[str]] = {}
+    for n in families:
+        by_sc.setdefault(FAMILIES[n].scenario, []).append(n)
+    return [(s, sc, tuple(fs)) for s in seeds for sc, fs in sorted(by_sc.items())]
+
+
+def _task(args: tuple) -> list[dict]:
+    seed, sc, fams, workdir, duration = args
+    try:
+        return run_seed(seed, sc, fams, workdir, duration)
+    except Exception as exc:  # noqa: BLE001 - one failed seed is reported, the rest run
+        return [{"seed": seed, "scenario": sc, "family": None, "error": f"{type(exc).__name__}: {exc}"}]
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="thor-blind-benchmark", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--effects", type=int, default=40, help="recordings with hidden effects (default 40)")
-    ap.add_argument("--null", type=int, default=10, help="recordings with nothing hidden (default 10)")
-    ap.add_argument("--decoys", type=int, default=6, help="parameter-error decoys (default 6)")
-    ap.add_argument("--cyclic", type=int, default=3,
-                    help="cyclic-hover null cases (hover_box, diagnosed against the full and the base model; default 3)")
-    ap.add_argument("--duration", type=float, default=20.0, help="seconds per recording (default 20)")
-    ap.add_argument("--seed", type=int, default=2026)
-    ap.add_argument("--json", default=None, help="write all case results here")
+    ap.add_argument("--seeds", default="tuning", help="tuning (default), heldout, or a comma list / a-b range of seeds")
+    ap.add_argument("--families", default="all", help=f"comma list of {', '.join(FAMILIES)} (default all)")
+    ap.add_argument("--duration", type=float, default=DURATION_S, help="seconds per flight (default 20)")
+    ap.add_argument("--json", default=None, help="write every case and the summary here")
+    ap.add_argument("--plot", default=None, help="PNG of the power curves")
     a = ap.parse_args(argv)
-    if a.effects < 0 or a.null < 0 or a.decoys < 0 or a.cyclic < 0 or not (12.0 <= a.duration <= 120.0):
-        print("thor-blind-benchmark: counts must be >= 0 and --duration within 12..120 s", file=sys.stderr)
+    try:
+        if a.seeds == "tuning":
+            seeds = TUNING_SEEDS
+        elif a.seeds == "heldout":
+            seeds = HELDOUT_SEEDS
+        elif "-" in a.seeds and "," not in a.seeds:
+            lo_s, hi_s = a.seeds.split("-")
+            seeds = tuple(range(int(lo_s), int(hi_s) + 1))
+        else:
+            seeds = tuple(int(s) for s in a.seeds.split(","))
+        fams = tuple(FAMILIES) if a.families == "all" else tuple(a.families.split(","))
+        bad = [f for f in fams if f not in FAMILIES]
+        if bad:
+            raise ValueError(f"--families: unknown {bad} (known: {', '.join(FAMILIES)})")
+        if not 12.0 <= a.duration <= 120.0:
+            raise ValueError(f"--duration {a.duration}: must be within 12..120 s")
+    except ValueError as exc:
+        print(f"thor-blind-benchmark: {exc}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
-    p = load_vehicle("spartan")
-    cases = make_cases(a.effects, a.null, a.decoys, a.seed, a.cyclic)
-    results = []
+    results: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="thor_blind_") as tmp:
-        for c in cases:
-            try:
-                r = run_case(c, p, Path(tmp), a.duration, Settings())
-            except Exception as exc:  # noqa: BLE001 - one failed case is reported, the rest run
-                r = {**_public(c), "error": f"{type(exc).__name__}: {exc}"}
-            results.append(r)
-            tag = "ERROR " + r["error"] if "error" in r else (
-                f"truth={r['truth'] or '-'} named={r['named'] or '-'} perr={ {k: round(v, 3) for k, v in r['param_error'].items()} }"
-                + (f" base-model named={r['base_named'] or '-'}" if r["style"] == "cyclic_null" else ""))
-            print(f"{c['id']:>8} {c['style']:>6}  {tag}", flush=True)
+        for seed, sc, fs in cases(seeds, fams):
+            rs = _task((seed, sc, fs, tmp, a.duration))
+            for r in rs:
+                tag = r.get("error") or (f"null named={r['named_any'] or '-'}" if r.get("style") == "null" else
+                                         f"{r['dl_units']:.2f}x DL named={r['named']} outright={r['outright']} "
+                                         f"perr={r['param_error'] if r['param_error'] is None else round(r['param_error'], 3)}"
+                                         f" wrong={r['wrong_names'] or '-'}")
+                print(f"seed {r['seed']:>5} {r['scenario']:>10} {str(r.get('family') or 'null'):>20}  {tag}", flush=True)
+            results += rs
     s = summarise(results)
     wall = time.perf_counter() - t0
     print()
-    print(f"detection rate: {s['effects_named']}/{s['effects_hidden']} = {s['detection_rate']:.1%}")
-    print(f"  of which named unambiguously: {s['named_unambiguously']} (the rest within an 'ambiguous between ...')")
-    print(f"not named but located by the fallback (unexplained residual in the effect's channel): "
-          f"{s['located_not_named']}; named or located: {s['named_or_located_rate']:.1%}")
-    print(f"false naming on null + decoy + cyclic-hover cases: {len(s['false_null_ids'])}/{s['null_cases']} = "
-          f"{s['false_naming_rate_null']:.1%} {s['false_null_ids']}")
-    if s["cyclic_null_cases"]:
-        print(f"cyclic-hover null cases against the base model (only {sorted(BASE_MISSING_TRUTH)} are not false): "
-              f"{s['cyclic_base_named']}")
-    print(f"wrong extra names in effect cases: {s['wrong_extra_names_in_effect_cases']}")
-    print(f"median parameter error of named effects: {s['median_param_error']:.1%} (n = {len(s['param_errors'])})")
-    print(f"median held-out equation-error gain (effect cases): {s['median_heldout_gain_effect_cases']:.3f}")
-    print("confusion (rows: hidden effect; columns: named):")
-    cols = sorted({c for row in s["confusion"].values() for c, v in row.items() if v} | {"(nothing)"})
-    print("  " + " " * 20 + " ".join(f"{c[:10]:>10}" for c in cols))
-    for k, row in s["confusion"].items():
-        print(f"  {k:>20} " + " ".join(f"{row.get(c, 0):>10}" for c in cols))
-    print(f"wall time: {wall:.1f} s for {len(cases)} recordings")
+    print(f"seeds: {a.seeds} ({len(seeds)}); effect cases {s['effect_cases']} (concealed), not concealed {s['not_concealed']}")
+    print(f"{'family':>22} {'cases':>5} {'>=3x named':>11} {'outright':>9} {'wrong':>6} {'perr':>6} {'2-sigma':>8}   by DL bin (named/n)")
+    for n, row in s["families"].items():
+        a3 = row["above_3x"]
+        bins = " ".join(f"{k}:{v['named']}/{v['n']}" for k, v in row["bins"].items())
+        pe = "-" if row["median_param_error"] is None else f"{100 * row['median_param_error']:.0f}%"
+        tag = "" if row["in_library"] else " (not in library: located or suspected " + str(a3["located_or_suspected"]) + ")"
+        print(f"{n:>22} {row['cases']:>5} {a3['named']:>5}/{a3['n']:<5} {a3['outright']:>4}/{a3['n']:<4} {a3['wrong_names']:>6} "
+              f"{pe:>6} {str(row['calibrated'] or '-'):>8}   {bins}{tag}")
+    nn, na = s["above_3x_named"]
+    no, _ = s["above_3x_outright"]
+    print(f"in-library families above 3x DL: named {nn}/{na} = {nn / max(na, 1):.1%}, outright {no}/{na} = {no / max(na, 1):.1%}")
+    print(f"false naming on null flights: {s['false_naming_nulls']}/{s['null_cases']} {s['false_null_cases']}")
+    print(f"effect cases with a wrong extra name: {s['wrong_extra_names']}/{s['effect_cases']}")
+    mpe = s["median_param_error"]
+    print(f"median parameter error of named effects: {'-' if mpe is None else f'{100 * mpe:.1f}%'}; "
+          f"truth within 2 sigma: {s['calibrated'][0]}/{s['calibrated'][1]}")
+    if s["errors"]:
+        print(f"errors: {s['errors']}")
+    print(f"wall time: {wall:.1f} s")
     if a.json:
-        Path(a.json).write_text(json.dumps({"summary": s, "cases": results, "wall_time_s": wall}, indent=1, default=str))
+        Path(a.json).write_text(json.dumps({"summary": s, "cases": results, "wall_time_s": wall, "seeds": list(seeds)},
+                                           indent=1, default=str))
+    if a.plot:
+        plot(results, Path(a.plot))
     return 0
 
 

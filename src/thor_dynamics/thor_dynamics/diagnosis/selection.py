@@ -273,14 +273,19 @@ class Selector:
             cw = np.vstack([cw, np.zeros((n_extra, cw.shape[1]))])
         return cw
 
-    def heldout(self, rs: "RoundState", cw: np.ndarray) -> tuple[float, float, str, bool]:
+    def heldout(self, rs: "RoundState", cw: np.ndarray, fixed_one: bool = False) -> tuple[float, float, str, bool]:
         """Two-fold held-out check of candidate columns ``cw`` (whitened, on ``rs.w``'s rows):
-        (gain, t, 'k of n', consistent)."""
+        (gain, t, 'k of n', consistent). ``fixed_one``: the single column enters with its
+        coefficient held at 1 (an actuator candidate's physical form)."""
         d_blocks = []
         tot0 = tot1 = 0.0
         for train, test, basis in rs.folds:
             r0 = basis.residual_on(rs.w, test)
-            r1 = basis.residual_on(rs.w, test, cw[train], cw[test])
+            if fixed_one:
+                g = basis.coefficients(cw[train])
+                r1 = r0 - (cw[test] - basis._xs(rs.w, test) @ g)[:, 0]
+            else:
+                r1 = basis.residual_on(rs.w, test, cw[train], cw[test])
             bt = rs.blk[test]
             for b in np.unique(bt):
                 m = bt == b
@@ -351,71 +356,66 @@ class Selector:
         ev._term = Term(cand, None, names, [j not in sub for j in range(k_all)])  # type: ignore[attr-defined]
         return ev
 
-    # ------------------------------------------------------------------ actuator candidates: IV
-    def _instrument(self, rs: "RoundState", cand: Candidate, nl: float) -> tuple[np.ndarray, np.ndarray]:
-        """Whitened wrench change of an actuator candidate at ``nl`` and its instrument.
-
-        The closed loop feeds the gyro noise into the command (Eq. 22's PI, the cyclic), and the
-        smoothed derivative of the same noise is in the measured torque: a lag or a delay of the
-        command correlates with the equation-error noise even where there is none (a 6 ms "motor
-        lag" at LR 18-22 on every null hover of the tuning seeds). The instrument is the same
-        column D samples earlier, D beyond the smoothing kernel's reach: it follows the
-        command's own slow content (steps, manoeuvres) and is independent of the noise in the
-        kernel's window (two-stage least squares, one instrument). A steady hover, whose
-        throttle moves only with the noise, then has a weak instrument and the candidate is not
-        identifiable, which is the truth of it.
-        """
+    # ------------------------------------------------------------------ actuator candidates
+    def _actuator_column(self, rs: "RoundState", cand: Candidate, nl: float) -> np.ndarray:
+        """Whitened wrench change of an actuator candidate at ``nl`` (its strength s a column)."""
         off, _c = self.candidate_columns(cand, float(nl))
         assert off is not None
-        d = 2 * self.setup.flight.smoother.half_width + 2
-        z = np.zeros_like(off)
-        z[d:] = off[:-d]
-        ow = self.whitened_columns(rs, off[:, :, None])
-        zw = self.whitened_columns(rs, z[:, :, None])
-        return ow, zw
+        return self.whitened_columns(rs, off[:, :, None])
+
+    def _profile(self, f: Any, lo: float, hi: float) -> tuple[float, float]:
+        """Maximise ``f`` over [lo, hi] outside |v| < dt (shorter lags and delays than one grid
+        interval are below the time resolution of the flight: not distinguishable)."""
+        dt = self.setup.flight.dt
+        best = (-math.inf, 0.0)
+        for a0, b0 in ((max(lo, dt), hi), (lo, min(hi, -dt))):
+            if b0 <= a0:
+                continue
+            grid = np.linspace(a0, b0, 8)
+            vals = [f(g) for g in grid]
+            i = int(np.argmax(vals))
+            a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
+            r = minimize_scalar(lambda v: -f(v), bounds=(a, b), method="bounded", options={"xatol": 1e-3 * (hi - lo)})
+            v, val = (float(r.x), float(-r.fun)) if -r.fun >= vals[i] else (float(grid[i]), float(vals[i]))
+            if val > best[0]:
+                best = (val, v)
+        return best[1], best[0]
 
     def _evaluate_actuator(self, rs: "RoundState", cand: Candidate) -> Evidence | None:
+        """A lag or a delay of the command, in its physical form: the lagged (shifted) command
+        itself, with no free scale; only its time constant (delay) is profiled.
+
+        The closed loop feeds the gyro noise into the command (Eq. 22's PI, the cyclic), and
+        the smoothed derivative of the same noise is in the measured torque, so the *shape* of a
+        lag's wrench change correlates with the equation-error noise even where there is none:
+        with a free scale s the fit takes s ~ 0.04 of a 43 ms lag (LR 70 on a null lift test;
+        a 6 ms "motor lag" at LR 18-22 on every null hover). A real lag needs s = 1, and the
+        artefact does not fit at s = 1: the likelihood ratio with the coefficient held at 1,
+        LR = 2 o'r - o'o (o the candidate's change, r the residual, both projected off the
+        model's columns), is negative on the nulls and the expected |o|^2 for a real lag.
+        """
         assert cand.nonlinear is not None
         _n, lo, hi = cand.nonlinear
 
         def lr_of(v: float) -> float:
-            _ow, zw = self._instrument(rs, cand, v)
-            return rs.basis.test(zw)[0]
+            op = rs.basis.perp(self._actuator_column(rs, cand, v))[:, 0]
+            return float(2.0 * op @ rs.basis.resid - op @ op)
 
-        grid = np.linspace(lo, hi, 11)
-        grid = grid[np.abs(grid) >= self.setup.flight.dt]  # below the grid's time resolution: not distinguishable
-        vals = [lr_of(g) for g in grid]
-        i = int(np.argmax(vals))
-        a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
-        r = minimize_scalar(lambda v: -lr_of(v), bounds=(a, b), method="bounded", options={"xatol": 1e-3 * (hi - lo)})
-        nl = float(r.x) if -r.fun >= vals[i] else float(grid[i])
-        ow, zw = self._instrument(rs, cand, nl)
-        lr, _beta, _cov = rs.basis.test(zw)
-        zp, op = rs.basis.perp(zw)[:, 0], rs.basis.perp(ow)[:, 0]
-        zz = float(zp @ zp)
-        beta1 = float(zp @ op) / max(zz, 1e-300)
-        r2 = beta1 * beta1 * zz / max(float(op @ op), 1e-300)
-        s_val = float(zp @ rs.basis.resid[: zp.size]) / max(beta1 * zz, 1e-300) if abs(beta1) > 0 else 0.0
-        s_se = 1.0 / max(abs(beta1) * math.sqrt(zz), 1e-300)
-        k = 2
+        nl, lr = self._profile(lr_of, lo, hi)
+        ow = self._actuator_column(rs, cand, nl)
+        _lr_free, beta, cov = rs.basis.test(ow)
+        s_val, s_se = float(beta[0]), float(math.sqrt(max(cov[0, 0], 0.0)))
+        k = 1
         bar = float(chi2_dist.isf(self.s.alpha_name, k))
-        gain, tstat, better, consistent = self.heldout(rs, zw)
-        plausible = 0.3 <= s_val <= 3.0
+        gain, tstat, better, consistent = self.heldout(rs, ow, fixed_one=True)
         why = []
-        weak = r2 < 0.05
-        if weak:
-            why.append(f"weak instrument (first-stage R^2 {r2:.3f}): the command moves only with the closed loop's "
-                       "response to sensor noise, which equation error cannot tell from a lag or a delay")
         if not lr > bar:
             why.append(f"LR {lr:.1f} below the naming bar {bar:.1f}")
         if not consistent:
             why.append(f"held out not consistent (gain {gain:+.4f}, t {tstat:.2f}, blocks better {better})")
-        if not plausible:
-            why.append(f"its strength s = {s_val:.2f} (1 for the lagged or shifted command itself) is outside 0.3-3")
-        ev = Evidence(cand.name, cand.family, [cand.nonlinear[0], "s [-]"], lr, k, bar,
-                      float(chi2_dist.sf(max(lr, 0), k)), gain, tstat, better, consistent and not weak, plausible,
-                      {f"{cand.name}.s [-]": s_val}, {f"{cand.name}.s [-]": s_se},
-                      {f"{cand.name}.{cand.nonlinear[0]}": nl}, why)
+        ev = Evidence(cand.name, cand.family, [cand.nonlinear[0]], lr, k, bar, float(chi2_dist.sf(max(lr, 0), k)),
+                      gain, tstat, better, consistent, True, {}, {}, {f"{cand.name}.{cand.nonlinear[0]}": nl}, why)
+        ev.free_scale = {"s": s_val, "se": s_se}  # type: ignore[attr-defined]
         ev._term = Term(cand, nl, [], [])  # type: ignore[attr-defined]
         return ev
 

@@ -230,36 +230,27 @@ class Setup:
 
 
 def model_inputs(flight: Flight) -> Flight:
-    """The flight with the states the model is evaluated at denoised where the signal allows.
+    """The flight with the states the model is evaluated at denoised where that does no harm.
 
     Errors in the variables: the model's wrench at a *measured* state carries that state's
     noise through the model's nonlinear terms, and the recalibration columns carry the same
-    noise (the lift column is L(z, omega_z) / k_wl): the fit then "explains" noise with a
-    combination of columns. Measured on null hovers: white noise of 0.5 mm added to the
-    positions of a noise-free recording made a vertical force of 3.4 N (with k_wl 30 % low)
-    pass at LR 627, through the ground-effect ratio at the noisy height; 5 mrad/s on the gyro
-    did the same at LR 145 through omega_z^2, and the velocity's noise (the derivative of the
-    same position noise as the measured acceleration) did it through the climb inflow. Height,
-    vertical speed and spin rate are slow signals, so the model sees the position smoothed by
-    the force kernel, omega_z by the rate kernel and the velocity by a further cubic
-    Savitzky-Golay of 0.5 s (LR of the vertical force on four null hovers 12-14 -> 0.0-0.6);
-    the roll/pitch rates stay raw (their once-per-revolution nutation drives the gyroscopic
-    terms of Eq. 3)."""
+    noise (the lift column is L(z, v, omega_z) / k_wl): the fit then "explains" noise with a
+    combination of columns. The velocity is the worst: it is the derivative of the same
+    position noise as the measured acceleration, and it enters the lift through the climb
+    inflow (Eqs. 18-20). Measured on null flights (tuning seeds 1-4), LR of a vertical force
+    on top of the recalibrated model, hover_box / lift_test: raw states 12-14 / 4-9; the
+    velocity through a further cubic Savitzky-Golay of 0.5 s (flat to ~1.5 Hz) 0.1-4 / 2-3;
+    omega_z also smoothed (0.25 s) 0.1-4 / 16-26 (the smoothing lags the spin-rate steps).
+    So: the position smoothed by the force kernel (a slow signal), the velocity as above,
+    the body rates raw."""
     import dataclasses
 
     from scipy.signal import savgol_coeffs
 
-    sm = flight.smoother
-    pos = smooth(flight.position, sm.force)
-    rates = flight.rates.copy()
-    if np.isfinite(rates[:, 2]).all():
-        rates[:, 2] = smooth(rates[:, 2:3], sm.torque)[:, 0]
-    # the velocity (a derivative of the position noise) once more through a cubic
-    # Savitzky-Golay of 0.5 s, flat to ~1.5 Hz: its noise, correlated with the measured
-    # acceleration's, otherwise enters the lift through the climb inflow (Eqs. 18-20)
+    pos = smooth(flight.position, flight.smoother.force)
     k = max(int(round(0.5 / flight.dt)) | 1, 7)
     vel = smooth(flight.velocity, savgol_coeffs(k, 3, use="conv"))
-    return dataclasses.replace(flight, position=pos, rates=rates, velocity=vel)
+    return dataclasses.replace(flight, position=pos, velocity=vel)
 
 
 def heading(flight: Flight) -> np.ndarray:

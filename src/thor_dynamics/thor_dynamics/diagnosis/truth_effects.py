@@ -173,3 +173,102 @@ def rewrite_recording(src: str | Path, dst: str | Path, gyro_bias: tuple = (0.0,
                 w.write(topic, ActuatorSample(js.stamp_ns + shift, tuple(row)), log_time_ns=log_ns + shift)
             else:
                 w.write_raw(topic, type_name, log_ns, payload)
+
+
+class ThrustFade:
+    """Both motors lose thrust per throttle linearly in time: gain x (1 - rate t) (a battery
+    that sags, motors that heat), the lost part as an extra wrench along each motor axis."""
+
+    def __init__(self, p: VehicleParams, rate_per_s: float) -> None:
+        self.inner = MotorMismatch(p, 0.0)
+        self.rate = rate_per_s
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        f = np.zeros(3)
+        tq = np.zeros(3)
+        k_loss = -self.rate * t
+        for side, key, k in ((-1.0, "motor_port", 0), (1.0, "motor_starboard", 1)):
+            th = float(state.wing_angles[k])
+            axis = np.array([0.0, side * math.cos(th), math.sin(th)])
+            u = float(command[key])
+            df = k_loss * self.inner.gain * u * axis
+            f += df
+            tq += np.cross(np.array([side * self.inner.r, 0.0, 0.0]), df)
+            tq -= self.inner.spins[k] * k_loss * self.inner.tgain * u * axis
+        return f, tq
+
+
+class FlapSaturation:
+    """Flap lift that saturates with deflection: delta_eff = delta - kappa delta^3 / 3 (the
+    leading term of a tanh), the lost lift as an extra wrench at each flap (Eq. 26)."""
+
+    def __init__(self, p: VehicleParams, kappa_per_rad2: float) -> None:
+        h = p.hover_aero
+        self.k = h.k_fl * h.c_l_delta_flap
+        self.r = p.geometry.flap_radius_m
+        self.kappa = kappa_per_rad2
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        wz2 = float(state.angular_velocity[2]) ** 2
+        f = np.zeros(3)
+        tq = np.zeros(3)
+        for side, key in ((-1.0, "flap_port"), (1.0, "flap_starboard")):
+            d = float(command[key])
+            dl = -self.k * self.kappa * d ** 3 / 3.0 * wz2
+            f[2] += dl
+            tq[1] += -side * self.r * dl
+        return f, tq
+
+
+class WorldFixedTorque:
+    """A horizontal torque fixed in the world (a tether, an asymmetric draught on the rotor):
+    in the spinning body it turns once per revolution."""
+
+    def __init__(self, torque_world_nm: tuple[float, float]) -> None:
+        self.tw = np.array([torque_world_nm[0], torque_world_nm[1], 0.0])
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(3), _body_from_world(np.array(state.quaternion), self.tw)
+
+
+class ScaledSwitch:
+    """A model effect at strength s on top of a model without it: s (W_on - W_off), the
+    project's own wrench with the switch on and off (e.g. climb inflow at 40 % strength)."""
+
+    def __init__(self, p: VehicleParams, off: Any, on: Any, strength: float) -> None:
+        import casadi as ca
+
+        from ..model import NU, NX, wrench
+        from ..symbolic import CASADI
+
+        x = ca.SX.sym("x", NX)
+        u = ca.SX.sym("u", NU)
+        outs = []
+        for o in (on, off):
+            w = wrench([x[i] for i in range(NX)], [u[i] for i in range(NU)], p, o, CASADI)
+            outs.append(ca.vertcat(*w.force_body, *w.torque_body))
+        self.f = ca.Function("scaled_switch", [x, u], [outs[0] - outs[1]])
+        self.s = strength
+        self.names = names.ACTUATOR_NAMES
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        x = np.concatenate([state.position, state.velocity, state.quaternion, state.angular_velocity, state.wing_angles])
+        u = np.array([float(command[k]) for k in self.names])
+        d = np.array(self.f(x, u)).ravel() * self.s
+        return d[:3], d[3:]
+
+
+class Sum:
+    """Several plug-ins as one (the small imperfections of a null flight plus an effect)."""
+
+    def __init__(self, parts: list[Any]) -> None:
+        self.parts = parts
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        f = np.zeros(3)
+        tq = np.zeros(3)
+        for p in self.parts:
+            a, b = p(t, state, command)
+            f += a
+            tq += b
+        return f, tq
