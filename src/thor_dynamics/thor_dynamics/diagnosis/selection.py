@@ -13,10 +13,9 @@ For one segment (:class:`.setup.Setup`):
    * ``LR`` = chi^2(model) - chi^2(model + candidate) on all whitened rows (a likelihood
      ratio, chi^2_k under the null); the **naming bar** is the chi^2_k quantile at
      ``Settings.alpha_name``;
-   * **held out**: two-fold on alternating blocks (fit on one half, score the other);
-     consistent when the held-out chi^2 falls in total and the per-block improvements are
-     positive beyond their spread (t > ``t_min``) or in so many blocks that chance gives it
-     with probability <= ``blocks_chance``;
+   * **held out**: two-fold on alternating blocks (fit on one half, score the other): the
+     held-out chi^2 must fall in total (the per-block t and the count of blocks better are
+     reported as the strength of that evidence);
    * **plausible**: every fitted parameter within 1.5x its physical bound.
 4. **Named** = all three; the strongest (largest LR) enters the model and the next round
    starts. A rival of another family within ``ambiguity_lr`` of the winner's LR that no
@@ -27,7 +26,8 @@ For one segment (:class:`.setup.Setup`):
    reported with the bar missed and by how much.
 6. **Unexplained.** What the final model leaves: per channel, the whitened residual against
    a basis of slow functions of time (a DCT, one function per ``unexplained_period_s``) and
-   once-per-revolution harmonics of the heading, by the same likelihood-ratio test; where it
+   the first two harmonics of the heading (once and twice per revolution), by the same
+   likelihood-ratio test, the noise model fitted with that structure taken out; where it
    is significant, the variables it correlates with (correlation ratio in bins), and,
    when those variables move together (time, altitude, throttle), "ambiguous between ...
    (r = ...)". No family name is given there: "no family in the library explains it".
@@ -42,11 +42,15 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.stats import chi2 as chi2_dist
 
-from .estimation import ArNoise, Basis, FitResult, Problem, Whitened, block_rows, chance_at_least, chi2_of, identifiable, \
+from .estimation import ArNoise, Basis, FitResult, Problem, Whitened, block_rows, chi2_of, identifiable, \
     marginal_se, solve, whiten_problem
 from .flight import CHANNELS
 from .library import Candidate, switch_candidate
 from .setup import GYRO_BIAS, Setup, heading
+
+
+#: Values a nonlinear parameter is searched over (both signs together).
+PROFILE_POINTS = 16
 
 
 @dataclass(frozen=True)
@@ -58,8 +62,6 @@ class Settings:
     #: Two candidates whose LR differ by less than this are not told apart (likelihood ratio 100).
     ambiguity_lr: float = 9.2
     block_s: float = 2.0
-    t_min: float = 1.0
-    blocks_chance: float = 0.25
     max_terms: int = 4
     plausible_factor: float = 1.5
     ar_order_max: int = 60
@@ -299,7 +301,13 @@ class Selector:
         gain = 1.0 - tot1 / tot0
         tstat = float(np.mean(d) / (np.std(d, ddof=1) / math.sqrt(d.size) + 1e-300)) if d.size > 2 else 0.0
         nb = int(np.sum(d > 0))
-        consistent = bool(np.sum(d) > 0 and (tstat > self.s.t_min or chance_at_least(nb, d.size) <= self.s.blocks_chance))
+        # the held-out check guards against a term that fits the training half only (a
+        # misspecified model, an artefact); the likelihood ratio is the test of significance, so
+        # here the term must not make the held-out prediction worse in total. (Requiring the
+        # per-block improvements to be consistent as well halved the power for terms that
+        # share columns with the gyro bias: a CoM offset of 3.7x its detection limit passed
+        # the LR at 6 of 10 blocks better.) The blocks' t and count are reported.
+        consistent = bool(np.sum(d) > 0)
         return float(gain), tstat, f"{nb} of {d.size}", consistent
 
     def evaluate(self, rs: "RoundState", cand: Candidate) -> Evidence | None:
@@ -371,7 +379,7 @@ class Selector:
         for a0, b0 in ((max(lo, dt), hi), (lo, min(hi, -dt))):
             if b0 <= a0:
                 continue
-            grid = np.linspace(a0, b0, 8)
+            grid = np.linspace(a0, b0, PROFILE_POINTS // 2)
             vals = [f(g) for g in grid]
             i = int(np.argmax(vals))
             a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
@@ -406,7 +414,10 @@ class Selector:
         _lr_free, beta, cov = rs.basis.test(ow)
         s_val, s_se = float(beta[0]), float(math.sqrt(max(cov[0, 0], 0.0)))
         k = 1
-        bar = float(chi2_dist.isf(self.s.alpha_name, k))
+        # the time constant was searched over PROFILE_POINTS values: the bar of the best of them
+        # (Bonferroni over the search, so that a profiled parameter has the false-alarm rate of
+        # a fixed one)
+        bar = float(chi2_dist.isf(self.s.alpha_name / PROFILE_POINTS, k))
         gain, tstat, better, consistent = self.heldout(rs, ow, fixed_one=True)
         why = []
         if not lr > bar:
@@ -435,8 +446,11 @@ class Selector:
         used: set[str] = set()
         suspected: list[dict] = []
         for round_ in range(self.s.max_terms):
-            if round_:
-                self.refresh_noise(terms)
+            # the noise model stays the one of the recalibrated model: refitted after a named
+            # term, its low-frequency level (an extrapolation of the AR fit, which the whitening
+            # weights up to ~200 times) came out below the noise once a slow term had taken part
+            # of it, and a second, spurious slow term passed (a vertical force after the climb
+            # inflow, 12 standard errors on a lift test of seed 101)
             rs = self.round_state(terms)
             evs: list[Evidence] = []
             for cand in self.candidates():
@@ -483,7 +497,6 @@ class Selector:
             used.add(best.family)
             terms = new_terms
         self.terms = terms
-        self.refresh_noise(terms)
         final, final_w, final_pr, final_fx = self.fit(terms)
         self.final = final
         unexplained = self.unexplained(final, final_w, final_pr)
@@ -615,7 +628,7 @@ class Selector:
         kdct = max(1, int(span / self.s.unexplained_period_s))
         basis = [np.cos(np.pi * (j + 1) * (t - tm.min()) / max(span, 1e-6)) for j in range(kdct)]
         psi = heading(st.flight)
-        harm = [np.cos(psi), np.sin(psi)] if st.flight.has_attitude else []
+        harm = [np.cos(psi), np.sin(psi), np.cos(2 * psi), np.sin(2 * psi)] if st.flight.has_attitude else []
         res = pr.target - np.einsum("nck,k->nc", pr.columns, final.params)
         variables = self.variables()
         k1 = max(3, int(round(1.0 / st.flight.dt)))
@@ -627,8 +640,21 @@ class Selector:
                 if not funcs:
                     continue
                 x = np.column_stack(funcs)
+                # the harmonics are tested under a noise model fitted with them taken out: an AR
+                # model fitted with a once-per-revolution sinusoid in the data models it as a
+                # resonance and whitens it away (a world-fixed torque of 6x its detection limit
+                # was not located that way). The slow basis keeps the recalibrated model's noise
+                # model: the torque channels of null hovers have slow noise of their own (their
+                # autocorrelation stays positive over ~0.25 s), which a noise model fitted with
+                # the slow basis taken out would miss (seed 3: "unexplained" at LR 62 vs 34)
+                noise = self.noise[c]
+                if label != "slow":
+                    xm = x[m]
+                    coef, *_ = np.linalg.lstsq(np.column_stack([xm, np.ones(xm.shape[0])]), res[m, c], rcond=None)
+                    clean = res[:, c] - np.column_stack([x, np.ones(x.shape[0])]) @ coef
+                    noise = ArNoise.fit(clean, m, self.s.ar_order_max)
                 both = np.concatenate([x, res[:, c:c + 1]], axis=1)
-                rows, _idx = self.noise[c].whiten(both, m)
+                rows, _idx = noise.whiten(both, m)
                 if rows.shape[0] < 10 * x.shape[1]:
                     continue
                 a, b = rows[:, :-1], rows[:, -1]
