@@ -6,12 +6,20 @@ reference costs ~0.6 ms per evaluation). The C code is generated from the *same*
 with the machine's C compiler, and cached by a hash of everything it depends on (model
 sources, parameters, options, CasADi version), so a parameter change rebuilds it.
 
+The cache is safe to share between processes (the workers of a distributed run, see
+:mod:`thor_dynamics.distributed`): a builder holds an exclusive ``fcntl`` lock on
+``thor_KEY.so.lock`` while it builds, writes the library to a temporary file in the cache
+folder and renames it onto ``thor_KEY.so`` (atomic on POSIX), so a reader sees either no
+library or a whole one, and a second process that asks for the same model while the first
+builds waits for it and loads its library instead of building it again.
+
 The driver integrates with classic RK4 at a fixed step, the command and the extra-physics
 wrench held over each step, and renormalises the quaternion after each step.
 """
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import hashlib
 import os
 import shutil
@@ -177,9 +185,15 @@ def _build(p: VehicleParams, opts: ModelOptions, target: Path, free: tuple[str, 
         if proc.returncode != 0:
             raise CompileError(f"{cc} failed:\n{proc.stderr[-2000:]}")
         target.parent.mkdir(parents=True, exist_ok=True)
-        part = target.with_suffix(f".{os.getpid()}.part")
-        shutil.copyfile(out, part)
-        os.replace(part, target)
+        # a unique temporary name in the cache folder (same file system), then an atomic rename
+        fd, part = tempfile.mkstemp(prefix=target.name + ".", suffix=".part", dir=target.parent)
+        try:
+            with os.fdopen(fd, "wb") as dst, open(out, "rb") as src_so:
+                shutil.copyfileobj(src_so, dst)
+            os.replace(part, target)
+        except BaseException:
+            Path(part).unlink(missing_ok=True)
+            raise
 
 
 @dataclass
@@ -316,6 +330,8 @@ _SHORT = 64
 _ZERO6 = np.zeros(6)
 _ZERO3 = np.zeros(3)
 _LOADED: dict[str, CompiledModel] = {}
+#: Builds this process has done (the tests and the engine benchmark read it).
+BUILD_COUNT = 0
 
 
 def compiled_model(p: VehicleParams, opts: ModelOptions = ModelOptions(), free: tuple[str, ...] = ()) -> CompiledModel:
@@ -330,7 +346,21 @@ def compiled_model(p: VehicleParams, opts: ModelOptions = ModelOptions(), free: 
         return _LOADED[key]
     target = cache_dir() / f"thor_{key}.so"
     if not target.exists():
-        _build(p, opts, target, free)
+        _build_once(p, opts, target, free)
     cm = CompiledModel(p, opts, target, free)
     _LOADED[key] = cm
     return cm
+
+
+def _build_once(p: VehicleParams, opts: ModelOptions, target: Path, free: tuple[str, ...]) -> None:
+    """Build ``target`` unless another process does: the first to take the lock builds, the rest wait and load."""
+    global BUILD_COUNT
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with open(target.with_name(target.name + ".lock"), "a+b") as lock:
+        fcntl.flock(lock.fileno(), fcntl.LOCK_EX)  # released when the file closes, also if this process dies
+        try:
+            if not target.exists():  # re-checked under the lock: another process may have built it meanwhile
+                _build(p, opts, target, free)
+                BUILD_COUNT += 1
+        finally:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_UN)
