@@ -27,6 +27,7 @@ setup(
             "thor-plot = thor_dynamics.cli:plot_main",
             "thor-report = thor_dynamics.report:main",
             "thor-bench = thor_dynamics.bench:main",
+            "thor-sweep = thor_dynamics.sweep:main",
             "thor-diagnose = thor_dynamics.diagnosis.cli:main",
             "thor-blind-benchmark = thor_dynamics.diagnosis.blind_benchmark:main",
             "thor-sim-node = thor_dynamics.sim_node:main",
