@@ -28,13 +28,20 @@ case failed.
 ``python -m thor_transition.campaign --n 64 --seed 0 --out DIR`` prints the table and the
 success rate, writes ``campaign.json`` and, for the first case, ``fig22_attitude.png``
 (attitude through FT-a and FT-b) and ``fig23_rates.png`` (desired vs actual body rates in
-FT-b).
+FT-b). The CLI flies the cases on the distributed engine (:func:`run_campaign_distributed`:
+a local cluster of one worker per core by default, ``--workers N``, ``--workers 0`` for
+this process alone, ``--scheduler tcp://HOST:PORT`` for an existing cluster); each case's
+result is written to ``DIR/results`` as it comes, and the same command on the same DIR
+flies only the cases not yet done (docs/scale.md). :func:`run_campaign` flies them one
+after the other in this process, with the same results.
 """
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
+import os
 import sys
 import tempfile
 import time
@@ -44,6 +51,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from thor_dynamics.distributed import RunError, add_engine_arguments, engine_options
 from thor_dynamics.model import ModelOptions, initial_state
 from thor_dynamics.params import VehicleParams, load_vehicle
 from thor_dynamics.scenarios import Scenario, Setpoints, run_scenario
@@ -306,6 +314,126 @@ def success_rate(results: Sequence[CaseResult]) -> float:
     return sum(r.success for r in results) / len(results) if results else 0.0
 
 
+# ------------------------------------------------------------------ execution on the distributed engine
+# How the flights are dispatched (thor_dynamics.distributed, docs/scale.md): one task per
+# case, each flown by fly_case on a worker exactly as run_campaign flies it in this process,
+# so the results are the same; the tasks' results go to OUT/results as they come and a
+# stopped campaign resumes where it stopped.
+
+
+@functools.lru_cache(maxsize=4)
+def _worker_parts(vehicle: str, digest: str) -> tuple[VehicleParams, _SharedParts]:
+    """The vehicle and the shared tables, built once per worker process."""
+    p = load_vehicle(vehicle)
+    if p.digest() != digest:
+        raise ValueError(f"vehicle {vehicle!r} on this worker has digest {p.digest()}, the campaign's is {digest}")
+    return p, _SharedParts(p, FtTable.load(default_table_path("mini"), p))
+
+
+def campaign_tasks(vehicle: str, p: VehicleParams, n: int, seed: int, config: CampaignConfig,
+                   recordings: str | Path | None = None, only: Sequence[int] | None = None) -> list[dict[str, Any]]:
+    """One task per case (``key`` ``case_NNN``): the draws of :func:`draw_cases` and what a worker needs to fly it."""
+    tasks = []
+    for i, (yaw, heading, noise) in enumerate(draw_cases(n, seed)):
+        if only is not None and i not in only:
+            continue
+        tasks.append({"key": f"case_{i:03d}", "vehicle": vehicle, "vehicle_digest": p.digest(), "index": i,
+                      "initial_yaw_rad": yaw, "target_heading_rad": heading, "noise_seed": noise,
+                      "config": asdict(config),
+                      "recording": None if recordings is None else str(Path(recordings) / f"case_{i:03d}.mcap")})
+    return tasks
+
+
+def fly_campaign_task(task: dict[str, Any]) -> dict[str, Any]:
+    """Fly one task of :func:`campaign_tasks` on a worker; the CaseResult as a dict.
+
+    The recording goes to a temporary folder (beside its target when the task keeps it,
+    then renamed there, so a flight killed half-way leaves none in its place).
+    """
+    p, parts = _worker_parts(task["vehicle"], task["vehicle_digest"])
+    config = CampaignConfig(**task["config"])
+    target = task["recording"]
+    with tempfile.TemporaryDirectory(prefix="thor_campaign_", dir=None if target is None else Path(target).parent) as tmp:
+        rec = Path(tmp) / "case.mcap"
+        res, _ = fly_case(p, task["index"], task["initial_yaw_rad"], task["target_heading_rad"], task["noise_seed"],
+                          rec, config, parts)
+        if target is not None:
+            os.replace(rec, target)
+    return asdict(res)
+
+
+def case_from_dict(d: dict[str, Any]) -> CaseResult:
+    """A CaseResult back from its dict (JSON turned its tuples into lists)."""
+    d = dict(d)
+    if d.get("window_speed_m_s") is not None:
+        d["window_speed_m_s"] = tuple(d["window_speed_m_s"])
+    return CaseResult(**d)
+
+
+def run_campaign_distributed(vehicle: str, n: int, seed: int, out_dir: str | Path,
+                             config: CampaignConfig = CampaignConfig(), figures: bool = True,
+                             keep_recordings: bool = False, only: Sequence[int] | None = None,
+                             scheduler: str | None = None, workers: int | None = None, resume: bool = True,
+                             progress: bool = True, on_case: Any = None) -> list[CaseResult]:
+    """:func:`run_campaign` on the distributed engine: the same cases, the same results, in index order.
+
+    ``vehicle``: name or YAML path (every worker loads it). ``on_case``: optional
+    callable(CaseResult) -> line to print, after each case. Writes ``campaign.json`` as
+    run_campaign does (over every case of the folder's results that this call asks for) and,
+    with ``figures``, flies the first case again in this process for its figures (the same
+    flight: a check that it gives the stored result).
+    """
+    from thor_dynamics.distributed import run_tasks
+
+    p = load_vehicle(vehicle)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rec_dir = out / "recordings" if keep_recordings else None
+    if rec_dir is not None:
+        rec_dir.mkdir(parents=True, exist_ok=True)
+    tasks = campaign_tasks(vehicle, p, n, seed, config, None if rec_dir is None else rec_dir.resolve(), only)
+    params = {"campaign": "forward transition", "vehicle": vehicle, "vehicle_digest": p.digest(), "seed": seed,
+              "config": asdict(config)}
+
+    def summary(done: dict[str, Any]) -> str:
+        ok = sum(1 for r in done.values() if r["success"])
+        return f"stable cruise {ok}/{len(done)}"
+
+    run = run_tasks(fly_campaign_task, tasks, out, scheduler=scheduler, workers=workers, resume=resume,
+                    progress=progress, params=params, summary=summary,
+                    on_result=None if on_case is None else (lambda key, r: on_case(case_from_dict(r))))
+    results = [case_from_dict(run.results[t["key"]]) for t in tasks if t["key"] in run.results]
+    if figures and results:
+        first = results[0]
+        t0 = tasks[[t["index"] for t in tasks].index(first.index)]
+        with tempfile.TemporaryDirectory(prefix="thor_campaign_fig_") as tmp:
+            again, log = fly_case(p, first.index, t0["initial_yaw_rad"], t0["target_heading_rad"], t0["noise_seed"],
+                                  Path(tmp) / "case.mcap", config, keep_log=True)
+        if {**asdict(again), "wall_s": 0.0} != {**asdict(first), "wall_s": 0.0}:
+            print(f"warning: case {first.index} flown again for the figures differs from its stored result",
+                  file=sys.stderr)
+        assert log is not None
+        plot_fig22(log, out / "fig22_attitude.png", again)
+        plot_fig23(log, out / "fig23_rates.png", again)
+    (out / "campaign.json").write_text(json.dumps({"vehicle": p.name, "n": n, "seed": seed,
+                                                   "config": asdict(config),
+                                                   "success_rate": success_rate(results),
+                                                   "cases": [asdict(r) for r in results]}, indent=1))
+    if run.failed:
+        raise CampaignTaskError(run.failed)
+    return results
+
+
+class CampaignTaskError(RuntimeError):
+    """Some cases raised instead of returning a result (key -> traceback); the others are written."""
+
+    def __init__(self, failed: dict[str, str]) -> None:
+        self.failed = failed
+        first = next(iter(failed.items()))
+        super().__init__(f"{len(failed)} case(s) failed, e.g. {first[0]}: "
+                         f"{(first[1].strip().splitlines() or [''])[-1]}")
+
+
 # ------------------------------------------------------------------ figures
 
 
@@ -423,7 +551,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--keep-recordings", action="store_true", help="keep each case's MCAP under OUT/recordings")
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--cases", default=None, help="comma-separated case indices (0..n-1) to fly alone, e.g. 9,41")
+    add_engine_arguments(ap)
     a = ap.parse_args(argv)
+    try:
+        engine = engine_options(a)
+    except RunError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if a.n < 1:
         print(f"error: --n must be >= 1, got {a.n}", file=sys.stderr)
         return 2
@@ -459,9 +593,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     print(_HEADER, flush=True)
     t0 = time.perf_counter()
-    results = run_campaign(p, a.n, a.seed, out, table=table, figures=not a.no_figures,
-                           keep_recordings=a.keep_recordings, progress=lambda r: print(_row(r), flush=True),
-                           only=only)
+    vehicle = str(Path(a.vehicle).resolve()) if Path(a.vehicle).suffix in (".yaml", ".yml") else a.vehicle
+    try:
+        results = run_campaign_distributed(vehicle, a.n, a.seed, out, figures=not a.no_figures,
+                                           keep_recordings=a.keep_recordings, only=only, on_case=_row, **engine)
+    except RunError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except CampaignTaskError as exc:
+        print(f"error: {exc} (see {out / 'results'})", file=sys.stderr)
+        return 1
     ok = [r for r in results if r.success]
     lost = [r.altitude_lost_ft_m for r in results if r.altitude_lost_ft_m is not None]
     fta = [r.ft_a_duration_s for r in results if r.ft_a_duration_s is not None]
