@@ -339,6 +339,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RunError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:
+        done = len(list((out / "results").glob("*.json"))) if (out / "results").is_dir() else 0
+        print(f"stopped ({exc or 'Ctrl-C'}): {done} of {len(tasks)} results in {out / 'results'}; "
+              "the same command resumes", file=sys.stderr)
+        return 130
     files = write_summary(out, tasks, run.results, f"thor-sweep: {a.scenario} on {p.name}")
     print(Path(files[2]).read_text(), end="")
     print(f"{len(run.ran)} flown now, {len(run.skipped)} done before, {len(run.failed)} failed "

@@ -603,6 +603,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CampaignTaskError as exc:
         print(f"error: {exc} (see {out / 'results'})", file=sys.stderr)
         return 1
+    except KeyboardInterrupt as exc:
+        print(f"stopped ({exc or 'Ctrl-C'}): the cases done are in {out / 'results'}; the same command resumes",
+              file=sys.stderr)
+        return 130
     ok = [r for r in results if r.success]
     lost = [r.altitude_lost_ft_m for r in results if r.altitude_lost_ft_m is not None]
     fta = [r.ft_a_duration_s for r in results if r.ft_a_duration_s is not None]
