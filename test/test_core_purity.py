@@ -5,7 +5,8 @@ import subprocess
 import sys
 
 CORES = ["thor_dynamics.model", "thor_dynamics.simulator", "thor_dynamics.scenarios", "thor_dynamics.symbolic",
-         "thor_dynamics.compiled", "thor_dynamics.sensors", "thor_dynamics.distributed", "thor_dynamics.sweep", "thor_control.yaw_rate", "thor_msgs_py.recording",
+         "thor_dynamics.compiled", "thor_dynamics.sensors", "thor_dynamics.distributed", "thor_dynamics.sweep",
+         "thor_control.yaw_rate", "thor_msgs_py.recording",
          "thor_msgs_py.samples", "thor_msgs_py.cdr", "thor_transition"]
 
 
