@@ -49,6 +49,7 @@ from .library import by_name
 from .selection import Selector, Settings
 from .setup import Setup
 from .tool import diagnose
+from ..distributed import RunError, add_engine_arguments, engine_options, run_tasks
 
 #: Seeds on which the decision rules were chosen.
 TUNING_SEEDS = tuple(range(101, 113))
@@ -168,10 +169,12 @@ SHARED = {"com_offset": BODY_TORQUE, "precession_mismatch": BODY_TORQUE}
 
 def imperfections(p: VehicleParams, rng: np.random.Generator) -> tuple[VehicleParams, list[Any], dict]:
     """Small asymmetries within a manufacturing spec (below the detection limits measured
-    on the tuning seeds, docs/diagnosis.md) and a few percent of calibration error."""
+    on the tuning seeds, docs/diagnosis.md), a few percent of calibration error, and a mocap
+    rigid body misaligned with the IMU by ~2 mrad (a realistic attitude-trim spread)."""
     d = np.array([rng.normal(0, 5e-5), rng.normal(0, 5e-6)])
     eps = float(rng.normal(0, 5e-4))
     dw = float(rng.normal(0, 0.1))
+    mis = [float(rng.normal(0, 2e-3)), float(rng.normal(0, 2e-3)), 0.0]
     h = p.hover_aero
     kwl, kwd = float(rng.uniform(0.97, 1.03)), float(rng.uniform(0.97, 1.03))
     truth_p = replace(p, hover_aero=replace(h, k_wl=h.k_wl * kwl, k_wd=h.k_wd * kwd))
@@ -179,7 +182,7 @@ def imperfections(p: VehicleParams, rng: np.random.Generator) -> tuple[VehiclePa
                                   p.control.omega_z_target_rad_s),
              te.MotorMismatch(p, eps), te.RotorSpeedMismatch(p, dw)]
     return truth_p, plugs, {"com_offset_m": d.tolist(), "thrust_asymmetry": eps, "rotor_speed_mismatch_rad_s": dw,
-                            "k_wl_factor": kwl, "k_wd_factor": kwd}
+                            "k_wl_factor": kwl, "k_wd_factor": kwd, "mocap_misalignment_rad": mis}
 
 
 # ----------------------------------------------------------------------------- detection limits
@@ -326,7 +329,8 @@ def run_seed(seed: int, scenario: str, families: tuple[str, ...], workdir: str, 
     out: list[dict] = []
     # the null twin
     t0 = time.perf_counter()
-    null_rec, err = _fly(truth_p, scenario, seed, wd / f"s{seed}_{scenario}_null", base_plugs, ModelOptions(), None,
+    base_edit = {"mocap_misalignment": tuple(imperf["mocap_misalignment_rad"])}
+    null_rec, err = _fly(truth_p, scenario, seed, wd / f"s{seed}_{scenario}_null", base_plugs, ModelOptions(), base_edit,
                          duration_s)
     if err:
         return [{"seed": seed, "scenario": scenario, "family": None, "error": err}]
@@ -351,8 +355,8 @@ def run_seed(seed: int, scenario: str, families: tuple[str, ...], workdir: str, 
         made = fam.make(p0, units * dl, np.random.default_rng(seed * 1000 + zlib.crc32(name.encode()) % 997))
         plugs = list(base_plugs) + ([made["plugin"]] if "plugin" in made else [])
         opts = made.get("options", ModelOptions())
-        rec, err = _fly(truth_p, scenario, seed, wd / f"s{seed}_{scenario}_{name}", plugs, opts, made.get("edit"),
-                        duration_s)
+        rec, err = _fly(truth_p, scenario, seed, wd / f"s{seed}_{scenario}_{name}", plugs, opts,
+                        {**base_edit, **made.get("edit", {})}, duration_s)
         case = {"seed": seed, "scenario": scenario, "family": name, "style": "effect", "dl": dl, "dl_units": units,
                 "magnitude": units * dl, "imperfections": imperf}
         if err:
@@ -485,12 +489,23 @@ def cases(seeds: tuple[int, ...], families: tuple[str, ...]) -> list[tuple[int, 
     return [(s, sc, tuple(fs)) for s in seeds for sc, fs in sorted(by_sc.items())]
 
 
-def _task(args: tuple) -> list[dict]:
-    seed, sc, fams, workdir, duration = args
-    try:
-        return run_seed(seed, sc, fams, workdir, duration)
-    except Exception as exc:  # noqa: BLE001 - one failed seed is reported, the rest run
-        return [{"seed": seed, "scenario": sc, "family": None, "error": f"{type(exc).__name__}: {exc}"}]
+def seed_task(task: dict) -> list[dict]:
+    """One task of the engine (:func:`thor_dynamics.distributed.run_tasks`): a seed of a scenario."""
+    with tempfile.TemporaryDirectory(prefix="thor_blind_") as tmp:
+        try:
+            return run_seed(int(task["seed"]), str(task["scenario"]), tuple(task["families"]), tmp,
+                            float(task["duration_s"]))
+        except Exception as exc:  # noqa: BLE001 - one failed seed is reported, the rest run
+            return [{"seed": task["seed"], "scenario": task["scenario"], "family": None,
+                     "error": f"{type(exc).__name__}: {exc}"}]
+
+
+def _line(r: dict) -> str:
+    tag = r.get("error") or (f"null named={r['named_any'] or '-'}" if r.get("style") == "null" else
+                             f"{r['dl_units']:.2f}x DL named={r['named']} outright={r['outright']} "
+                             f"perr={r['param_error'] if r['param_error'] is None else round(r['param_error'], 3)}"
+                             f" wrong={r['wrong_names'] or '-'}")
+    return f"seed {r['seed']:>5} {r['scenario']:>10} {str(r.get('family') or 'null'):>20}  {tag}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -500,6 +515,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=DURATION_S, help="seconds per flight (default 20)")
     ap.add_argument("--json", default=None, help="write every case and the summary here")
     ap.add_argument("--plot", default=None, help="PNG of the power curves")
+    ap.add_argument("--out", default=None, help="results folder (one file per seed; a stopped run resumes there)")
+    add_engine_arguments(ap)
     a = ap.parse_args(argv)
     try:
         if a.seeds == "tuning":
@@ -517,21 +534,27 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--families: unknown {bad} (known: {', '.join(FAMILIES)})")
         if not 12.0 <= a.duration <= 120.0:
             raise ValueError(f"--duration {a.duration}: must be within 12..120 s")
-    except ValueError as exc:
+        engine = engine_options(a)
+    except (ValueError, RunError) as exc:
         print(f"thor-blind-benchmark: {exc}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
-    results: list[dict] = []
-    with tempfile.TemporaryDirectory(prefix="thor_blind_") as tmp:
-        for seed, sc, fs in cases(seeds, fams):
-            rs = _task((seed, sc, fs, tmp, a.duration))
-            for r in rs:
-                tag = r.get("error") or (f"null named={r['named_any'] or '-'}" if r.get("style") == "null" else
-                                         f"{r['dl_units']:.2f}x DL named={r['named']} outright={r['outright']} "
-                                         f"perr={r['param_error'] if r['param_error'] is None else round(r['param_error'], 3)}"
-                                         f" wrong={r['wrong_names'] or '-'}")
-                print(f"seed {r['seed']:>5} {r['scenario']:>10} {str(r.get('family') or 'null'):>20}  {tag}", flush=True)
-            results += rs
+    tasks = [{"key": f"s{seed}_{sc}", "seed": seed, "scenario": sc, "families": list(fs), "duration_s": a.duration}
+             for seed, sc, fs in cases(seeds, fams)]
+
+    def report(_key: str, rs: list) -> str:
+        return "\n".join(_line(r) for r in rs)
+
+    with tempfile.TemporaryDirectory(prefix="thor_blind_run_") as tmp:
+        try:
+            run = run_tasks(seed_task, tasks, a.out or tmp, params={"duration_s": a.duration}, on_result=report,
+                            **engine)
+        except RunError as exc:
+            print(f"thor-blind-benchmark: {exc}", file=sys.stderr)
+            return 2
+    results = [r for t in tasks if t["key"] in run.results for r in run.results[t["key"]]]
+    for key, err in run.failed.items():
+        results.append({"seed": key, "scenario": "", "family": None, "error": err.splitlines()[-1]})
     s = summarise(results)
     wall = time.perf_counter() - t0
     print()

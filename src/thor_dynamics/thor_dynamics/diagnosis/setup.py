@@ -30,6 +30,7 @@ from .flight import CHANNELS, Flight, assessable_channels, exp_quat, quat_conj, 
 from .predictors import Linearisation, ParamSpec, body_to_world
 
 GYRO_BIAS = ("nuisance.gyro_bias_x", "nuisance.gyro_bias_y", "nuisance.gyro_bias_z")
+MOCAP_ALIGN = ("nuisance.mocap_align_x", "nuisance.mocap_align_y")
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,11 @@ class SetupOptions:
     kinematic_window_s: float = 2.0
     #: Use the attitude kinematics and the bias prior for the gyro bias (else: no bias terms).
     gyro_bias: bool = True
+    #: Prior sd (rad) of the misalignment between the mocap rigid body and the IMU's axes
+    #: (roll/pitch). A misalignment delta puts R(t) delta into the attitude kinematics, which at
+    #: constant spin is the very circle a gyro bias of |delta| omega_z draws there, so it must be
+    #: a nuisance of its own; 5 mrad: a rigid body defined by hand on the markers.
+    mocap_alignment_sigma_rad: float = 0.005
 
 
 class Setup:
@@ -155,24 +161,34 @@ class Setup:
             if self.lin.d_rates is not None:
                 # the model's wrench at the true rates gyro - b: its rate damping by -b
                 nuis -= self.lin.d_rates
-            cols = np.concatenate([cols, self.observe(nuis)], axis=2)
+            # the mocap attitude R_m = R R_delta rotates the model's body force into the world
+            # with the misalignment: the true world force is R_m (F - delta x F)
+            align = np.zeros((self.n, 6, 2))
+            f_b = self.lin.wrench[:, 0:3]
+            for j in range(2):
+                e = np.zeros(3)
+                e[j] = 1.0
+                align[:, 0:3, j] = -np.cross(e, f_b)
+            cols = np.concatenate([cols, self.observe(nuis), self.observe(align)], axis=2)
             k0 = len(names)
-            names += list(GYRO_BIAS)
+            names += list(GYRO_BIAS) + list(MOCAP_ALIGN)
             spec = max(self.vehicle.sensors.gyro_bias_sigma_rad_s, 1e-4)
             prior = [(k0 + j, 0.0, spec) for j in range(3)]
+            prior += [(k0 + 3 + j, 0.0, self.options.mocap_alignment_sigma_rad) for j in range(2)]
             kin = self.kinematic_rows()
             if kin is not None and kin.shape[0]:
                 extra = np.zeros((kin.shape[0], len(names) + 1))
-                extra[:, k0:k0 + 3] = kin[:, :3]
-                extra[:, -1] = kin[:, 3]
+                extra[:, k0:k0 + 5] = kin[:, :5]
+                extra[:, -1] = kin[:, 5]
                 extra_sample = self._kin_sample
         return Problem(y - fixed, cols, names, list(self.channels), self.mask, extra, prior,
                        extra_sample if extra is not None else None)
 
     # -- the attitude kinematics of the gyro bias
     def kinematic_rows(self) -> np.ndarray | None:
-        """Rows [d e / d b (3 columns), e] (3 per sample, in units of their noise) of the
-        attitude kinematics: e(t) = rotvec(q_mocap q_gyro^-1) = c_w - A(t) b, per window w."""
+        """Rows [d e / d b (3 columns), d e / d delta (2), e] (3 per sample, in units of their
+        noise) of the attitude kinematics: e(t) = rotvec(q_mocap q_gyro^-1) = c_w - A(t) b +
+        R(t) delta, per window w (delta: the mocap's roll/pitch misalignment, body frame)."""
         if self._kin is not None:
             return self._kin
         f = self.flight
@@ -212,16 +228,17 @@ class Setup:
                 e = rotation_vector(quat_mul(o, quat_conj(np.repeat(o[:1], o.shape[0], axis=0))))
                 am = np.concatenate([np.zeros((1, 3, 3)), np.cumsum(0.5 * (rot[w0 + 1:w1] + rot[w0:w1 - 1]) * f.dt,
                                                                     axis=0)], axis=0)
+                rw = rot[w0:w1, :, 0:2] - rot[w0:w1, :, 0:2].mean(axis=0)
                 e = e - e.mean(axis=0)
                 am = am - am.mean(axis=0)
-                rows.append(np.concatenate([-am.reshape(-1, 3), e.reshape(-1, 1)], axis=1))
+                rows.append(np.concatenate([-am.reshape(-1, 3), rw.reshape(-1, 2), e.reshape(-1, 1)], axis=1))
                 samples.append(np.repeat(np.arange(w0, w1), 3))
         if not rows:
             return None
         r = np.concatenate(rows, axis=0)
         # noise level: the attitude-noise spec, or the scatter of the rows (whichever is larger)
-        b_ls = np.linalg.lstsq(r[:, :3], r[:, 3], rcond=None)[0]
-        res = r[:, 3] - r[:, :3] @ b_ls
+        b_ls = np.linalg.lstsq(r[:, :5], r[:, 5], rcond=None)[0]
+        res = r[:, 5] - r[:, :5] @ b_ls
         sig = max(float(1.4826 * np.median(np.abs(res - np.median(res)))), self.vehicle.sensors.attitude_noise_rad * 0.5,
                   1e-6)
         self._kin = r / sig

@@ -18,7 +18,7 @@ import numpy as np
 
 from thor_msgs_py import cdr, names
 from thor_msgs_py.recording import RecordingWriter, iter_raw
-from thor_msgs_py.samples import ActuatorSample, ImuSample
+from thor_msgs_py.samples import ActuatorSample, ImuSample, PoseSample
 
 from ..params import VehicleParams
 
@@ -145,8 +145,11 @@ class RotorSpeedMismatch:
 
 
 def rewrite_recording(src: str | Path, dst: str | Path, gyro_bias: tuple = (0.0, 0.0, 0.0),
-                      accel_bias: tuple = (0.0, 0.0, 0.0), actuator_delay_s: float = 0.0) -> None:
-    """Copy a recording, adding an IMU bias and/or delaying the actuator stamps.
+                      accel_bias: tuple = (0.0, 0.0, 0.0), actuator_delay_s: float = 0.0,
+                      mocap_misalignment: tuple = (0.0, 0.0, 0.0)) -> None:
+    """Copy a recording, adding an IMU bias, delaying the actuator stamps, and/or rotating the
+    mocap attitude by a fixed body-frame misalignment (rotation vector, rad: the rigid body the
+    mocap tracks is not exactly aligned with the IMU's axes).
 
     A positive ``actuator_delay_s`` stamps each command that much *later* than it acted
     (the log's clock for that topic lags).
@@ -154,9 +157,19 @@ def rewrite_recording(src: str | Path, dst: str | Path, gyro_bias: tuple = (0.0,
     gb = np.array(gyro_bias, dtype=float)
     ab = np.array(accel_bias, dtype=float)
     shift = int(round(actuator_delay_s * 1e9))
+    mis = np.array(mocap_misalignment, dtype=float)
+    ang = float(np.linalg.norm(mis))
+    dq = (math.cos(ang / 2), *(mis / ang * math.sin(ang / 2) if ang > 0 else np.zeros(3)))
     with RecordingWriter(dst) as w:
         for topic, type_name, log_ns, payload in iter_raw(src):
-            if topic == names.TOPIC_IMU and (np.any(gb) or np.any(ab)):
+            if topic == names.TOPIC_MOCAP_POSE and ang > 0:
+                ps = cdr.decode_pose(payload)
+                a, b = ps.quaternion_wxyz, dq
+                q = (a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3], a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+                     a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1], a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0])
+                nq = math.sqrt(sum(c * c for c in q))
+                w.write(topic, PoseSample(ps.stamp_ns, ps.position_m, tuple(c / nq for c in q)), log_time_ns=log_ns)
+            elif topic == names.TOPIC_IMU and (np.any(gb) or np.any(ab)):
                 s = cdr.decode_imu(payload)
                 g3 = np.array(s.gyro_rad_s) + gb
                 a3 = np.array(s.specific_force_m_s2) + ab
