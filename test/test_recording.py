@@ -707,7 +707,19 @@ def test_copy_of_a_flushed_open_writer_holds_everything_flushed(tmp_path: Path) 
     assert _messages_by_rosbags(snapshot) == {names.TOPIC_IMU: 500}
 
 
-def test_killed_writer_is_readable_and_recoverable(tmp_path: Path) -> None:
+def _indexed_mcap_messages(path: Path) -> list[int]:
+    """Log times read through the mcap library's seeking reader (it uses the summary's chunk
+    indexes when there are some)."""
+    from mcap.reader import SeekingReader
+
+    with open(path, "rb") as f:
+        reader = SeekingReader(f)
+        summary = reader.get_summary()
+        assert summary is not None and summary.chunk_indexes, "no chunk index in the summary"
+        return [m.log_time for _s, _c, m in reader.iter_messages(log_time_order=False)]
+
+
+def test_killed_writer_is_readable_by_foreign_readers_and_recoverable(tmp_path: Path) -> None:
     folder = tmp_path / "killed"
     script = textwrap.dedent(f"""
         import os
@@ -723,21 +735,23 @@ def test_killed_writer_is_readable_and_recoverable(tmp_path: Path) -> None:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     subprocess.run([sys.executable, "-c", script], check=True, env=env, timeout=60)
     mcap_file = folder / "killed_0.mcap"
-    assert mcap_file.is_file() and not (folder / METADATA_FILE).exists()
+    # written at the start and kept up to date: the folder is a rosbag2 bag as it is
+    assert mcap_file.is_file() and (folder / METADATA_FILE).is_file()
 
     with pytest.warns(RecordingWarning) as caught:
         rec = read_recording(folder)
-    text = " ".join(str(w.message) for w in caught)
-    assert METADATA_FILE in text and "truncated" in text
+    assert "did not close it" in " ".join(str(w.message) for w in caught)
     n = len(rec.imu.t)
-    assert rec.truncated and 1000 < n < 3000  # several 4 KiB chunks made it, the last did not
+    assert rec.truncated and 2800 < n < 3000  # every 4 KiB chunk but the open one
     assert rec.imu.stamp_ns.tolist() == [i * 2_000_000 for i in range(n)]
     assert rec.mode is not None and rec.mode.mode == ["HOVER"]
+    # foreign readers open it unrepaired and read the same messages
+    assert _messages_by_rosbags(folder) == {names.TOPIC_MODE: 1, names.TOPIC_IMU: n}
+    assert sorted(_indexed_mcap_messages(mcap_file)) == [0] + [i * 2_000_000 for i in range(n)]
+    from mcap_ros2.reader import read_ros2_messages
 
-    from rosbags.rosbag2 import Reader
+    assert sum(1 for _ in read_ros2_messages(str(mcap_file))) == n + 1
 
-    with pytest.raises(FileNotFoundError):
-        Reader(folder)
     report = recover(folder)
     assert report.repaired == (mcap_file,) and report.message_count == n + 1
     assert report.kept == (folder / "killed_0.mcap.damaged",) and report.kept[0].is_file()
@@ -749,6 +763,60 @@ def test_killed_writer_is_readable_and_recoverable(tmp_path: Path) -> None:
     # Recovering a complete recording changes nothing.
     before = mcap_file.read_bytes()
     assert recover(folder).repaired == () and mcap_file.read_bytes() == before
+
+
+def test_every_state_of_an_open_writer_is_a_readable_recording(tmp_path: Path) -> None:
+    """Copies of the file taken after every chunk (and before the first): each opens in the
+    foreign readers with the messages of the chunks finished so far."""
+    writer = RecordingWriter(tmp_path / "live.mcap", chunk_size=1024)
+    snapshots = [writer.mcap_path.read_bytes()]
+    written = 0
+    for i in range(400):
+        writer.write(names.TOPIC_MAG, MagSample(i, (float(i), 0.0, 0.0)))
+        written += 1
+        data = writer.mcap_path.read_bytes()
+        if data != snapshots[-1]:
+            snapshots.append(data)
+    writer.close()
+    assert len(snapshots) > 10
+    previous = -1
+    for k, data in enumerate(snapshots):
+        (copy := tmp_path / f"copy{k}.mcap").write_bytes(data)
+        from mcap.reader import make_reader
+
+        with open(copy, "rb") as f:
+            stamps = [m.log_time for _s, _c, m in make_reader(f).iter_messages()]
+        assert stamps == list(range(len(stamps))) and len(stamps) > previous
+        previous = len(stamps)
+        with pytest.warns(RecordingWarning, match="did not close it"):
+            assert read_recording(copy).mag.stamp_ns.tolist() == stamps
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert len(read_recording(writer.mcap_path).mag.t) == written
+
+
+def test_recover_refuses_a_file_with_nothing_to_recover(tmp_path: Path) -> None:
+    rng = np.random.default_rng(3)
+    (junk := tmp_path / "junk.mcap").write_bytes(b"\x89MCAP0\r\n" + rng.bytes(100_000))
+    with pytest.raises(RecordingError, match="not an MCAP file"):
+        recover(junk)
+    # a whole header record, then a record cut short: truncated, with no message in it
+    data = _write(tmp_path / "h.mcap", [(names.TOPIC_CLOCK, ClockSample(1))]).read_bytes()
+    (header_length,) = struct.unpack_from("<Q", data, 9)
+    end_of_header = 8 + 9 + header_length
+    (cut := tmp_path / "cut.mcap").write_bytes(data[:end_of_header] + b"\x06" + b"\xff" * 8)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    with pytest.raises(RecordingError, match="recovered nothing") as info:
+        recover(cut)
+    assert "cut.mcap" in str(info.value)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+    # the command line says so in one line and exits non-zero
+    proc = subprocess.run([sys.executable, "-c", "import sys; from thor_msgs_py.record import recover_main; "
+                           "sys.exit(recover_main(sys.argv[1:]))", str(junk)],
+                          capture_output=True, text=True, timeout=60,
+                          env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+    assert proc.returncode == 1 and proc.stdout == ""
+    assert len(proc.stderr.strip().splitlines()) == 1 and "junk.mcap" in proc.stderr
 
 
 def test_recover_a_bare_file(tmp_path: Path) -> None:

@@ -18,8 +18,12 @@ by the simulator before the controller acts on the tick: one stream held back by
 ``receive`` takes the wall clock at reception (rosbag2's default).
 
 SIGINT/SIGTERM: the recorder takes what is still queued (up to ``drain_s``), then closes
-the recording (summary, footer, ``metadata.yaml``). If it is killed instead, every chunk
-written so far is in the file; ``thor-bag-recover PATH`` makes it complete again.
+the recording (summary, footer, ``metadata.yaml``). If it is killed instead (SIGKILL), the
+recording stays readable by foreign readers (rosbags, the indexed ``mcap`` reader) with every
+chunk it finished: a chunk is closed at ``chunk_size`` bytes or ``chunk_period_s`` of wall
+time, whichever comes first, and followed by an interim summary; ``metadata.yaml`` is written
+at the start and kept up to date (:class:`thor_msgs_py.recording.RecordingWriter`).
+``thor-bag-recover PATH`` then rewrites it closed.
 
 Run: ``thor-record --ros-args -p out:=bags/flight -p topics:='["/thor/**", "/clock"]'``.
 """
@@ -41,15 +45,17 @@ import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
 from thor_msgs_py import names, qos, topics_ext
 from thor_msgs_py.convert import decode_tick, message_class
 from thor_msgs_py.node_main import ProcessUsage, schedule_or_say_why
-from thor_msgs_py.recording import DEFAULT_CHUNK_SIZE, RecordingError, RecordingWriter, recover
+from thor_msgs_py.recording import RecordingError, RecordingWriter, recover
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
 
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("out", "", "recording to create: a rosbag2 folder, or a bare file ending in .mcap"),
     ParamSpec("topics", ("/thor/**", names.TOPIC_CLOCK),
               "topics to record: exact names, fnmatch patterns, or a prefix ending in '/**'"),
-    ParamSpec("chunk_size", DEFAULT_CHUNK_SIZE, "uncompressed bytes per MCAP chunk (a killed recorder "
-              "loses at most one chunk)", 1024, 1 << 30),
+    ParamSpec("chunk_size", RECORDER_CHUNK_SIZE, "uncompressed bytes per MCAP chunk (a killed recorder "
+              "loses at most the chunk it was building)", 1024, 1 << 30),
+    ParamSpec("chunk_period_s", RECORDER_CHUNK_PERIOD_S, "wall time after which a chunk is closed even if "
+              "not full, s (bounds what a killed recorder loses)", 0.01, 60.0),
     ParamSpec("log_time", "header", "MCAP log time: the message's stamp ('header') or reception ('receive')",
               choices=("header", "receive")),
     ParamSpec("discovery_period_s", 0.05, "how often to look for new topics, s", 0.01, 10.0),
@@ -59,6 +65,11 @@ PARAMS: tuple[ParamSpec, ...] = (
 
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte encapsulation
 
+#: The recorder's chunks: a SIGKILLed recorder loses the chunk it was building, at most
+#: this many uncompressed bytes or :data:`RECORDER_CHUNK_PERIOD_S` of wall time (docs/nodes.md).
+RECORDER_CHUNK_SIZE: Final = 256 * 1024
+RECORDER_CHUNK_PERIOD_S: Final = 0.25
+
 
 @dataclass(frozen=True)
 class RecorderConfig:
@@ -66,7 +77,8 @@ class RecorderConfig:
 
     out: str
     topics: tuple[str, ...] = ("/thor/**", names.TOPIC_CLOCK)
-    chunk_size: int = DEFAULT_CHUNK_SIZE
+    chunk_size: int = RECORDER_CHUNK_SIZE
+    chunk_period_s: float = RECORDER_CHUNK_PERIOD_S
     log_time: str = "header"
     discovery_period_s: float = 0.05
     drain_s: float = 1.0
@@ -134,7 +146,7 @@ class RecordingSink:
 
     def __init__(self, cfg: RecorderConfig) -> None:
         self.cfg = cfg
-        self.writer = RecordingWriter(cfg.out, chunk_size=cfg.chunk_size)
+        self.writer = RecordingWriter(cfg.out, chunk_size=cfg.chunk_size, chunk_max_age_s=cfg.chunk_period_s)
         self.counts: Counter[str] = Counter()
         self.bytes = 0
         self.clock_ns: int | None = None
@@ -306,6 +318,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if time.monotonic() >= next_discovery:
                 node.discover()
                 next_discovery = time.monotonic() + node.cfg.discovery_period_s
+            node.sink.writer.flush_if_older()  # a quiet topic's messages reach the file too
         drain(node, executor)
         node.sink.close()
         summary = {**node.summary(), **usage.figures()}
@@ -325,7 +338,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 def recover_main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``thor-bag-recover PATH``: make a recording whose writer died complete.
 
-    Exit codes: 0 recovered (or already complete), 1 not a recording / unreadable, 2 usage.
+    Exit codes: 0 recovered (or already complete), 1 not a recording, unreadable, or nothing
+    in it to recover, 2 usage.
     """
     parser = argparse.ArgumentParser(prog="thor-bag-recover",
                                      description="Make a recording whose recorder was killed complete again.")

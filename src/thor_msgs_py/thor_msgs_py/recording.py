@@ -5,9 +5,13 @@ A recording is a rosbag2 folder (``metadata.yaml`` + ``<name>_0.mcap``) or a bar
 ``cdr`` and schema encoding ``ros2msg``, zstd-compressed chunks with message and chunk
 indexes, so that rosbags, the ``mcap`` Python reader, Foxglove and PlotJuggler open it.
 
-Writing: :class:`RecordingWriter`. Chunks go to the OS as soon as they are complete, so a
-writer that dies without :meth:`RecordingWriter.close` leaves an MCAP that is readable up
-to its last complete chunk; :func:`recover` then turns it into a complete recording.
+Writing: :class:`RecordingWriter`. Each chunk goes to the OS as soon as it is complete,
+followed by an interim summary and footer (rewritten after the next chunk), and a folder's
+``metadata.yaml`` is written at the start and kept up to date: a writer that dies without
+:meth:`RecordingWriter.close` (SIGKILL) leaves a recording that foreign readers (rosbags,
+the indexed ``mcap`` reader) open as it is, holding every chunk it finished. Such a file
+lacks the closing record, so this module's readers report it as truncated and
+:func:`recover` rewrites it closed.
 
 Reading: :func:`read_recording` returns per-topic numpy arrays (:class:`Recording`);
 :func:`iter_raw` yields raw CDR messages in log-time order, for a player. Both accept a
@@ -22,10 +26,12 @@ from __future__ import annotations
 
 import bisect
 import functools
+import math
 import mmap
 import os
 import re
 import struct
+import time
 import warnings
 import zlib
 from collections.abc import Callable, Iterable, Iterator
@@ -36,6 +42,13 @@ from typing import IO, Any, Final, Union, cast
 import numpy as np
 import yaml  # type: ignore[import-untyped]
 import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.records import Channel as McapChannel
+from mcap.records import ChunkIndex as McapChunkIndex
+from mcap.records import DataEnd as McapDataEnd
+from mcap.records import Schema as McapSchema
+from mcap.records import Statistics as McapStatistics
+from mcap.records import SummaryOffset as McapSummaryOffset
 from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
 
@@ -69,7 +82,10 @@ loses at most the chunk it was building."""
 METADATA_FILE: Final = "metadata.yaml"
 ROSBAG2_VERSION: Final = 9  # metadata.yaml version of rosbag2 in Jazzy
 ROS_DISTRO: Final = "jazzy"
-_LIBRARY: Final = "thor_msgs_py.recording"
+#: MCAP header ``library`` of this writer. Files with this library end in a Metadata record
+#: named :data:`CLOSED_RECORD` when closed; one without it was not closed by its writer.
+_LIBRARY: Final = "thor_msgs_py.recording/2"
+CLOSED_RECORD: Final = "thor_recording_closed"
 
 
 class RecordingWarning(UserWarning):
@@ -108,6 +124,165 @@ class _WriteThrough:
 
     def close(self) -> None:
         self._raw.close()
+
+
+class _CheckpointSink:
+    """The writer's file: records are held until :meth:`commit` writes them at the end of
+    what is committed, followed by a ``tail`` (an interim summary and footer) that the next
+    commit overwrites.
+
+    One ``pwrite`` per commit: at every moment but during that system call the file is a
+    complete MCAP (the tail makes it one). :meth:`tell` is the position the MCAP writer
+    sees: committed bytes plus those held.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self._raw = open(path, "xb", buffering=0)  # "x": never overwrite a recording
+        self._fd = self._raw.fileno()
+        self.committed = 0  # bytes of records on disk (the tail after them is not counted)
+        self._held: list[bytes] = []
+        self._held_bytes = 0
+        self._end = 0  # the file's length
+
+    @property
+    def holding(self) -> bool:
+        """Whether records wait for :meth:`commit`."""
+        return self._held_bytes > 0
+
+    def held(self) -> bytes:
+        """The records waiting for :meth:`commit`, as one block."""
+        if len(self._held) > 1:
+            self._held = [b"".join(self._held)]
+        return self._held[0] if self._held else b""
+
+    def write(self, data: bytes) -> int:
+        if data:
+            self._held.append(bytes(data))
+            self._held_bytes += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self.committed + self._held_bytes
+
+    def flush(self) -> None:
+        """Records are written by :meth:`commit`."""
+
+    def commit(self, tail: bytes = b"") -> None:
+        """Write the held records at the committed end, then ``tail``; cut what is beyond."""
+        data = self.held() + tail
+        view, at = memoryview(data), self.committed
+        while view:
+            written = os.pwrite(self._fd, view, at)
+            view, at = view[written:], at + written
+        self.committed += self._held_bytes
+        self._held, self._held_bytes = [], 0
+        end = self.committed + len(tail)
+        if end < self._end:
+            os.ftruncate(self._fd, end)
+        self._end = end
+
+    def close(self) -> None:
+        try:
+            self.commit()
+        finally:
+            self._raw.close()
+
+
+class _InterimSummary:
+    """The summary section of what a :class:`_CheckpointSink` has committed, as the MCAP
+    writer would write it at the end: schemas, channels, statistics and chunk indexes of
+    the committed chunks (read back from the committed records), summary offsets."""
+
+    def __init__(self) -> None:
+        self.schema_records = bytearray()
+        self.channel_records = bytearray()
+        self.chunk_index_records = bytearray()
+        self.channel_topics: dict[int, str] = {}
+        self.channel_counts: dict[int, int] = {}
+        self.message_count = 0
+        self.chunk_count = 0
+        self.start_ns = 0
+        self.end_ns = 0
+        self._schemas = 0
+
+    def add_schema(self, schema_id: int, name: str, encoding: str, data: bytes) -> None:
+        self.schema_records += _record(McapSchema(id=schema_id, name=name, encoding=encoding, data=data))
+        self._schemas += 1
+
+    def add_channel(self, channel_id: int, schema_id: int, topic: str, encoding: str,
+                    metadata: dict[str, str]) -> None:
+        self.channel_records += _record(McapChannel(id=channel_id, topic=topic, message_encoding=encoding,
+                                                    metadata=metadata, schema_id=schema_id))
+        self.channel_topics[channel_id] = topic
+
+    def add_committed(self, records: bytes, offset: int) -> None:
+        """Index the chunks among ``records``, which start at file offset ``offset``."""
+        pos, size = (len(_MAGIC) if offset == 0 and records[:len(_MAGIC)] == _MAGIC else 0), len(records)
+        chunk: dict[str, Any] | None = None
+        chunks: list[dict[str, Any]] = []
+        while pos + _RECORD.size <= size:
+            op, length = _RECORD.unpack_from(records, pos)
+            body = pos + _RECORD.size
+            if op == _OP_CHUNK:
+                start_ns, end_ns, usize, _crc = _CHUNK_HEAD.unpack_from(records, body)
+                compression, after = _read_str(records, body + _CHUNK_HEAD.size)
+                (compressed,) = _U64.unpack_from(records, after)
+                chunk = {"message_start_time": start_ns, "message_end_time": end_ns,
+                         "chunk_start_offset": offset + pos, "chunk_length": _RECORD.size + length,
+                         "message_index_offsets": {}, "message_index_length": 0,
+                         "compression": compression, "compressed_size": compressed,
+                         "uncompressed_size": usize}
+                chunks.append(chunk)
+            elif op == _OP_MESSAGE_INDEX and chunk is not None:
+                (channel_id,) = _U16.unpack_from(records, body)
+                (entries_bytes,) = _U32.unpack_from(records, body + 2)
+                chunk["message_index_offsets"][channel_id] = offset + pos
+                chunk["message_index_length"] += _RECORD.size + length
+                n = entries_bytes // 16
+                self.channel_counts[channel_id] = self.channel_counts.get(channel_id, 0) + n
+                self.message_count += n
+            else:
+                chunk = None
+            pos = body + length
+        for c in chunks:
+            self.chunk_index_records += _record(McapChunkIndex(**c))
+            if self.chunk_count == 0:
+                self.start_ns, self.end_ns = c["message_start_time"], c["message_end_time"]
+            else:
+                self.start_ns = min(self.start_ns, c["message_start_time"])
+                self.end_ns = max(self.end_ns, c["message_end_time"])
+            self.chunk_count += 1
+
+    def tail(self, data_end_at: int) -> bytes:
+        """DataEnd, summary, summary offsets, footer and magic for a data section ending at
+        ``data_end_at``."""
+        data_end = _record(McapDataEnd(data_section_crc=0))
+        summary_start = data_end_at + len(data_end)
+        stats = _record(McapStatistics(
+            message_count=self.message_count, schema_count=self._schemas,
+            channel_count=len(self.channel_topics), attachment_count=0, metadata_count=0,
+            chunk_count=self.chunk_count, message_start_time=self.start_ns,
+            message_end_time=self.end_ns, channel_message_counts=dict(self.channel_counts)))
+        groups = ((_OP_SCHEMA, bytes(self.schema_records)), (_OP_CHANNEL, bytes(self.channel_records)),
+                  (_OP_STATISTICS, stats), (_OP_CHUNK_INDEX, bytes(self.chunk_index_records)))
+        offsets, at = [], summary_start
+        for opcode, block in groups:
+            offsets.append(_record(McapSummaryOffset(group_opcode=opcode, group_start=at,
+                                                     group_length=len(block))))
+            at += len(block)
+        summary = b"".join(block for _op, block in groups) + b"".join(offsets)
+        offsets_start = at
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(struct.pack("<BQQQ", _OP_FOOTER, 20, summary_start, offsets_start), crc)
+        footer = _FOOTER.pack(_OP_FOOTER, 20, summary_start, offsets_start, crc)
+        return data_end + summary + footer + _MAGIC
+
+
+def _record(record: Any) -> bytes:
+    """The bytes of one mcap.records record."""
+    builder = RecordBuilder()
+    record.write(builder)
+    return bytes(builder.end())
 
 
 @dataclass(slots=True)
@@ -193,9 +368,12 @@ class RecordingWriter:
     """
 
     def __init__(self, path: PathLike, *, bare: bool = False,
-                 chunk_size: int = DEFAULT_CHUNK_SIZE) -> None:
+                 chunk_size: int = DEFAULT_CHUNK_SIZE, chunk_max_age_s: float | None = None,
+                 metadata_period_s: float = 1.0) -> None:
         if chunk_size <= 0:
             raise ValueError(f"chunk_size must be positive, got {chunk_size}")
+        if chunk_max_age_s is not None and not chunk_max_age_s > 0:
+            raise ValueError(f"chunk_max_age_s must be positive or None, got {chunk_max_age_s}")
         self._path = Path(path)
         self._bare = bare or self._path.suffix == ".mcap"
         if self._bare:
@@ -209,7 +387,7 @@ class RecordingWriter:
                                       "a recording is never overwritten")
             self._folder.mkdir(parents=True, exist_ok=True)
             self._mcap_path = self._folder / f"{self._folder.name}_0.mcap"
-        self._sink = _WriteThrough(self._mcap_path)
+        self._sink = _CheckpointSink(self._mcap_path)
         self._mcap: McapWriter | None = McapWriter(
             cast(IO[bytes], self._sink), chunk_size=chunk_size, compression=CompressionType.ZSTD,
             index_types=IndexType.ALL)
@@ -217,6 +395,12 @@ class RecordingWriter:
         self._topics: dict[str, _Topic] = {}
         self._schema_ids: dict[str, int] = {}
         self._count = 0
+        self._interim = _InterimSummary()
+        self._chunk_max_age_s = chunk_max_age_s
+        self._chunk_opened: float | None = None  # monotonic time of the open chunk's first message
+        self._metadata_period_s = metadata_period_s
+        self._metadata_at = -math.inf
+        self._checkpoint(metadata=True)  # a valid, empty recording from the start
 
     # -- properties -------------------------------------------------------------------
     @property
@@ -305,9 +489,22 @@ class RecordingWriter:
     def flush(self) -> None:
         """Finish the chunk being built and hand it to the OS (costs compression ratio)."""
         self._require_open().flush()
+        self._checkpoint()
+
+    def flush_if_older(self, max_age_s: float | None = None) -> bool:
+        """:meth:`flush` if the chunk being built holds a message older than ``max_age_s``
+        (default: the writer's ``chunk_max_age_s``) of wall time; whether it did."""
+        age = self._chunk_max_age_s if max_age_s is None else max_age_s
+        if age is None or self._chunk_opened is None or self._mcap is None:
+            return False
+        if time.monotonic() - self._chunk_opened < age:
+            return False
+        self.flush()
+        return True
 
     def close(self) -> None:
-        """Finish the MCAP (summary, footer) and, for a folder, write ``metadata.yaml``.
+        """Finish the MCAP (closing record, summary, footer) and, for a folder, write
+        ``metadata.yaml``.
 
         Idempotent.
         """
@@ -315,6 +512,7 @@ class RecordingWriter:
             return
         writer, self._mcap = self._mcap, None
         try:
+            writer.add_metadata(CLOSED_RECORD, {"library": _LIBRARY, "messages": str(self._count)})
             writer.finish()
         finally:
             self._sink.close()
@@ -326,6 +524,35 @@ class RecordingWriter:
                 start_ns=min((e.first_ns for e in self._topics.values() if e.count), default=0),
                 end_ns=max((e.last_ns for e in self._topics.values() if e.count), default=0),
             )])
+
+    def _checkpoint(self, metadata: bool = False) -> None:
+        """Commit the records the MCAP writer has handed over (a finished chunk) with an
+        interim summary after them; ``metadata.yaml`` too when ``metadata`` or when the
+        last one is ``metadata_period_s`` old."""
+        sink = self._sink
+        if sink.holding:
+            self._interim.add_committed(sink.held(), sink.committed)
+            self._chunk_opened = None
+        sink.commit(self._interim.tail(sink.tell()))
+        now = time.monotonic()
+        if self._folder is not None and (metadata or now - self._metadata_at >= self._metadata_period_s):
+            self._metadata_at = now
+            self._write_interim_metadata()
+
+    def _write_interim_metadata(self) -> None:
+        """``metadata.yaml`` of what is committed (topics known so far, committed counts)."""
+        assert self._folder is not None
+        interim = self._interim
+        counts: dict[str, int] = {}
+        for cid, topic in interim.channel_topics.items():
+            counts[topic] = counts.get(topic, 0) + interim.channel_counts.get(cid, 0)
+        _write_metadata(self._folder, [_FileSummary(
+            name=self._mcap_path.name,
+            topics={t: [e.type_name, e.type_hash, counts.get(t, 0)] for t, e in self._topics.items()},
+            message_count=interim.message_count,
+            start_ns=interim.start_ns if interim.message_count else 0,
+            end_ns=interim.end_ns if interim.message_count else 0,
+        )])
 
     def __enter__(self) -> RecordingWriter:
         return self
@@ -365,22 +592,35 @@ class RecordingWriter:
         text, type_hash = _type_info(type_name, msgdef)
         schema_id = self._schema_ids.get(type_name)
         if schema_id is None:
-            schema_id = writer.register_schema(type_name, "ros2msg", text.encode("utf-8"))
+            data = text.encode("utf-8")
+            schema_id = writer.register_schema(type_name, "ros2msg", data)
             self._schema_ids[type_name] = schema_id
+            self._interim.add_schema(schema_id, type_name, "ros2msg", data)
         metadata = {"offered_qos_profiles": ""}
         if type_hash:
             metadata["topic_type_hash"] = type_hash
         channel_id = writer.register_channel(topic, "cdr", schema_id, metadata)
+        self._interim.add_channel(channel_id, schema_id, topic, "cdr", metadata)
         entry = _Topic(channel_id, type_name, type_hash,
                        cdr._ENCODERS[sample_cls] if sample_cls is not None else None, sample_cls)
         self._topics[topic] = entry
+        if self._folder is not None:
+            # rosbags reads the topics of metadata.yaml: a new one goes in before its messages.
+            self._metadata_at = time.monotonic()
+            self._write_interim_metadata()
         return entry
 
     def _add(self, entry: _Topic, log_time_ns: int, payload: bytes) -> None:
         writer = self._require_open()
         if log_time_ns < 0:
             _check_log_time(log_time_ns)
+        if self._chunk_opened is None:
+            self._chunk_opened = time.monotonic()
         writer.add_message(entry.channel_id, log_time_ns, payload, log_time_ns, entry.count)
+        if self._sink.holding:  # the writer finished a chunk
+            self._checkpoint()
+        elif self._chunk_max_age_s is not None and time.monotonic() - self._chunk_opened > self._chunk_max_age_s:
+            self.flush()
         if entry.count == 0:
             entry.first_ns = entry.last_ns = log_time_ns
         elif log_time_ns < entry.first_ns:
@@ -462,6 +702,7 @@ def _write_metadata(folder: Path, files: list[_FileSummary]) -> None:
 
 _MAGIC = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
+_OP_MESSAGE_INDEX, _OP_CHUNK_INDEX, _OP_STATISTICS, _OP_METADATA = 7, 8, 0x0B, 0x0C
 _OP_DATA_END = 0x0F
 _RECORD = struct.Struct("<BQ")  # opcode, body length
 _CHUNK_HEAD = struct.Struct("<QQQI")  # message start/end time, uncompressed size, crc
@@ -522,6 +763,8 @@ class _McapFile:
     def __init__(self, path: Path) -> None:
         self.path = path
         self.profile = ""
+        self.library = ""
+        self.closed_by_writer = False  # the closing record of this module's writer is there
         self.truncated: str | None = None  # why reading stops early, if it does
         self.schemas: dict[int, tuple[str, str, bytes]] = {}  # id -> name, encoding, data
         self.channels: dict[int, _Channel] = {}
@@ -559,6 +802,8 @@ class _McapFile:
         buf, size = self._buf, len(self._buf)
         pos = len(_MAGIC)
         reached_end = False
+        if pos + _RECORD.size <= size:
+            self._check_header(buf, pos, size)
         while pos + _RECORD.size <= size:
             op, length = _RECORD.unpack_from(buf, pos)
             body, end = pos + _RECORD.size, pos + _RECORD.size + length
@@ -566,14 +811,15 @@ class _McapFile:
                 self.truncated = (f"record at byte {pos} needs {length} bytes but the file "
                                   f"ends at {size}")
                 break
-            if pos == len(_MAGIC) and op != _OP_HEADER:
-                raise RecordingError(f"{self.path}: MCAP does not start with a header record")
             if op == 0:
                 self.truncated = f"invalid record (opcode 0) at byte {pos}"
                 break
             try:
                 if op == _OP_HEADER:
-                    self.profile = _read_str(buf, body)[0]
+                    self.profile, after = _read_str(buf, body)
+                    self.library = _read_str(buf, after)[0]
+                elif op == _OP_METADATA:
+                    self.closed_by_writer |= _read_str(buf, body)[0] == CLOSED_RECORD
                 elif op == _OP_CHUNK:
                     self.chunks.append(self._chunk_at(pos, body, end))
                 elif op == _OP_MESSAGE:
@@ -597,6 +843,9 @@ class _McapFile:
                 self.truncated = "the summary section or footer is cut off (all data is there)"
             elif footer:
                 has_summary_channels = self._read_summary(footer)
+        if self.truncated is None and self.library == _LIBRARY and not self.closed_by_writer:
+            self.truncated = ("its writer did not close it (killed?): every chunk it finished "
+                              "is there, the messages after its last chunk are not")
         if self.chunks and not has_summary_channels:
             # No repeated channels to rely on: collect them from inside the chunks.
             for chunk in self.chunks:
@@ -604,6 +853,21 @@ class _McapFile:
                     self._chunk_records(chunk, want_messages=False)
                 except _CorruptChunk:
                     pass  # reported when its messages are read
+
+    def _check_header(self, buf: Any, pos: int, size: int) -> None:
+        """The record after the magic must be a whole header: else this is not MCAP."""
+        op, length = _RECORD.unpack_from(buf, pos)
+        body, end = pos + _RECORD.size, pos + _RECORD.size + length
+        try:
+            if op != _OP_HEADER or end > size:
+                raise ValueError
+            _profile, after = _read_str(buf, body)
+            _library, after = _read_str(buf, after)
+            if after > end:
+                raise ValueError
+        except (struct.error, ValueError):
+            raise RecordingError(f"{self.path}: not an MCAP file (the MCAP magic is not followed by "
+                                 "a header record)") from None
 
     def _footer(self) -> int | None:
         """Summary start (0 = no summary), or None if the file does not end with a footer."""
@@ -1231,6 +1495,8 @@ def _summarise(mcap: _McapFile, problems: list[str],
             if writer is not None:
                 writer.add_message(new_ids[cid], log, payload, publish, sequence)
         if writer is not None:
+            writer.add_metadata(CLOSED_RECORD, {"library": _LIBRARY, "messages": str(count),
+                                                "recovered_from": mcap.path.name})
             writer.finish()
     finally:
         if rewrite_to is not None:
@@ -1260,7 +1526,8 @@ def recover(path: PathLike, *, keep_damaged: bool = True) -> RecoveryReport:
     Raises
     ------
     RecordingError
-        If there is no recording at ``path``, or a file is not MCAP.
+        If there is no recording at ``path``, a file is not MCAP, or a truncated file has
+        no readable message (nothing is changed then).
     """
     root = Path(path)
     if not root.exists():
@@ -1273,17 +1540,29 @@ def recover(path: PathLike, *, keep_damaged: bool = True) -> RecoveryReport:
         files = [root]
     problems: list[str] = []
     summaries: list[_FileSummary] = []
+    rewritten: list[tuple[Path, Path]] = []  # (original, its complete rewrite)
+    try:
+        for f in files:
+            with _McapFile(f) as mcap:
+                if mcap.truncated is None:
+                    summaries.append(_summarise(mcap, problems, None))
+                    continue
+                problems.append(f"{f}: truncated ({mcap.truncated})")
+                tmp = f.with_name(f.name + ".recovering")
+                tmp.unlink(missing_ok=True)
+                rewritten.append((f, tmp))
+                summary = _summarise(mcap, problems, tmp)
+                if summary.message_count == 0:
+                    raise RecordingError(f"{f}: recovered nothing: it holds no readable message "
+                                         f"({mcap.truncated}); nothing was changed")
+                summaries.append(summary)
+    except BaseException:
+        for _f, tmp in rewritten:
+            tmp.unlink(missing_ok=True)
+        raise
     repaired: list[Path] = []
     kept: list[Path] = []
-    for f in files:
-        with _McapFile(f) as mcap:
-            if mcap.truncated is None:
-                summaries.append(_summarise(mcap, problems, None))
-                continue
-            problems.append(f"{f}: truncated ({mcap.truncated})")
-            tmp = f.with_name(f.name + ".recovering")
-            tmp.unlink(missing_ok=True)
-            summaries.append(_summarise(mcap, problems, tmp))
+    for f, tmp in rewritten:
         if keep_damaged:
             damaged = f.with_name(f.name + ".damaged")
             os.replace(f, damaged)
