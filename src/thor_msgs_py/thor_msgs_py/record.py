@@ -48,6 +48,11 @@ from thor_msgs_py.node_main import ProcessUsage, schedule_or_say_why
 from thor_msgs_py.recording import RecordingError, RecordingWriter, recover
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
 
+#: The recorder's chunks: a SIGKILLed recorder loses the chunk it was building, at most
+#: this many uncompressed bytes or :data:`RECORDER_CHUNK_PERIOD_S` of wall time (docs/nodes.md).
+RECORDER_CHUNK_SIZE: Final = 256 * 1024
+RECORDER_CHUNK_PERIOD_S: Final = 0.25
+
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("out", "", "recording to create: a rosbag2 folder, or a bare file ending in .mcap"),
     ParamSpec("topics", ("/thor/**", names.TOPIC_CLOCK),
@@ -65,10 +70,6 @@ PARAMS: tuple[ParamSpec, ...] = (
 
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte encapsulation
 
-#: The recorder's chunks: a SIGKILLed recorder loses the chunk it was building, at most
-#: this many uncompressed bytes or :data:`RECORDER_CHUNK_PERIOD_S` of wall time (docs/nodes.md).
-RECORDER_CHUNK_SIZE: Final = 256 * 1024
-RECORDER_CHUNK_PERIOD_S: Final = 0.25
 
 
 @dataclass(frozen=True)
