@@ -40,3 +40,38 @@ def downdraft_from_6_8_s(t, state, command):
     down = -4.0
     return ((2 * (x * z - w * y)) * down, (2 * (y * z + w * x)) * down, (1 - 2 * (x * x + y * y)) * down), \
         (0.0, 0.0, 0.0)
+
+
+def takes_5_ms(t, state, command):
+    """A slow model: 5 ms of wall time a call (5x the 1 ms physics step)."""
+    import time
+
+    time.sleep(0.005)
+    return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+
+
+def huge_force(t, state, command):
+    """A force no vehicle survives: 1e200 N along body x."""
+    return (1e200, 0.0, 0.0), (0.0, 0.0, 0.0)
+
+
+def system_exit_at_half_a_second(t, state, command):
+    if t >= 0.5:
+        raise SystemExit(0)
+    return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+
+
+def keyboard_interrupt_at_half_a_second(t, state, command):
+    if t >= 0.5:
+        raise KeyboardInterrupt
+    return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+
+
+class _Odd(BaseException):
+    pass
+
+
+def base_exception_at_half_a_second(t, state, command):
+    if t >= 0.5:
+        raise _Odd("not an Exception")
+    return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)

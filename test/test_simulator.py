@@ -134,6 +134,44 @@ def test_failing_plugin_stops_the_run_and_keeps_the_recording(tmp_path, spartan,
         assert len(rec.imu.t) > 400
 
 
+@pytest.mark.parametrize("plugin, kind", [
+    ("system_exit_at_half_a_second", "SystemExit"),
+    ("keyboard_interrupt_at_half_a_second", "KeyboardInterrupt"),
+    ("base_exception_at_half_a_second", "_Odd"),
+])
+def test_a_plugin_raising_a_base_exception_is_that_plugins_error(tmp_path, spartan, plugin, kind):
+    out = tmp_path / "rec"
+    s = run_scenario(spartan, "hover", 0, out, duration_s=2.0, extra_physics=(f"plugins_for_tests:{plugin}",))
+    assert s.error is not None and f"plugins_for_tests:{plugin}" in s.error and kind in s.error
+    assert s.duration_s == pytest.approx(0.5, abs=0.005)
+    rec = read_recording(out)
+    assert not rec.truncated and 0.49 < rec.imu.t[-1] < 0.51
+
+
+def test_a_non_finite_state_names_the_plugin_that_pushed_it(tmp_path, spartan):
+    out = tmp_path / "rec"
+    s = run_scenario(spartan, "hover", 0, out, duration_s=1.0, extra_physics=("plugins_for_tests:huge_force",))
+    assert s.error is not None and "non-finite" in s.error
+    assert "'plugins_for_tests:huge_force' (largest force 1e+200 N" in s.error
+    assert not read_recording(out).truncated
+
+
+def test_a_slow_plugin_is_reported_once_with_its_cost(spartan):
+    said = []
+    sim = Simulator(spartan, extra_physics=["plugins_for_tests:takes_5_ms", "plugins_for_tests:constant_lift"])
+    sim.on_warning = said.append
+    sim.step(np.zeros(6), 30)
+    assert len(said) == 1 and said == sim.warnings
+    assert "'plugins_for_tests:takes_5_ms' takes" in said[0] and "ms a call (mean of 10 calls)" in said[0]
+    cost_ms = float(said[0].split(" takes ")[1].split(" ms")[0])
+    assert 5.0 <= cost_ms < 50.0
+    report = {r["name"]: r for r in sim.plugin_report()}
+    assert report["plugins_for_tests:takes_5_ms"]["calls"] == 30
+    assert report["plugins_for_tests:takes_5_ms"]["mean_call_ms"] >= 5.0
+    assert report["plugins_for_tests:constant_lift"]["mean_call_ms"] < 1.0
+    assert report["plugins_for_tests:constant_lift"]["max_force_n"] == pytest.approx(0.5)
+
+
 def test_same_seed_same_recording(tmp_path, spartan):
     def payloads(path):
         return [(t, ts, pl) for (t, _, ts, pl) in iter_raw(path)]

@@ -6,12 +6,18 @@ wrap :class:`Simulator`.
 Extra-physics plug-ins follow ``../shared/INTERFACES.md``: a callable named
 ``package.module:callable``, called at every physics step as
 ``force_body, torque_body = model(t, state, command)``; the returned body wrench is added
-to the built-in one and held over that step. A plug-in that raises or returns NaN/inf stops
-the run with :class:`ExtraPhysicsError` naming it.
+to the built-in one and held over that step. A plug-in that raises anything (also
+``SystemExit``, ``KeyboardInterrupt`` or another ``BaseException``) or returns NaN/inf stops
+the run with :class:`ExtraPhysicsError` naming it; a state that becomes non-finite while
+plug-ins act is reported with each plug-in's largest wrench; a plug-in that costs more than
+:data:`SLOW_PLUGIN_S` a call is reported once with its measured cost
+(:meth:`Simulator.plugin_report`).
 """
 from __future__ import annotations
 
+import logging
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
@@ -29,6 +35,37 @@ INTEGRATOR_NAMES = ("rk4-mid", "rk4", "rk4-hold")
 
 class ExtraPhysicsError(RuntimeError):
     """An extra-physics plug-in failed; the message names it."""
+
+
+#: A plug-in whose mean wall time per call exceeds this (the physics step, 1 ms) makes the
+#: simulation slower than real time by itself: reported once, with its cost.
+SLOW_PLUGIN_S = 1e-3
+#: Calls after which a plug-in's cost is first judged, then every this many calls again.
+_COST_CHECK_CALLS = (10, 1000)
+
+_log = logging.getLogger(__name__)
+
+
+@dataclass
+class PluginStats:
+    """What one plug-in has done in a run: calls, wall time, largest wrench."""
+
+    name: str
+    calls: int = 0
+    wall_s: float = 0.0
+    max_force_n: float = 0.0
+    max_force_t_s: float = 0.0
+    max_torque_nm: float = 0.0
+    max_torque_t_s: float = 0.0
+    slow_reported: bool = False
+
+    @property
+    def mean_call_s(self) -> float:
+        return self.wall_s / self.calls if self.calls else 0.0
+
+    def as_dict(self) -> dict[str, float | int | str]:
+        return {"name": self.name, "calls": self.calls, "mean_call_ms": self.mean_call_s * 1e3,
+                "wall_s": self.wall_s, "max_force_n": self.max_force_n, "max_torque_nm": self.max_torque_nm}
 
 
 class SimulationError(RuntimeError):
@@ -170,6 +207,10 @@ class Simulator:
             else:
                 name, fn = item
                 self.plugins.append((str(name), fn))
+        self.plugin_stats = [PluginStats(name) for name, _fn in self.plugins]
+        #: Where a warning goes (one line); the simulator node points it at its logger.
+        self.on_warning: Callable[[str], None] = _log.warning
+        self.warnings: list[str] = []
         self.wind = np.array(wind_world_m_s, dtype=float)
         self.x = initial_state(params) if x0 is None else np.array(x0, dtype=float)
         if self.x.shape != (NX,) or not np.all(np.isfinite(self.x)):
@@ -200,16 +241,45 @@ class Simulator:
             return total
         view = StateView(x)
         cmd = {n: float(v) for n, v in zip(ACTUATOR_NAMES, command)}
-        for name, fn in self.plugins:
+        for (name, fn), stats in zip(self.plugins, self.plugin_stats):
+            t0 = time.perf_counter()
             try:
                 f, tq = fn(t, view, dict(cmd))
                 w = np.concatenate([np.asarray(f, dtype=float).reshape(3), np.asarray(tq, dtype=float).reshape(3)])
-            except Exception as exc:  # noqa: BLE001 - the run stops with the plug-in's name
-                raise ExtraPhysicsError(f"extra physics {name!r} failed at t = {t:.3f} s: {type(exc).__name__}: {exc}") from exc
+            except BaseException as exc:  # noqa: BLE001 - SystemExit too: the run stops with the plug-in's name
+                raise ExtraPhysicsError(f"extra physics {name!r} failed at t = {t:.3f} s: "
+                                        f"{type(exc).__name__}: {exc}") from exc
+            finally:
+                stats.wall_s += time.perf_counter() - t0
+                stats.calls += 1
             if not np.all(np.isfinite(w)):
                 raise ExtraPhysicsError(f"extra physics {name!r} returned a non-finite wrench at t = {t:.3f} s: {w.tolist()}")
+            wl = w.tolist()
+            fa, ta = math.hypot(wl[0], wl[1], wl[2]), math.hypot(wl[3], wl[4], wl[5])
+            if fa > stats.max_force_n:
+                stats.max_force_n, stats.max_force_t_s = fa, t
+            if ta > stats.max_torque_nm:
+                stats.max_torque_nm, stats.max_torque_t_s = ta, t
+            if stats.calls in _COST_CHECK_CALLS or stats.calls % _COST_CHECK_CALLS[1] == 0:
+                self._judge_cost(stats)
             total += w
         return total
+
+    def _judge_cost(self, stats: PluginStats) -> None:
+        if stats.slow_reported or stats.mean_call_s <= SLOW_PLUGIN_S:
+            return
+        stats.slow_reported = True
+        dt = self.config.dt_s
+        msg = (f"extra physics {stats.name!r} takes {stats.mean_call_s * 1e3:.1f} ms a call (mean of "
+               f"{stats.calls} calls); it is called every {dt * 1e3:g} ms physics step, so the simulation "
+               f"runs at most {dt / stats.mean_call_s:.3g}x real time")
+        self.warnings.append(msg)
+        self.on_warning(msg)
+
+    def plugin_report(self) -> list[dict[str, float | int | str]]:
+        """Per plug-in: calls, mean wall time per call (ms), total wall time, largest force
+        (N) and torque (N m) it returned."""
+        return [s.as_dict() for s in self.plugin_stats]
 
     def step(self, command: Any, n_steps: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Advance ``n_steps`` physics steps with ``command`` held.
@@ -261,9 +331,14 @@ class Simulator:
         return xn, sf
 
     def _fail(self, i: int) -> None:
+        acting = ""
+        if self.plugins:
+            acting = "; extra physics acting: " + ", ".join(
+                f"{st.name!r} (largest force {st.max_force_n:.3g} N at t = {st.max_force_t_s:.3f} s, "
+                f"largest torque {st.max_torque_nm:.3g} N m)" for st in self.plugin_stats)
         raise SimulationError(
             f"state became non-finite at t = {(self.step_index + i) * self.config.dt_s:.4f} s "
-            f"(last finite state {np.array2string(self.x, precision=3)})"
+            f"(last finite state {np.array2string(self.x, precision=3)}){acting}"
         )
 
 
