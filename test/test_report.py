@@ -56,3 +56,43 @@ def test_report_cli(tmp_path):
         assert (tmp_path / "r" / f).exists()
     bad = subprocess.run([str(exe), str(tmp_path / "nope")], capture_output=True, text=True)
     assert bad.returncode == 2 and "nope" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_report_and_plot_say_when_imu_samples_are_nan_and_the_recording_is_truncated(tmp_path):
+    """NaN IMU samples and a truncated recording: summary.md says both at the top, the
+    figures' captions too, thor-plot writes data_quality.md; the statistics skip the NaNs."""
+    import shutil
+
+    folder = tmp_path / "f"
+    with RecordingWriter(folder, chunk_size=4096) as w:
+        w.write(names.TOPIC_MODE, ModeSample(0, "HOVER"))
+        for k in range(2000):
+            ns = k * 10_000_000
+            gyro = (math.nan, 0.0, math.nan) if 500 <= k < 520 else (0.0, 0.0, 31.0)
+            w.write(names.TOPIC_IMU, ImuSample(ns, gyro, (0.0, 0.0, 9.8)))
+            w.write(names.TOPIC_MOCAP_POSE, PoseSample(ns, (0.0, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0)))
+            w.write(names.TOPIC_MAG, MagSample(ns, (0.0, 4e-5, 1e-5)))
+            w.write(names.TOPIC_ACTUATORS, ActuatorSample(ns, (0.5, 0.5, 0.0, 0.0, 0.262, 0.262)))
+    data = (folder / "f_0.mcap").read_bytes()
+    (cut := tmp_path / "cut.mcap").write_bytes(data[:len(data) * 3 // 4])
+    exe = Path(sys.executable).parent
+    proc = subprocess.run([str(exe / "thor-report"), str(cut), "--out", str(tmp_path / "r")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    md = (tmp_path / "r" / "summary.md").read_text()
+    head = md.split("| phase |")[0]
+    assert "## Data quality" in head and "truncated" in head
+    assert "20 of " in head and "IMU samples hold NaN or inf (first at t = 5.000 s)" in head
+    assert "mean omega_z 31.00 rad/s" in md  # the NaNs are skipped, not averaged in
+    assert "truncated" in proc.stderr and "NaN" in proc.stderr
+    # thor-plot on the complete recording: the NaNs only
+    shutil.rmtree(tmp_path / "r")
+    plot = subprocess.run([str(exe / "thor-plot"), str(folder), "--out", str(tmp_path / "p")],
+                          capture_output=True, text=True)
+    assert plot.returncode == 0, plot.stderr
+    notes = (tmp_path / "p" / "data_quality.md").read_text()
+    assert "IMU samples hold NaN" in notes and "truncated" not in notes
+    assert str(tmp_path / "p" / "data_quality.md") in plot.stdout
+    # a clean recording has no such notes
+    _synthetic(tmp_path / "clean")
+    assert summarize(read_recording(tmp_path / "clean"))["data_quality"] == []

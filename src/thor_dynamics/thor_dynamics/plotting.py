@@ -1,6 +1,11 @@
-"""Time-history plots of a recording (uses only the topics every recording has)."""
+"""Time-history plots of a recording (uses only the topics every recording has).
+
+What is wrong with the data (a truncated recording, NaN samples: :func:`thor_dynamics.report.data_quality`)
+is written under each figure's title and into ``data_quality.md`` beside the figures.
+"""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +29,15 @@ def mocap_vertical_velocity(t: np.ndarray, z: np.ndarray, window_s: float = 0.05
     return out
 
 
-def plot_recording(rec: Recording, out_dir: str | Path, title: str = "") -> list[Path]:
-    """Write ``timeseries.png`` (omega_z, vel_z, pos_z, actuators) and ``track_xy.png``."""
+def plot_recording(rec: Recording, out_dir: str | Path, title: str = "",
+                   notes: Sequence[str] | None = None) -> list[Path]:
+    """Write ``timeseries.png`` (omega_z, vel_z, pos_z, actuators) and ``track_xy.png``, and
+    ``data_quality.md`` when ``notes`` (default: :func:`~thor_dynamics.report.data_quality`
+    of ``rec``) has any; returns the paths written."""
+    from .report import data_quality
+
+    notes = data_quality(rec) if notes is None else list(notes)
+    caption = _caption(notes)
     import matplotlib
 
     matplotlib.use("Agg")
@@ -63,7 +75,7 @@ def plot_recording(rec: Recording, out_dir: str | Path, title: str = "") -> list
         axx.grid(True, alpha=0.3)
         axx.legend(loc="upper right", fontsize=7)
     ax2.legend(loc="lower right", fontsize=7)
-    fig.suptitle(title or str(rec.path))
+    fig.suptitle((title or str(rec.path)) + caption, color="firebrick" if caption else "black")
     fig.tight_layout()
     p1 = out / "timeseries.png"
     fig.savefig(p1, dpi=110)
@@ -80,9 +92,24 @@ def plot_recording(rec: Recording, out_dir: str | Path, title: str = "") -> list
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title("x-y track (mocap)")
+    ax.set_title("x-y track (mocap)" + caption, color="firebrick" if caption else "black", fontsize=9)
     fig.tight_layout()
     p2 = out / "track_xy.png"
     fig.savefig(p2, dpi=110)
     plt.close(fig)
-    return [p1, p2]
+    paths = [p1, p2]
+    if notes:
+        p3 = out / "data_quality.md"
+        p3.write_text(f"# Data quality: {title or rec.path}\n\n" + "".join(f"* {n}\n" for n in notes),
+                      encoding="utf-8")
+        paths.append(p3)
+    return paths
+
+
+def _caption(notes: Sequence[str]) -> str:
+    """A short second title line for the figures, '' when the data has nothing wrong."""
+    if not notes:
+        return ""
+    short = [n.split(":")[0] if n.startswith("The recording is truncated") else n.split(" (first")[0]
+             for n in notes if not n.startswith("Reader: ")]
+    return "\n" + "; ".join(short or ["see data_quality.md"])

@@ -3,7 +3,8 @@
 Uses only the topics every recording has (plus ``/thor/mode`` when present); never the
 ground truth. The summary gives the flight phases and their times, the altitude lost in
 the transition, the horizontal extent of the hover, the spin rate held, and the messages
-recorded per topic.
+recorded per topic. It starts with what is wrong with the data (:func:`data_quality`): a
+recording cut short, sensor samples holding NaN or inf; the figures carry the same notes.
 """
 from __future__ import annotations
 
@@ -16,6 +17,37 @@ from typing import Any, Sequence
 import numpy as np
 
 from thor_msgs_py.recording import Recording
+
+
+def _non_finite_rows(t: np.ndarray, *columns: np.ndarray) -> tuple[int, float | None]:
+    """Rows of ``columns`` holding a NaN or inf, and the time of the first one."""
+    bad = np.zeros(len(t), dtype=bool)
+    for c in columns:
+        bad |= ~np.all(np.isfinite(c), axis=1)
+    n = int(np.count_nonzero(bad))
+    return n, (float(t[np.argmax(bad)]) if n else None)
+
+
+def data_quality(rec: Recording) -> list[str]:
+    """What is wrong with the data of ``rec``, one sentence each (empty: nothing found).
+
+    A truncated recording (a file cut off, or never closed by its writer: the recorder
+    was killed), every problem the reader reported, and per sensor topic the samples that
+    hold NaN or inf (the statistics below skip them).
+    """
+    notes: list[str] = []
+    if rec.truncated:
+        notes.append("The recording is truncated: it ends where its writer stopped, not where the "
+                     "flight did; what follows covers only what was recorded.")
+    notes += [f"Reader: {p}" for p in rec.problems]
+    for name, t, cols in (("IMU", rec.imu.t, (rec.imu.gyro, rec.imu.specific_force)),
+                          ("magnetometer", rec.mag.t, (rec.mag.field,)),
+                          ("mocap pose", rec.pose.t, (rec.pose.position, rec.pose.quaternion))):
+        n, first = _non_finite_rows(t, *cols)
+        if n:
+            notes.append(f"{n} of {len(t)} {name} samples hold NaN or inf (first at t = {first:.3f} s); "
+                         "they are left out of the figures' statistics.")
+    return notes
 
 
 def phases(rec: Recording) -> list[dict[str, Any]]:
@@ -36,19 +68,22 @@ def summarize(rec: Recording) -> dict[str, Any]:
     pos = rec.pose.position
     t = rec.pose.t
     s: dict[str, Any] = {"recording": str(rec.path), "phases": ph,
+                         "data_quality": data_quality(rec), "truncated": bool(rec.truncated),
                          "messages": {k: v[1] for k, v in sorted(rec.topics.items())},
                          "duration_s": float(t[-1] - t[0]) if len(t) else 0.0}
     hover = [p for p in ph if p["mode"] == "HOVER"]
     if hover and len(t):
         h = hover[0]
-        sel = (t >= h["start_s"] + min(5.0, 0.5 * h["duration_s"])) & (t < h["end_s"])
+        sel = ((t >= h["start_s"] + min(5.0, 0.5 * h["duration_s"])) & (t < h["end_s"])
+               & np.all(np.isfinite(pos), axis=1))
         if np.any(sel):
             s["hover"] = {
                 "extent_x_m": float(np.ptp(pos[sel, 0])), "extent_y_m": float(np.ptp(pos[sel, 1])),
                 "height_mean_m": float(np.mean(pos[sel, 2])),
             }
-        gsel = (rec.imu.t >= h["start_s"] + min(5.0, 0.5 * h["duration_s"])) & (rec.imu.t < h["end_s"])
-        if np.any(gsel):
+        gsel = ((rec.imu.t >= h["start_s"] + min(5.0, 0.5 * h["duration_s"])) & (rec.imu.t < h["end_s"])
+                & np.isfinite(rec.imu.gyro[:, 2]))
+        if np.any(gsel) and "hover" in s:
             s["hover"]["omega_z_mean_rad_s"] = float(np.mean(rec.imu.gyro[gsel, 2]))
     ft = [p for p in ph if p["mode"] in ("FT_A", "FT_B")]
     if ft and len(t):
@@ -69,8 +104,11 @@ def summarize(rec: Recording) -> dict[str, Any]:
 
 
 def to_markdown(s: dict[str, Any]) -> str:
-    lines = [f"# Flight report: {s['recording']}", "", f"Duration {s['duration_s']:.1f} s.", "",
-             "| phase | start (s) | end (s) | duration (s) |", "|---|---|---|---|"]
+    lines = [f"# Flight report: {s['recording']}", ""]
+    if s.get("data_quality"):
+        lines += ["## Data quality", ""] + [f"* {n}" for n in s["data_quality"]] + [""]
+    lines += [f"Duration {s['duration_s']:.1f} s.", "",
+              "| phase | start (s) | end (s) | duration (s) |", "|---|---|---|---|"]
     lines += [f"| {p['mode']} | {p['start_s']:.2f} | {p['end_s']:.2f} | {p['duration_s']:.2f} |" for p in s["phases"]]
     if "hover" in s:
         h = s["hover"]
@@ -109,7 +147,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out) if args.out else Path(str(Path(args.recording)).rstrip("/") + "_report")
     out.mkdir(parents=True, exist_ok=True)
     s = summarize(rec)
-    plot_recording(rec, out, title=Path(args.recording).name)
+    plot_recording(rec, out, title=Path(args.recording).name, notes=s["data_quality"])
+    for note in s["data_quality"]:
+        print(f"thor-report: {args.recording}: {note}", file=sys.stderr)
     (out / "summary.json").write_text(json.dumps(s, indent=1))
     md = to_markdown(s)
     (out / "summary.md").write_text(md)
