@@ -106,7 +106,7 @@ def test_mode_and_project_types_round_trip():
     assert convert.diagnostics_from_msg(convert.diagnostic_to_msg(d)) == [d]
     with pytest.raises(ValueError, match="level"):
         convert.diagnostic_to_msg(convert.Diagnostic(0, "x", "BAD"))
-    with pytest.raises(ValueError, match="5 values"):
+    with pytest.raises(ValueError, match="5 or 6 values"):
         from std_msgs.msg import Int64MultiArray
         convert.tick_from_msg(Int64MultiArray(data=[1, 2]))
 
@@ -155,7 +155,8 @@ def test_what_the_nodes_publish_raw_is_the_message_rclpy_would_send(seed):
         assert deserialize_message(wire, type(msg)) == msg
         _close(s, convert.from_wire(topic_of[type(s)], serialize_message(msg)))
     for tick in (convert.SimTick(4_000_000, 2_000_000, -1, 0, lockstep=False),
-                 convert.SimTick(-5, int(rng.integers(0, 2**62)), 3, 4, True)):
+                 convert.SimTick(-5, int(rng.integers(0, 2**62)), 3, 4, True),
+                 convert.SimTick(8_000_000, 6_000_000, 0, 4_000_000, True, convert.flight_key("ab12cd34ef56"))):
         wire = convert.to_wire(tick)
         assert deserialize_message(wire, type(convert.to_msg(tick))) == convert.to_msg(tick)
         assert convert.from_wire(topics_ext.TOPIC_SIM_TICK, serialize_message(convert.to_msg(tick))) == tick
@@ -169,9 +170,30 @@ def test_a_tick_with_a_layout_or_the_wrong_length_is_decoded_or_refused():
     m = Int64MultiArray(data=[1, 2, 3, 4, 1])
     m.layout.dim = [MultiArrayDimension(label="x", size=5, stride=5)]
     assert convert.decode_tick(serialize_message(m)) == convert.SimTick(1, 2, 3, 4, True)
-    with pytest.raises(ValueError, match="5 values"):
+    with pytest.raises(ValueError, match="5 or 6 values"):
         convert.decode_tick(serialize_message(Int64MultiArray(data=[1, 2])))
     with pytest.raises(ValueError, match="Int64MultiArray"):
         convert.decode_tick(b"\x00\x01\x00\x00\x01")
     with pytest.raises(ValueError):
         convert.from_wire(names.TOPIC_IMU, b"\x00\x01\x00\x00" + b"\x00" * 7)
+
+
+def test_commands_carry_the_flight_id_in_the_frame_id_and_decode_with_it():
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    sample = ActuatorSample(123_456_789_012, (0.1, 0.2, 0.3, 0.4, 0.5, 0.6))
+    ours, none = convert.CommandCodec("ab12cd34ef56"), convert.CommandCodec("")
+    wire = ours.encode(sample)
+    msg = deserialize_message(wire, JointState)  # a standard JointState for every other reader
+    assert msg.header.frame_id == "ab12cd34ef56" and list(msg.position) == list(sample.positions)
+    assert list(msg.name) == list(names.ACTUATOR_NAMES)
+    assert ours.decode(wire) == (sample, "ab12cd34ef56")
+    assert none.decode(wire) == (sample, "ab12cd34ef56")  # another codec still reads the sender's id
+    assert none.encode(sample) == cdr.encode_actuators(sample)  # no id: the recordings' bytes
+    assert ours.decode(serialize_message(msg)) == (sample, "ab12cd34ef56")
+    assert convert.flight_key("") == 0 and convert.flight_key("a") != convert.flight_key("b")
+    assert 0 < convert.flight_key("ab12cd34ef56") < 2**63
+    for bad in ("has space", "x" * 65, "semi;colon"):
+        with pytest.raises(ValueError, match="flight id"):
+            convert.CommandCodec(bad)

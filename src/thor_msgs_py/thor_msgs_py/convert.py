@@ -16,6 +16,12 @@ Project types (:mod:`thor_msgs_py.topics_ext`): :class:`SimTick` (lockstep tick,
 ``std_msgs/Int64MultiArray``), :class:`BodyRateSetpoint` (``geometry_msgs/Vector3Stamped``),
 :class:`Diagnostic` (``diagnostic_msgs/DiagnosticArray``) and :class:`PhaseSetpoint` (the
 FT sequencer's output, ``sensor_msgs/JointState`` of named values).
+
+The flight id (:mod:`thor_msgs_py.flight`): a token the launcher gives every node of one
+flight, so that a node takes commands, ticks and setpoints of its own flight only. It rides
+in standard fields: ``header.frame_id`` of the ``/thor/actuators`` and
+``/thor/sequencer/setpoint`` JointStates (a command has no frame otherwise), and as
+``flight_key`` in a sixth element of the tick (:class:`CommandCodec`, :class:`SimTick`).
 """
 from __future__ import annotations
 
@@ -35,6 +41,7 @@ from sensor_msgs.msg import Imu, JointState, MagneticField
 from std_msgs.msg import Int64MultiArray, String
 
 from thor_msgs_py import cdr, names
+from thor_msgs_py.flight import FLIGHT_ID_RE, check_flight_id, flight_key, new_flight_id  # noqa: F401
 from thor_msgs_py.names import ACTUATOR_NAMES, BODY_FRAME, FLIGHT_MODES, WORLD_FRAME
 from thor_msgs_py.samples import (
     ActuatorSample,
@@ -72,7 +79,8 @@ def stamp_ns(t: Time) -> int:
 class SimTick:
     """The simulator's lockstep request (``/thor/sim/tick``, ``std_msgs/Int64MultiArray``).
 
-    On the wire ``data = [stamp_ns, imu_ns, mag_ns, pose_ns, lockstep]``.
+    On the wire ``data = [stamp_ns, imu_ns, mag_ns, pose_ns, lockstep]``, and a sixth value
+    ``flight`` when the simulator has a flight id.
 
     Attributes
     ----------
@@ -83,6 +91,8 @@ class SimTick:
         -1 if none yet. A controller computes the command once it holds these samples.
     lockstep : bool
         Whether the simulator waits for the command (lockstep) or runs on (realtime).
+    flight : int
+        :func:`flight_key` of the simulator's flight id, 0 without one.
     """
 
     stamp_ns: int
@@ -90,6 +100,7 @@ class SimTick:
     mag_ns: int = -1
     pose_ns: int = -1
     lockstep: bool = True
+    flight: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -275,7 +286,8 @@ def clock_to_msg(s: ClockSample) -> Clock:
 
 def tick_to_msg(s: SimTick) -> Int64MultiArray:
     """``std_msgs/Int64MultiArray`` of a :class:`SimTick` (see its layout)."""
-    return Int64MultiArray(data=[s.stamp_ns, s.imu_ns, s.mag_ns, s.pose_ns, int(s.lockstep)])
+    data = [s.stamp_ns, s.imu_ns, s.mag_ns, s.pose_ns, int(s.lockstep)]
+    return Int64MultiArray(data=data + [s.flight] if s.flight else data)
 
 
 def setpoint_to_msg(s: BodyRateSetpoint) -> Vector3Stamped:
@@ -387,12 +399,13 @@ def tick_from_msg(m: Int64MultiArray) -> SimTick:
     Raises
     ------
     ValueError
-        If ``data`` does not hold 5 values.
+        If ``data`` does not hold 5 or 6 values.
     """
     d = list(m.data)
-    if len(d) != 5:
-        raise ValueError(f"SimTick: expected 5 values [stamp, imu, mag, pose, lockstep], got {len(d)}")
-    return SimTick(int(d[0]), int(d[1]), int(d[2]), int(d[3]), bool(d[4]))
+    if len(d) not in (5, 6):
+        raise ValueError(f"SimTick: expected 5 or 6 values [stamp, imu, mag, pose, lockstep(, flight)], "
+                         f"got {len(d)}")
+    return SimTick(int(d[0]), int(d[1]), int(d[2]), int(d[3]), bool(d[4]), int(d[5]) if len(d) == 6 else 0)
 
 
 def setpoint_from_msg(m: Vector3Stamped) -> BodyRateSetpoint:
@@ -530,14 +543,18 @@ def status_values(status: Any) -> tuple[tuple[str, str], ...]:
 # these bytes (``Publisher.publish`` takes serialised bytes) and subscribe raw; what goes
 # on the wire deserialises to the same message (tested against rclpy's serialiser).
 
-# Int64MultiArray with an empty layout: dim[] count 0, data_offset 0, data[] count 5,
-# four bytes of padding to align the int64 elements, then the five values.
+# Int64MultiArray with an empty layout: dim[] count 0, data_offset 0, data[] count 5 (6 with a
+# flight), four bytes of padding to align the int64 elements, then the values.
 _TICK = struct.Struct("<4sIII4x5q")
+_TICK6 = struct.Struct("<4sIII4x6q")
 _TICK_ENCAP = b"\x00\x01\x00\x00"
 
 
 def encode_tick(s: SimTick) -> bytes:
     """CDR payload (``std_msgs/Int64MultiArray``) of a :class:`SimTick`."""
+    if s.flight:
+        return _TICK6.pack(_TICK_ENCAP, 0, 0, 6, s.stamp_ns, s.imu_ns, s.mag_ns, s.pose_ns, int(s.lockstep),
+                           s.flight)
     return _TICK.pack(_TICK_ENCAP, 0, 0, 5, s.stamp_ns, s.imu_ns, s.mag_ns, s.pose_ns, int(s.lockstep))
 
 
@@ -550,9 +567,13 @@ def decode_tick(payload: bytes) -> SimTick:
     Raises
     ------
     ValueError
-        If the payload is not an Int64MultiArray or ``data`` does not hold 5 values.
+        If the payload is not an Int64MultiArray or ``data`` does not hold 5 or 6 values.
     """
-    if len(payload) == _TICK.size:
+    if len(payload) == _TICK6.size:
+        encap, n_dim, _offset, n, *d = _TICK6.unpack(payload)
+        if encap == _TICK_ENCAP and n_dim == 0 and n == 6:
+            return SimTick(d[0], d[1], d[2], d[3], bool(d[4]), d[5])
+    elif len(payload) == _TICK.size:
         encap, n_dim, _offset, n, *d = _TICK.unpack(payload)
         if encap == _TICK_ENCAP and n_dim == 0 and n == 5:
             return SimTick(d[0], d[1], d[2], d[3], bool(d[4]))
@@ -611,8 +632,65 @@ def from_wire(topic: str, payload: bytes) -> Any:
     return WIRE_DECODERS[topic](payload)
 
 
+# ---------------------------------------------------------------------------------------
+# Flight id (thor_msgs_py.flight) on the wire
+
+class CommandCodec:
+    """``/thor/actuators`` commands of one flight: the JointState of
+    :func:`thor_msgs_py.cdr.encode_actuators` with ``header.frame_id`` = the flight id.
+
+    :meth:`decode` returns the sample and the frame id it came with, so that a receiver
+    judges the sender (the simulator rejects a command of another flight). Payloads laid
+    out as this codec writes them are unpacked by one struct; any other (another flight's id,
+    another writer's padding, joints by name in another order) go through the general
+    JointState decoder.
+
+    Parameters
+    ----------
+    flight_id : str
+        '' for none (the bytes of ``cdr.encode_actuators``).
+    """
+
+    def __init__(self, flight_id: str = "") -> None:
+        self.flight_id = check_flight_id(flight_id)
+        blob, off = cdr._header_prefix(flight_id)
+        part, off = cdr._cdr_u32(len(ACTUATOR_NAMES), off)
+        blob += part
+        for name in ACTUATOR_NAMES:
+            part, off = cdr._cdr_string(name, off)
+            blob += part
+        part, off = cdr._cdr_u32(len(ACTUATOR_NAMES), off)
+        self._prefix, off = cdr._aligned_blob(blob + part, off, 8)
+        self._struct = struct.Struct(f"<4siI{len(self._prefix)}s{len(ACTUATOR_NAMES)}d8x")
+        self._encap = cdr.encode_actuators(ActuatorSample(0, (0.0,) * len(ACTUATOR_NAMES)))[:4]
+
+    def encode(self, sample: ActuatorSample) -> bytes:
+        """CDR payload of ``sample`` stamped with this flight's id."""
+        sec, nsec = divmod(sample.stamp_ns, _NS)
+        try:
+            return self._struct.pack(self._encap, sec, nsec, self._prefix, *sample.positions)
+        except struct.error as exc:
+            raise ValueError(f"sensor_msgs/msg/JointState: {exc}") from None
+
+    def decode(self, payload: bytes) -> tuple[ActuatorSample, str]:
+        """(sample, frame id) of a JointState payload.
+
+        Raises
+        ------
+        ValueError
+            (:class:`~thor_msgs_py.cdr.RecordingError`) if the payload is malformed.
+        """
+        if len(payload) == self._struct.size:
+            encap, sec, nsec, prefix, *values = self._struct.unpack(payload)
+            if encap == self._encap and prefix == self._prefix and nsec < _NS:
+                return ActuatorSample(sec * _NS + nsec, tuple(values)), self.flight_id
+        joint_state = cdr.decode_joint_state(payload)
+        return cdr.actuator_sample_from_joint_state(joint_state)[0], joint_state.frame_id
+
+
 def raw_handler(topic: str, store: Callable[[Any], None], bad: dict[str, int],
-                log_error: Callable[[str], None]) -> Callable[[bytes], None]:
+                log_error: Callable[[str], None], decode: Callable[[bytes], Any] | None = None
+                ) -> Callable[[bytes], None]:
     """A raw-subscription callback for ``topic``: decode (:func:`from_wire`) and ``store`` the
     sample; a payload that does not decode is dropped, counted in ``bad[topic]`` and reported
     through ``log_error(text)`` the first time.
@@ -627,8 +705,10 @@ def raw_handler(topic: str, store: Callable[[Any], None], bad: dict[str, int],
         The node's counters of dropped payloads, by topic (updated in place).
     log_error : callable
         Called with one line, e.g. a node logger's ``error``.
+    decode : callable, optional
+        Instead of the topic's :data:`WIRE_DECODERS` entry (e.g. :meth:`CommandCodec.decode`).
     """
-    decode = WIRE_DECODERS[topic]
+    decode = WIRE_DECODERS[topic] if decode is None else decode
 
     def handle(payload: bytes) -> None:
         try:
