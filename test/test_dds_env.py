@@ -11,7 +11,9 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from thor_msgs_py.env import FASTDDS_PROFILES, SCHED_ENV, apply_ros_env, apply_scheduling
+from thor_msgs_py.env import (
+    FASTDDS_PROFILES, FASTDDS_PROFILES_NETWORK, NETWORK_ENV, PARENT_ENV, SCHED_ENV, apply_ros_env, apply_scheduling,
+)
 
 NS = {"d": "http://www.eprosima.com"}
 
@@ -43,6 +45,77 @@ def test_the_profile_sets_scheduling_and_heartbeats_and_no_ros_qos():
     assert hb is not None and int(hb.findtext("d:sec", namespaces=NS)) == 0
     assert 1e-3 <= int(hb.findtext("d:nanosec", namespaces=NS)) * 1e-9 <= 0.2
     assert not root.findall("d:profiles/d:data_reader", NS)
+
+
+def test_the_profile_keeps_shared_memory_and_binds_udp_to_the_loopback_interface():
+    root = ET.parse(FASTDDS_PROFILES).getroot()
+    descriptors = {d.findtext("d:transport_id", namespaces=NS): d
+                   for d in root.findall("d:profiles/d:transport_descriptors/d:transport_descriptor", NS)}
+    rtps = root.find("d:profiles/d:participant/d:rtps", NS)
+    used = [t.text for t in rtps.findall("d:userTransports/d:transport_id", NS)]
+    assert rtps.findtext("d:useBuiltinTransports", namespaces=NS) == "false"
+    assert sorted(descriptors[t].findtext("d:type", namespaces=NS) for t in used) == ["SHM", "UDPv4"]
+    udp = next(descriptors[t] for t in used if descriptors[t].findtext("d:type", namespaces=NS) == "UDPv4")
+    assert [a.text for a in udp.findall("d:interfaceWhiteList/d:address", NS)] == ["127.0.0.1"]
+
+
+def test_the_network_option_drops_only_the_loopback_binding():
+    env = apply_ros_env({NETWORK_ENV: "1"})
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(FASTDDS_PROFILES_NETWORK)
+    assert apply_ros_env({NETWORK_ENV: "0"})["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    net = ET.parse(FASTDDS_PROFILES_NETWORK).getroot()
+    assert not net.findall("d:profiles/d:transport_descriptors", NS)
+    assert net.find("d:profiles/d:participant/d:rtps/d:userTransports", NS) is None
+
+    def rest(root):  # everything but the transports, as text
+        for parent in root.iter():
+            for child in list(parent):
+                tag = child.tag.split("}")[1]
+                if tag in ("transport_descriptors", "useBuiltinTransports", "userTransports"):
+                    parent.remove(child)
+        return ET.tostring(root)
+    assert rest(net) == rest(ET.parse(FASTDDS_PROFILES).getroot())
+
+
+def test_a_process_started_with_the_parent_pid_dies_with_its_parent():
+    """die_with_parent: the child of a SIGKILLed parent gets SIGTERM from the kernel."""
+    import signal
+    import time
+
+    child = ("import signal, sys, time\n"
+             "from thor_msgs_py.env import die_with_parent\n"
+             "signal.signal(signal.SIGTERM, lambda *a: sys.exit(15))\n"
+             "die_with_parent()\n"
+             "print('armed', flush=True)\n"
+             "time.sleep(60)\n")
+    parent = ("import os, subprocess, sys\n"
+              "p = subprocess.Popen([sys.executable, '-c', sys.argv[1]], "
+              f"env={{**os.environ, '{PARENT_ENV}': str(os.getpid())}}, stdout=subprocess.PIPE, text=True)\n"
+              "assert p.stdout.readline().strip() == 'armed'\n"
+              "print(p.pid, flush=True)\n"
+              "p.wait()\n")
+    proc = subprocess.Popen([sys.executable, "-c", parent, child], stdout=subprocess.PIPE, text=True,
+                            env={k: v for k, v in os.environ.items() if k != PARENT_ENV})
+    pid = int(proc.stdout.readline())
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                if f.read().rsplit(")", 1)[1].split()[0] == "Z":
+                    break  # dead, not yet reaped by its new parent
+        except OSError:
+            break
+        time.sleep(0.05)
+    else:
+        os.kill(pid, signal.SIGKILL)
+        raise AssertionError("the child outlived its SIGKILLed parent by 5 s")
+    with pytest.raises(ValueError, match=PARENT_ENV):
+        from thor_msgs_py.env import die_with_parent
+
+        die_with_parent({PARENT_ENV: "not-a-pid"})
 
 
 _THREADS = r"""

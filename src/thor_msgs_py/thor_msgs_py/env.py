@@ -2,11 +2,18 @@
 
 Import this module (or call :func:`apply_ros_env`) before ``import rclpy``. Discovery is
 kept on this machine: without ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` Fast DDS
-multicasts out of the machine, which this project never does.
+multicasts out of the machine, which this project never does unless asked
+(:data:`NETWORK_ENV`). The project's Fast DDS profile (:data:`FASTDDS_PROFILES`) also binds
+every receiving UDP socket to 127.0.0.1 (shared memory stays the data path), so nothing
+from outside the machine reaches a node.
+
+:func:`die_with_parent` (Linux): a node started by the launcher ends when the launcher does,
+even when it is SIGKILLed (:data:`PARENT_ENV`).
 """
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import MutableMapping
 from pathlib import Path
 
@@ -16,22 +23,35 @@ SCHED_ENV = "THOR_SCHED_POLICY"
 #: running) or ``SCHED_OTHER`` (the default policy).
 SCHED_POLICIES = ("batch", "other")
 
-#: The project's Fast DDS profile (scheduling of Fast DDS's own threads; no QoS): see the file.
+#: The project's Fast DDS profile (scheduling of Fast DDS's own threads, transports on the
+#: loopback interface and shared memory; no QoS): see the file.
 FASTDDS_PROFILES = Path(__file__).resolve().parent / "config" / "fastdds_profiles.xml"
+#: The same without the loopback binding, for :data:`NETWORK_ENV`.
+FASTDDS_PROFILES_NETWORK = Path(__file__).resolve().parent / "config" / "fastdds_profiles_network.xml"
+#: ``THOR_DDS_NETWORK=1``: a real multi-machine setup (``thor-launch --network``): discovery
+#: on the subnet and UDP on every interface. Never set by the project itself.
+NETWORK_ENV = "THOR_DDS_NETWORK"
+#: Set by the launcher for its children: the launcher's PID (:func:`die_with_parent`).
+PARENT_ENV = "THOR_PARENT_PID"
 
 
 def apply_ros_env(environ: MutableMapping[str, str] | None = None) -> MutableMapping[str, str]:
-    """Force localhost-only DDS discovery in ``environ`` (default: this process).
+    """Force localhost-only DDS discovery in ``environ`` (default: this process), unless
+    :data:`NETWORK_ENV` is ``1``.
 
     Also points Fast DDS at the project's profile (:data:`FASTDDS_PROFILES`) unless
     ``FASTRTPS_DEFAULT_PROFILES_FILE`` is already set (a user's own profile wins) or
-    ``THOR_FASTDDS_PROFILE=0``.
+    ``THOR_FASTDDS_PROFILE=0``. With ``THOR_DDS_NETWORK=1`` (:data:`NETWORK_ENV`, a
+    multi-machine setup) discovery is ``SUBNET`` and the profile
+    :data:`FASTDDS_PROFILES_NETWORK` (no loopback binding).
     """
     env = os.environ if environ is None else environ
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    network = env.get(NETWORK_ENV, "") == "1"
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET" if network else "LOCALHOST"
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    if env.get("THOR_FASTDDS_PROFILE", "1") != "0" and FASTDDS_PROFILES.is_file():
-        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILES))
+    profile = FASTDDS_PROFILES_NETWORK if network else FASTDDS_PROFILES
+    if env.get("THOR_FASTDDS_PROFILE", "1") != "0" and profile.is_file():
+        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(profile))
     return env
 
 
@@ -71,6 +91,48 @@ def apply_scheduling(environ: MutableMapping[str, str] | None = None) -> str:
     if setter is not None and policy is not None:
         setter(0, policy, os.sched_param(0))
     return sched_policy_name()
+
+
+def die_with_parent(environ: MutableMapping[str, str] | None = None, grace_s: float = 10.0) -> bool:
+    """End this process with the launcher that started it (Linux), if :data:`PARENT_ENV` names it.
+
+    The kernel sends SIGTERM when the parent dies (``prctl(PR_SET_PDEATHSIG)``), which a
+    node takes as its ordinary stop (the recorder closes its recording). A daemon thread
+    also watches the parent; ``grace_s`` after it is gone a process still running (its stop
+    hung) ends with ``os._exit(70)``. A launcher already gone when this runs: SIGTERM at once.
+    Returns whether the watch is armed.
+    """
+    import signal
+    import threading
+
+    env = os.environ if environ is None else environ
+    text = env.get(PARENT_ENV, "")
+    if not text:
+        return False
+    try:
+        parent = int(text)
+    except ValueError:
+        raise ValueError(f"{PARENT_ENV}={text!r}: must be a process id") from None
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        pr_set_pdeathsig = 1
+        libc.prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass  # not Linux: the watch thread alone
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os.kill(os.getpid(), signal.SIGTERM)  # also where the parent-death signal did not come
+        time.sleep(grace_s)
+        os._exit(70)
+
+    if os.getppid() != parent:
+        os.kill(os.getpid(), signal.SIGTERM)
+    threading.Thread(target=watch, name="thor-parent-watch", daemon=True).start()
+    return True
 
 
 apply_ros_env()

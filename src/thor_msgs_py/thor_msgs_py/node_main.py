@@ -44,11 +44,14 @@ class ProcessUsage:
 
 
 def schedule_or_say_why(prog: str) -> bool:
-    """:func:`thor_msgs_py.env.apply_scheduling` for a node's ``main()``, before ``rclpy.init``:
-    False after one line ``<prog>: <what is wrong>`` on stderr (the caller exits 2)."""
-    from thor_msgs_py.env import apply_scheduling
+    """What a node's ``main()`` does first, before ``rclpy.init``:
+    :func:`thor_msgs_py.env.die_with_parent` (started by the launcher: end with it) and
+    :func:`thor_msgs_py.env.apply_scheduling`. False after one line
+    ``<prog>: <what is wrong>`` on stderr (the caller exits 2)."""
+    from thor_msgs_py.env import apply_scheduling, die_with_parent
 
     try:
+        die_with_parent()
         apply_scheduling()
     except (ValueError, OSError) as exc:
         print(f"{prog}: {exc}", file=sys.stderr)

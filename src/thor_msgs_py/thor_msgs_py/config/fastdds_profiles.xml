@@ -18,11 +18,37 @@
   repaired after the writer's next heartbeat. With 3 s the recorder logged an unstamped mode
   change 3 s early, and a lost tick would have cost the lockstep its 1 s command timeout.
   rmw_fastrtps applies the ROS QoS (reliability, history, durability) over this profile.
+
+  Transports: shared memory (the data path between the nodes) and UDPv4 on the loopback
+  interface only (interfaceWhiteList 127.0.0.1): every socket Fast DDS receives on is bound
+  to 127.0.0.1, so nothing from another machine reaches a node (the defaults bind 0.0.0.0).
+  Fast DDS 2.14 still opens its send sockets on 0.0.0.0 and on each interface's address
+  (ephemeral ports, never read: test_graph_faults). A real multi-machine setup uses
+  fastdds_profiles_network.xml instead (THOR_DDS_NETWORK=1, thor-launch - -network):
+  the same without the transports. docs/nodes.md, "Sockets".
 -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>thor_shm</transport_id>
+        <type>SHM</type>
+      </transport_descriptor>
+      <transport_descriptor>
+        <transport_id>thor_udp_loopback</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList>
+          <address>127.0.0.1</address>
+        </interfaceWhiteList>
+      </transport_descriptor>
+    </transport_descriptors>
     <participant profile_name="thor_participant" is_default_profile="true">
       <rtps>
+        <useBuiltinTransports>false</useBuiltinTransports>
+        <userTransports>
+          <transport_id>thor_shm</transport_id>
+          <transport_id>thor_udp_loopback</transport_id>
+        </userTransports>
         <timed_events_thread>
           <scheduling_policy>3</scheduling_policy>
           <priority>0</priority>
