@@ -172,6 +172,28 @@ def test_sequencer_loop_goes_to_abort_when_the_controller_stops_answering(mini):
     assert not loop.sequencer.controller_lost(0.4, "again")  # already in ABORT: once
 
 
+def test_a_far_future_command_does_not_keep_a_lost_controller_alive(mini):
+    """A command stamped 2**31 - 1 s (a stray node, a bad clock) is ignored and counted: the
+    controller that stops answering is still found lost controller_timeout_s later."""
+    loop = SequencerLoop(build_sequencer(SequencerNodeConfig(), mini), controller_timeout_s=0.1)
+    cmd = ActuatorSample(0, (0.5, 0.5, 0.0, 0.0, 0.26, 0.26))
+
+    def tick(t_ns):
+        imu, pose = _snap(t_ns)
+        loop.on_imu(imu)
+        loop.on_pose(pose)
+        loop.on_tick(SimTick(t_ns, t_ns, 0, t_ns, True), now_s=0.0)
+        return loop.compute()[0]
+
+    tick(4_000_000)
+    loop.on_command(replace(cmd, stamp_ns=4_000_000))
+    loop.on_command(replace(cmd, stamp_ns=(2**31 - 1) * 1_000_000_000))
+    assert loop.command_ns == 4_000_000 and loop.commands_ahead == 1
+    for k in range(2, 28):
+        tick(4_000_000 * k)
+    assert loop.controller_lost_at_s == pytest.approx(0.108)
+
+
 def test_control_loop_following_waits_for_the_setpoint_of_the_tick(mini):
     class Recorder:
         mode = "HOVER"

@@ -18,7 +18,9 @@ from thor_control.controller_node import (
     ControlLoop, ControllerNode, ControllerNodeConfig, build_controller, load_factory,
 )
 from thor_dynamics.scenarios import OmegaLockController, SCENARIOS, run_scenario
-from thor_dynamics.sim_node import SimNode, SimNodeConfig, run_flight, wait_for_graph
+from thor_dynamics.sim_node import (
+    LOST_AFTER, SimNode, SimNodeConfig, run_flight, wait_for_first_command, wait_for_graph,
+)
 from thor_msgs_py import convert, names, topics_ext
 from thor_msgs_py.convert import SimTick
 from thor_msgs_py.record import RecorderConfig, RecorderNode, drain, payload_stamp_ns, topic_matches
@@ -55,6 +57,8 @@ def _fly(ctx, out, sim_cfg, ctl_cfg=ControllerNodeConfig(sensor_qos="reliable"),
         ex.add_node(n)
     try:
         assert wait_for_graph(sim, ex, lambda: False), "graph did not come up"
+        if not sim.lockstep:
+            assert wait_for_first_command(sim, ex, lambda: False), "the controller did not answer"
         try:
             run_flight(sim, ex, lambda: False)
         finally:
@@ -106,14 +110,16 @@ def test_same_seed_gives_the_same_payloads_and_another_seed_does_not(ctx, tmp_pa
     assert a[names.TOPIC_IMU] != c[names.TOPIC_IMU]
 
 
-def test_a_silent_controller_costs_timeouts_and_the_sim_runs_on(ctx, tmp_path):
-    """A node that offers /thor/actuators but never answers: LOST_AFTER timeouts, then no waiting."""
+def test_a_silent_controller_is_lost_after_three_timeouts_and_the_failsafe_ends_the_flight(ctx, tmp_path):
+    """A node that offers /thor/actuators but never answers: LOST_AFTER timeouts, then the
+    fail-safe (motors cut, no waiting) for failsafe_s of sim time, then the flight ends."""
     mute = rclpy.create_node("mute", context=ctx)
     mute.create_publisher(convert.topic_class(names.TOPIC_ACTUATORS), names.TOPIC_ACTUATORS, 10)
     for topic in (topics_ext.TOPIC_SIM_TICK, names.TOPIC_IMU, names.TOPIC_MAG, names.TOPIC_MOCAP_POSE):
         mute.create_subscription(convert.topic_class(topic), topic, lambda m: None, 10)
     ex = EventsExecutor(context=ctx)
-    sim = SimNode(SimNodeConfig(duration_s=0.2, command_timeout_s=0.05, min_subscribers=0), context=ctx)
+    sim = SimNode(SimNodeConfig(duration_s=2.0, command_timeout_s=0.05, min_subscribers=0, failsafe_s=0.1),
+                  context=ctx)
     ex.add_node(sim)
     ex.add_node(mute)
     try:
@@ -125,10 +131,162 @@ def test_a_silent_controller_costs_timeouts_and_the_sim_runs_on(ctx, tmp_path):
         sim.destroy_node()
         mute.destroy_node()
         ex.shutdown()
-    assert sim.core.sim.t == pytest.approx(0.2)
-    assert sim.timeouts == 50  # every tick
-    assert wall < 50 * 0.05  # it stopped waiting after the first few
-    assert sim.published[names.TOPIC_IMU] == 100
+    assert sim.timeouts == LOST_AFTER == 3
+    assert sim.lost_at_ns == 8_000_000  # the third tick unanswered (0, 4, 8 ms)
+    assert sim.core.sim.t == pytest.approx(0.008 + 0.1)  # failsafe_s later, not the 2 s duration
+    assert sim.failsafe_ticks == 24 and wall < 1.0
+    assert np.all(sim.core.sim.applied[:4] == 0.0)  # motors cut, flaps 0
+    s = sim.summary()
+    assert s["controller_lost_at_s"] == pytest.approx(0.008) and "3 ticks in a row" in s["controller_lost_reason"]
+
+
+class _Answering:
+    """A stand-in controller: answers every tick with a fixed command, stamped with the tick,
+    until ``until_ns`` (then it falls silent, as if killed)."""
+
+    def __init__(self, ctx, flight_id="", until_ns=None, name="stand_in"):
+        self.node = rclpy.create_node(name, context=ctx)
+        self.codec = convert.CommandCodec(flight_id)
+        self.until_ns = until_ns
+        self.pub = self.node.create_publisher(convert.topic_class(names.TOPIC_ACTUATORS), names.TOPIC_ACTUATORS,
+                                              convert_qos())
+        for topic in (names.TOPIC_IMU, names.TOPIC_MAG, names.TOPIC_MOCAP_POSE):
+            self.node.create_subscription(convert.topic_class(topic), topic, lambda m: None, 10)
+        self.node.create_subscription(convert.topic_class(topics_ext.TOPIC_SIM_TICK), topics_ext.TOPIC_SIM_TICK,
+                                      self._on_tick, 10, raw=True)
+        self.answered = 0
+
+    def _on_tick(self, payload):
+        tick = convert.decode_tick(payload)
+        if self.until_ns is not None and tick.stamp_ns > self.until_ns:
+            return
+        self.pub.publish(self.codec.encode(convert.ActuatorSample(tick.stamp_ns, (0.3, 0.3, 0.0, 0.0, 0.26, 0.26))))
+        self.answered += 1
+
+
+FAR_FUTURE_NS = (2**31 - 1) * 1_000_000_000  # the largest builtin_interfaces/Time
+
+
+def convert_qos():
+    from thor_msgs_py import qos
+
+    return qos.COMMAND_PUB
+
+
+def _stray_publisher(ctx, name="stray"):
+    node = rclpy.create_node(name, context=ctx)
+    return node, node.create_publisher(convert.topic_class(names.TOPIC_ACTUATORS), names.TOPIC_ACTUATORS,
+                                       convert_qos())
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_a_future_stamped_or_foreign_command_is_rejected_counted_and_never_flown(ctx, mode):
+    """One command stamped 2**31 - 1 s (the largest stamp) and one of another flight, injected at the start: every
+    later valid command is flown, nothing times out, both are counted by reason."""
+    stand_in = _Answering(ctx, flight_id="flightA")
+    stray, pub = _stray_publisher(ctx)
+    sim = SimNode(SimNodeConfig(duration_s=0.5, mode=mode, min_subscribers=0, flight_id="flightA",
+                                command_timeout_s=0.5), context=ctx)
+    ex = EventsExecutor(context=ctx)
+    for n in (sim, stand_in.node, stray):
+        ex.add_node(n)
+    injected = []
+
+    def inject():
+        if not injected and sim.last_tick_ns >= 0:
+            wild = (1.0, 1.0, 0.3, -0.3, 1.5, 1.5)
+            pub.publish(convert.CommandCodec("flightA").encode(convert.ActuatorSample(FAR_FUTURE_NS, wild)))
+            pub.publish(convert.CommandCodec("flightB").encode(convert.ActuatorSample(sim.last_tick_ns, wild)))
+            injected.append(True)
+    try:
+        assert spin(ex, 10, until=lambda: pub.get_subscription_count() >= 1)
+        assert wait_for_graph(sim, ex, lambda: False)
+        if mode == "realtime":
+            inject()
+            assert wait_for_first_command(sim, ex, lambda: False)
+        t0 = time.monotonic()
+
+        def should_stop():
+            inject()
+            return False
+        run_flight(sim, ex, should_stop)
+        wall = time.monotonic() - t0
+    finally:
+        for n in (sim, stand_in.node, stray):
+            n.destroy_node()
+        ex.shutdown()
+    s = sim.summary()
+    assert s["rejected_commands"] == {"ahead": 1, "foreign": 1}, s
+    assert s["command_timeouts"] == 0 and s["controller_lost_at_s"] is None
+    assert s["commands_accepted"] >= (125 if mode == "lockstep" else 100)
+    from thor_dynamics.simulator import CommandGuard
+
+    # what the simulator last applied is the stand-in's command (through the guard), never the injected one
+    own = CommandGuard.for_vehicle(sim.core.params).apply(np.array([0.3, 0.3, 0.0, 0.0, 0.26, 0.26]))
+    assert sim.core.sim.applied.tolist() == own.tolist()
+    assert sim.core.sim.guard.report()["clamped"].get("flap_port", 0) == 0  # the injected 0.3 rad flap never came
+    assert wall < 5.0
+
+
+def test_rejected_commands_do_not_reset_the_lost_controller_count(ctx):
+    """A mute controller and a stranger spamming commands of another flight and stamped
+    ahead: the controller is still lost after LOST_AFTER timeouts."""
+    mute = _Answering(ctx, flight_id="flightA", until_ns=-1, name="mute")
+    stray, pub = _stray_publisher(ctx)
+    sim = SimNode(SimNodeConfig(duration_s=1.0, min_subscribers=0, flight_id="flightA", command_timeout_s=0.05,
+                                failsafe_s=0.0), context=ctx)
+    ex = EventsExecutor(context=ctx)
+    for n in (sim, mute.node, stray):
+        ex.add_node(n)
+    stamp = [0]
+
+    def spam():
+        stamp[0] += 1
+        pub.publish(convert.CommandCodec("flightA").encode(convert.ActuatorSample(sim.last_tick_ns + 10**10, (0.5,) * 6)))
+        pub.publish(convert.CommandCodec("intruder").encode(convert.ActuatorSample(max(sim.last_tick_ns, 0), (0.5,) * 6)))
+    stray.create_timer(0.01, spam)
+    try:
+        assert wait_for_graph(sim, ex, lambda: False)
+        run_flight(sim, ex, lambda: False)
+    finally:
+        for n in (sim, mute.node, stray):
+            n.destroy_node()
+        ex.shutdown()
+    s = sim.summary()
+    assert s["rejected_commands"]["ahead"] >= 3 and s["rejected_commands"]["foreign"] >= 3
+    assert s["command_timeouts"] == LOST_AFTER and s["controller_lost_at_s"] == pytest.approx(0.008)
+    assert s["commands_accepted"] == 0 and sim.core.sim.t == pytest.approx(0.012)  # failsafe_s = 0: that step
+
+
+def test_realtime_waits_for_the_controller_and_supervises_it(ctx):
+    """Realtime: no start before a controller listens and answers the first tick; a
+    controller that falls silent at 0.3 s is lost controller_lost_s later, the fail-safe cuts
+    the motors and the flight ends failsafe_s after."""
+    sim = SimNode(SimNodeConfig(duration_s=5.0, mode="realtime", min_subscribers=0, controller_lost_s=0.1,
+                                failsafe_s=0.2), context=ctx)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(sim)
+    nodes = [sim]
+    try:
+        assert not spin(ex, 1.0, until=sim.graph_ready)  # nobody answers: no start
+        stand_in = _Answering(ctx, until_ns=300_000_000)
+        nodes.append(stand_in.node)
+        ex.add_node(stand_in.node)
+        assert wait_for_graph(sim, ex, lambda: False)
+        assert sim.core.sim.step_index == 0
+        assert wait_for_first_command(sim, ex, lambda: False)
+        assert sim.first_command_wait_s is not None and sim.first_command_wait_s < 5.0
+        run_flight(sim, ex, lambda: False)
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        ex.shutdown()
+    s = sim.summary()
+    lost = s["controller_lost_at_s"]
+    assert lost is not None and 0.4 <= lost <= 0.45, s  # newest command at <= 0.3 s, lost 0.1 s later
+    assert sim.core.sim.t == pytest.approx(lost + 0.2, abs=0.005)
+    assert sim.core.sim.applied[:2].tolist() == [0.0, 0.0]
+    assert "0.1 s of sim time" in s["controller_lost_reason"]
 
 
 def test_realtime_mode_publishes_at_the_sensor_rates(ctx, tmp_path):
@@ -340,6 +498,7 @@ def test_malformed_raw_messages_are_dropped_and_counted_not_fatal(ctx):
         sim.command_handler(b"\x00\x01\x00\x00garbage")
         assert sim.bad_commands == 1 and sim.commands_received == 0
         good = convert.to_wire(convert.ActuatorSample(0, (0.5, 0.5, 0.0, 0.0, 0.26, 0.26)))
+        sim.publish_tick()  # a command answers a tick
         sim.command_handler(good)
         assert sim.commands_received == 1 and sim.command_for(0) is not None
         handler = ctl._raw_handler(topics_ext.TOPIC_SIM_TICK, ctl._on_tick)

@@ -26,6 +26,10 @@ Lockstep (docs/nodes.md): on a :class:`~thor_msgs_py.convert.SimTick` the loop w
 holds the sensor samples the tick names (at most ``sensor_wait_s`` of wall time, then it
 computes with what it has and counts a late tick), so that the same seed gives the same
 commands run after run. In realtime (``tick.lockstep`` false) it computes at once.
+
+With a ``flight_id`` (the launcher's), the commands carry it in ``header.frame_id``
+(:class:`thor_msgs_py.convert.CommandCodec`), and ticks and sequencer setpoints of another
+flight are ignored and counted (``foreign`` in the summary).
 """
 from __future__ import annotations
 
@@ -70,6 +74,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               "/thor/sequencer/setpoint needs before this node listens to the tick", 0, 100),
     ParamSpec("min_subscribers", 0, "readers (the recorders) each writer of this node must be matched with, "
               "besides the simulator on /thor/actuators, before this node listens to the tick", 0, 100),
+    ParamSpec("flight_id", "", "this flight's id (the launcher's): sent in the commands' header.frame_id; "
+              "ticks and setpoints of another flight are ignored ('' = none)"),
 )
 
 
@@ -89,11 +95,16 @@ class ControllerNodeConfig:
     follow_sequencer: bool = False
     sequencer_min_subscribers: int = 1
     min_subscribers: int = 0
+    flight_id: str = ""
 
     def __post_init__(self) -> None:
         for spec in PARAMS:
             spec.check(getattr(self, spec.name))
         find_scenario(self.scenario)
+        try:
+            convert.check_flight_id(self.flight_id)
+        except ValueError as exc:
+            raise ParameterError(f"parameter {exc}") from None
 
     def model_options(self) -> ModelOptions:
         """The :class:`ModelOptions` passed to the factory."""
@@ -425,6 +436,9 @@ class ControllerNode(Node):
         self.loop = ControlLoop(ctrl, 1.0 / cfg.control_rate_hz, follow_setpoint=cfg.follow_sequencer)
         self.published: dict[str, int] = {}
         self._wall0 = time.monotonic()
+        self._flight = convert.flight_key(cfg.flight_id)
+        self.command_codec = convert.CommandCodec(cfg.flight_id)
+        self.foreign: dict[str, int] = {}  # ticks and setpoints of another flight, ignored
         self._pubs = {t: self.create_publisher(convert.topic_class(t), t, qos.publisher_qos(t))
                       for t in (names.TOPIC_ACTUATORS, names.TOPIC_MODE,
                                 topics_ext.TOPIC_SETPOINT_BODY_RATE, topics_ext.TOPIC_DIAGNOSTICS)}
@@ -467,8 +481,16 @@ class ControllerNode(Node):
         return convert.raw_handler(topic, store_and_poll, self.bad_messages, self.get_logger().error)
 
     def _on_phase_setpoint(self, msg: Any) -> None:
+        if self.cfg.flight_id and msg.header.frame_id != self.cfg.flight_id:
+            self._count_foreign("setpoints")
+            return
         self.loop.on_phase_setpoint(convert.phase_setpoint_from_msg(msg))
         self._poll()
+
+    def _count_foreign(self, what: str) -> None:
+        n = self.foreign[what] = self.foreign.get(what, 0) + 1
+        if n == 1:
+            self.get_logger().warning(f"ignoring {what} of another flight (this flight: {self.cfg.flight_id!r})")
 
     def _sequencer_up(self) -> bool:
         """follow_sequencer: the sequencer publishes its setpoint and the recorders listen to it."""
@@ -491,10 +513,14 @@ class ControllerNode(Node):
             t: need + (1 if t == names.TOPIC_ACTUATORS else 0) for t in self._pubs if t != names.TOPIC_MODE})
 
     def _publish(self, topic: str, sample: Any) -> None:
-        self._pubs[topic].publish(convert.to_wire(sample))
+        wire = self.command_codec.encode(sample) if topic == names.TOPIC_ACTUATORS else convert.to_wire(sample)
+        self._pubs[topic].publish(wire)
         self.published[topic] = self.published.get(topic, 0) + 1
 
     def _on_tick(self, tick: SimTick) -> None:
+        if self._flight and tick.flight != self._flight:
+            self._count_foreign("ticks")
+            return
         self.loop.on_tick(tick, time.monotonic())
 
     def _on_transition_request(self, _msg: Any) -> None:
@@ -548,7 +574,8 @@ class ControllerNode(Node):
         return {"node": topics_ext.NODE_CONTROLLER, "published": dict(self.published),
                 "computed": self.loop.computed, "late_ticks": self.loop.late_ticks,
                 "skipped_ticks": self.loop.skipped_ticks, "mode": self._mode,
-                "bad_messages": dict(self.bad_messages),
+                "bad_messages": dict(self.bad_messages), "foreign": dict(self.foreign),
+                "flight_id": self.cfg.flight_id,
                 "transition_requests": self.transition_requests,
                 "wall_time_s": time.monotonic() - self._wall0}
 

@@ -15,7 +15,16 @@ Two modes (parameter ``mode``; docs/nodes.md, "Lockstep protocol"):
   command that has not come within ``command_timeout_s`` (wall) is replaced by the last
   one, and counted.
 * ``realtime``: physics at 1 kHz of wall time, sensors at their rates, ``/clock`` and the
-  tick at the control rate; the latest command received is applied.
+  tick at the control rate; the latest command received is applied. Sim time starts only
+  once the controller has answered the first tick.
+
+Commands are judged (:meth:`SimNode.judge_command`): one of another flight (its
+``header.frame_id`` is not this node's ``flight_id``) or stamped after the newest tick
+published (no controller can answer a tick it has not had) is rejected and counted, never
+flown. The controller is supervised in both modes: lost after :data:`LOST_AFTER` command
+timeouts in a row (lockstep) or ``controller_lost_s`` of sim time without a command
+(realtime); the fail-safe then cuts the motors (flaps to 0, wings held) and the flight ends
+``failsafe_s`` of sim time later, with exit code 5.
 
 Run: ``thor-sim-node --ros-args -p vehicle:=mini -p mode:=lockstep -p duration_s:=10``
 or ``--ros-args --params-file sim.yaml`` (``thor_sim: ros__parameters: ...``).
@@ -75,6 +84,12 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("min_subscribers", 1, "subscribers every sensor/clock publisher needs before the start "
               "(0: do not wait)", 0, 100),
     ParamSpec("summary_file", "", "write a JSON summary (messages published, timeouts) here at exit"),
+    ParamSpec("flight_id", "", "this flight's id: commands whose header.frame_id differs are rejected "
+              "('' = take any frame id; the launcher sets a fresh one)"),
+    ParamSpec("controller_lost_s", 0.25, "realtime: sim time without an accepted command after which the "
+              "controller is lost (fail-safe), s", 0.01, 60.0),
+    ParamSpec("failsafe_s", 1.0, "sim time flown with the motors cut after the controller is lost, then the "
+              "flight ends (exit 5), s", 0.0, 60.0),
 )
 
 
@@ -102,11 +117,18 @@ class SimNodeConfig:
     start_timeout_s: float = 30.0
     min_subscribers: int = 1
     summary_file: str = ""
+    flight_id: str = ""
+    controller_lost_s: float = 0.25
+    failsafe_s: float = 1.0
 
     def __post_init__(self) -> None:
         for spec in PARAMS:
             spec.check(getattr(self, spec.name))
         find_scenario(self.scenario)
+        try:
+            convert.check_flight_id(self.flight_id)
+        except ValueError as exc:
+            raise ParameterError(f"parameter {exc}") from None
 
     def model_options(self) -> ModelOptions:
         """The :class:`ModelOptions` of ``disable`` and ``ground_effect``."""
@@ -195,6 +217,7 @@ class SimCore:
         self.ground_truth_clock = SampleClock(cfg.ground_truth_rate_hz, dt) if cfg.ground_truth_rate_hz > 0 else None
         self.last_stamp = {"imu": -1, "mag": -1, "pose": -1}
         self.n_ticks = (int(math.ceil(cfg.duration_s / self.tick_s - 1e-9)) if cfg.duration_s > 0 else None)
+        self._flight = convert.flight_key(cfg.flight_id)
 
     @property
     def stamp_ns(self) -> int:
@@ -214,7 +237,19 @@ class SimCore:
     def tick(self, lockstep: bool) -> SimTick:
         """The tick message for the current sim time (a control-tick boundary)."""
         s = self.last_stamp
-        return SimTick(self.stamp_ns, s["imu"], s["mag"], s["pose"], lockstep)
+        return SimTick(self.stamp_ns, s["imu"], s["mag"], s["pose"], lockstep, self.flight)
+
+    @property
+    def flight(self) -> int:
+        """:func:`thor_msgs_py.convert.flight_key` of the flight id (in every tick)."""
+        return self._flight
+
+    def failsafe_command(self) -> np.ndarray:
+        """The fail-safe's command (motors cut, flaps 0, wings held where they are),
+        :data:`~thor_msgs_py.names.ACTUATOR_NAMES` order."""
+        u = self.sim.guard.last.copy()
+        u[:4] = 0.0
+        return u
 
     def step(self, command: Any, n_steps: int) -> list[tuple[str, Sample]]:
         """Advance ``n_steps`` physics steps holding ``command``.
@@ -291,12 +326,23 @@ class SimNode(Node):
             cfg = config_from_values(declare_all(self, PARAMS))
         self.cfg = cfg
         self.core = SimCore(cfg)
+        self.core.sim.on_warning = self.get_logger().warning  # a slow plug-in, with its cost
         self.lockstep = cfg.mode == "lockstep"
         self.published: Counter[str] = Counter()
         self.timeouts = 0
         self.stale_commands = 0
         self.late_steps = 0
         self.max_lag_s = 0.0
+        #: Commands rejected, by reason: "foreign" (another flight's id), "ahead" (stamped
+        #: after the newest tick published). Never flown.
+        self.rejected: Counter[str] = Counter()
+        self.commands_accepted = 0
+        self.last_tick_ns = -1  # stamp of the newest tick published
+        self.lost_at_ns: int | None = None  # when the controller was taken as lost
+        self.lost_reason = ""
+        self.failsafe_ticks = 0
+        self.first_command_wait_s: float | None = None  # realtime: graph up -> first command
+        self._said: set[str] = set()
         self._pubs: dict[str, Any] = {}
         for topic in (names.TOPIC_IMU, names.TOPIC_MAG, names.TOPIC_MOCAP_POSE, names.TOPIC_GROUND_TRUTH,
                       names.TOPIC_CLOCK, topics_ext.TOPIC_SIM_TICK, topics_ext.TOPIC_DIAGNOSTICS):
@@ -306,9 +352,11 @@ class SimNode(Node):
         self._command_stamp_ns = -1
         self.commands_received = 0
         self.bad_messages: dict[str, int] = {}
-        # Raw: the command is decoded by the project's codec (convert.raw_handler), not rclpy.
+        # Raw: the command is decoded by the project's codec (convert.raw_handler), not rclpy,
+        # with the frame id it came with (the sender's flight id).
+        self.command_codec = convert.CommandCodec(cfg.flight_id)
         self.command_handler = convert.raw_handler(names.TOPIC_ACTUATORS, self._on_command, self.bad_messages,
-                                                   self.get_logger().error)
+                                                   self.get_logger().error, decode=self.command_codec.decode)
         self.create_subscription(convert.topic_class(names.TOPIC_ACTUATORS), names.TOPIC_ACTUATORS,
                                  self.command_handler, qos.COMMAND, raw=True)
         self._next_diag_ns = 0
@@ -324,13 +372,41 @@ class SimNode(Node):
         """Command payloads that did not decode (dropped, logged once)."""
         return self.bad_messages.get(names.TOPIC_ACTUATORS, 0)
 
-    def _on_command(self, sample: ActuatorSample) -> None:
+    def _on_command(self, decoded: tuple[ActuatorSample, str]) -> None:
+        sample, frame_id = decoded
         self.commands_received += 1
-        if sample.stamp_ns < self._command_stamp_ns:
+        verdict = self.judge_command(sample.stamp_ns, frame_id)
+        if verdict == "stale":
             self.stale_commands += 1
             return
+        if verdict != "accepted":
+            self.rejected[verdict] += 1
+            if verdict not in self._said:  # once per reason; every one is counted
+                self._said.add(verdict)
+                why = (f"its frame id {frame_id!r} is not this flight's {self.cfg.flight_id!r}"
+                       if verdict == "foreign" else
+                       f"it is stamped {sample.stamp_ns * 1e-9:.6g} s, after the newest tick "
+                       f"({max(self.last_tick_ns, 0) * 1e-9:.3f} s)")
+                self.get_logger().warning(f"rejected a /thor/actuators command: {why} "
+                                          "(counted in rejected_commands, never flown)")
+            return
+        self.commands_accepted += 1
         self._command_stamp_ns = sample.stamp_ns
         self._command = np.array(sample.positions)
+
+    def judge_command(self, stamp_ns: int, frame_id: str) -> str:
+        """What a command stamped ``stamp_ns`` with ``frame_id`` is: ``"foreign"`` (another
+        flight's id, when this node has one), ``"ahead"`` (stamped after the newest tick
+        published: no controller answers a tick it has not had, so a bad clock, a replayed
+        bag or a stranger), ``"stale"`` (older than the newest command accepted) or
+        ``"accepted"``."""
+        if self.cfg.flight_id and frame_id != self.cfg.flight_id:
+            return "foreign"
+        if stamp_ns > self.last_tick_ns:
+            return "ahead"
+        if stamp_ns < self._command_stamp_ns:
+            return "stale"
+        return "accepted"
 
     def publish(self, topic: str, sample: Any) -> None:
         """Publish a sample (or project type) on ``topic`` and count it."""
@@ -349,6 +425,7 @@ class SimNode(Node):
         """
         tick = self.core.tick(self.lockstep)
         self.publish(names.TOPIC_CLOCK, ClockSample(tick.stamp_ns))
+        self.last_tick_ns = tick.stamp_ns  # before it goes out: its command may come at once
         self.publish(topics_ext.TOPIC_SIM_TICK, tick)
         self.flush_held()
         return tick
@@ -371,8 +448,31 @@ class SimNode(Node):
         return self._command if self._command_stamp_ns == stamp_ns else None
 
     def latest_command(self) -> np.ndarray:
-        """The newest command received (the simulator's hold value before any)."""
+        """The newest command accepted (the simulator's hold value before any); the fail-safe's
+        once the controller is lost."""
+        if self.lost_at_ns is not None:
+            return self.core.failsafe_command()
         return self.core.sim.guard.last.copy() if self._command is None else self._command
+
+    @property
+    def newest_command_ns(self) -> int:
+        """Stamp of the newest command accepted, ns (-1: none yet)."""
+        return self._command_stamp_ns
+
+    def controller_lost(self, why: str) -> None:
+        """Take the controller as lost now: the fail-safe command from the next step on."""
+        if self.lost_at_ns is not None:
+            return
+        self.lost_at_ns = self.core.stamp_ns
+        self.lost_reason = why
+        self.get_logger().error(f"controller lost at t = {self.lost_at_ns * 1e-9:.3f} s ({why}); fail-safe: "
+                                f"motors cut, the flight ends {self.cfg.failsafe_s:g} s of sim time later")
+
+    @property
+    def failsafe_over(self) -> bool:
+        """Whether the fail-safe has run its ``failsafe_s`` (the flight is over)."""
+        return (self.lost_at_ns is not None
+                and self.core.stamp_ns - self.lost_at_ns >= round(self.cfg.failsafe_s * 1e9))
 
     def advance(self, command: np.ndarray, n_steps: int) -> None:
         """Step the core and publish what it sampled."""
@@ -392,7 +492,6 @@ class SimNode(Node):
         ``/thor/mode``, so that nothing the controller says is lost to them.
         """
         need = self.cfg.min_subscribers
-        controller = 1 if self.lockstep else 0
         listens_to_controller = (topics_ext.TOPIC_SIM_TICK, names.TOPIC_IMU, names.TOPIC_MAG,
                                  names.TOPIC_MOCAP_POSE)
         for topic, pub in self._pubs.items():
@@ -400,27 +499,25 @@ class SimNode(Node):
                 continue
             if topic == names.TOPIC_GROUND_TRUTH and self.core.ground_truth_clock is None:
                 continue
-            want = need + (controller if topic in listens_to_controller else 0)
+            want = need + (1 if topic in listens_to_controller else 0)
             if pub.get_subscription_count() < want:
                 return False
-        if self.lockstep:
-            # The controller is the node that publishes the command: it must itself listen to
-            # the tick and the sensors (a count alone is also met by a sequencer node, which
-            # listens to the tick before the controller subscribes it).
-            controllers = {(i.node_namespace, i.node_name)
-                           for i in self.get_publishers_info_by_topic(names.TOPIC_ACTUATORS)}
-            if not controllers:
+        # The controller is a node that publishes the command and itself listens to the tick
+        # and the sensors (a count alone is also met by a sequencer node, which listens to the
+        # tick before the controller subscribes it). Another publisher of /thor/actuators (a
+        # player of a bag, a stranger) does not stop the start: its commands are judged.
+        listeners = [{(i.node_namespace, i.node_name) for i in self.get_subscriptions_info_by_topic(topic)}
+                     for topic in listens_to_controller]
+        controllers = {(i.node_namespace, i.node_name)
+                       for i in self.get_publishers_info_by_topic(names.TOPIC_ACTUATORS)}
+        if not any(all(c in group for group in listeners) for c in controllers):
+            return False
+        # this node's own subscription counts too
+        if self.count_subscribers(names.TOPIC_ACTUATORS) < 1 + need:
+            return False
+        for topic in (names.TOPIC_MODE, topics_ext.TOPIC_SETPOINT_BODY_RATE):
+            if self.count_subscribers(topic) < need:
                 return False
-            for topic in listens_to_controller:
-                if not controllers <= {(i.node_namespace, i.node_name)
-                                       for i in self.get_subscriptions_info_by_topic(topic)}:
-                    return False
-            # this node's own subscription counts too
-            if self.count_subscribers(names.TOPIC_ACTUATORS) < 1 + need:
-                return False
-            for topic in (names.TOPIC_MODE, topics_ext.TOPIC_SETPOINT_BODY_RATE):
-                if self.count_subscribers(topic) < need:
-                    return False
         return True
 
     def summary(self) -> dict[str, Any]:
@@ -431,18 +528,29 @@ class SimNode(Node):
                 "command_wait_s": self.command_wait_s,
                 "sim_time_factor": self.core.sim.t / self.flight_wall_s if self.flight_wall_s > 0 else None,
                 "published": dict(self.published), "command_timeouts": self.timeouts,
+                "commands_received": self.commands_received, "commands_accepted": self.commands_accepted,
+                "rejected_commands": dict(self.rejected),
                 "stale_commands": self.stale_commands, "bad_commands": self.bad_commands, "late_steps": self.late_steps,
-                "max_lag_ms": self.max_lag_s * 1e3, "command_report": self.core.sim.guard.report()}
+                "max_lag_ms": self.max_lag_s * 1e3, "command_report": self.core.sim.guard.report(),
+                "flight_id": self.cfg.flight_id,
+                "controller_lost_at_s": None if self.lost_at_ns is None else self.lost_at_ns * 1e-9,
+                "controller_lost_reason": self.lost_reason, "failsafe_ticks": self.failsafe_ticks,
+                "first_command_wait_s": self.first_command_wait_s,
+                "newest_command_s": self._command_stamp_ns * 1e-9 if self._command_stamp_ns >= 0 else None,
+                "extra_physics": self.core.sim.plugin_report(), "warnings": list(self.core.sim.warnings)}
 
     def _maybe_diagnose(self) -> None:
         if self.core.stamp_ns < self._next_diag_ns:
             return
         self._next_diag_ns += 1_000_000_000
         s = self.summary()
-        level = "WARN" if s["command_timeouts"] or s["late_steps"] else "OK"
+        level = ("ERROR" if self.lost_at_ns is not None else
+                 "WARN" if s["command_timeouts"] or s["late_steps"] or self.rejected else "OK")
         values = (("sim_time_s", f"{s['sim_time_s']:.3f}"), ("ticks", str(s["ticks"])),
                   ("command_timeouts", str(s["command_timeouts"])),
-                  ("stale_commands", str(s["stale_commands"])), ("late_steps", str(s["late_steps"])),
+                  ("stale_commands", str(s["stale_commands"])),
+                  ("rejected_commands", json.dumps(s["rejected_commands"])), ("late_steps", str(s["late_steps"])),
+                  ("controller_lost_at_s", "" if self.lost_at_ns is None else f"{self.lost_at_ns * 1e-9:.3f}"),
                   ("command_report", json.dumps(s["command_report"])))
         self._publish_after_tick(topics_ext.TOPIC_DIAGNOSTICS,
                                  convert.Diagnostic(self.core.stamp_ns, topics_ext.NODE_SIM, level,
@@ -454,13 +562,11 @@ class SimNode(Node):
 
 StopFlag = Callable[[], bool]
 LOST_AFTER = 3
-"""Lockstep: command timeouts in a row after which the simulator stops waiting."""
+"""Lockstep: command timeouts in a row after which the controller is lost (fail-safe)."""
 
 
 def wait_for_graph(node: SimNode, executor: Any, should_stop: StopFlag) -> bool:
     """Spin until :meth:`SimNode.graph_ready` (True) or ``start_timeout_s`` / stop (False)."""
-    if node.cfg.min_subscribers == 0 and not node.lockstep:
-        return True
     deadline = time.monotonic() + node.cfg.start_timeout_s
     while not should_stop():
         if node.graph_ready():
@@ -475,20 +581,46 @@ def wait_for_graph(node: SimNode, executor: Any, should_stop: StopFlag) -> bool:
     return False
 
 
+def wait_for_first_command(node: SimNode, executor: Any, should_stop: StopFlag) -> bool:
+    """Realtime: publish the first tick and wait (``start_timeout_s``) for its command, so
+    that sim time starts with the controller answering, not with the motors at 0."""
+    t0 = time.monotonic()
+    deadline = t0 + node.cfg.start_timeout_s
+    tick = node.publish_tick()
+    while not should_stop() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+        if node.command_for(tick.stamp_ns) is not None:
+            node.first_command_wait_s = time.monotonic() - t0
+            return True
+    return False
+
+
 def run_lockstep(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
     """Lockstep: tick, wait for its command (or time out), step to the next tick.
 
-    After :data:`LOST_AFTER` timeouts in a row the controller is taken as gone: the
-    simulator stops waiting and runs on with the last command (each tick still counted as
-    a timeout) until a command arrives again.
+    After :data:`LOST_AFTER` timeouts in a row the controller is lost: the fail-safe
+    command from then on, without waiting for a command, for ``failsafe_s`` of sim time,
+    flown at real time (nothing else paces it: the nodes still up, a sequencer, the
+    recorder, see every tick); then the flight ends. Only an accepted command
+    (:meth:`SimNode.judge_command`) answers a tick: rejected ones neither count as an answer
+    nor reset the count of timeouts.
     """
     core = node.core
     timeout = node.cfg.command_timeout_s
     in_a_row = 0
-    while not core.done and not should_stop():
+    lost_wall = 0.0
+    while not core.done and not should_stop() and not node.failsafe_over:
         tick = node.publish_tick()
-        received = node.commands_received
-        deadline = time.monotonic() + (timeout if in_a_row < LOST_AFTER else 0.0)
+        if node.lost_at_ns is not None:
+            due = lost_wall + (tick.stamp_ns - node.lost_at_ns) * 1e-9
+            while not should_stop():
+                executor.spin_once(timeout_sec=max(0.0, due - time.monotonic()))
+                if time.monotonic() >= due:
+                    break
+            node.failsafe_ticks += 1
+            node.advance(core.failsafe_command(), core.steps_per_tick)
+            continue
+        deadline = time.monotonic() + timeout
         command = node.command_for(tick.stamp_ns)
         t_wait = time.monotonic()
         while command is None and not should_stop():
@@ -502,12 +634,16 @@ def run_lockstep(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
             if should_stop():
                 break
             node.timeouts += 1
-            in_a_row = 0 if node.commands_received > received else in_a_row + 1
+            in_a_row += 1
+            if in_a_row >= LOST_AFTER:
+                node.controller_lost(f"no command for {LOST_AFTER} ticks in a row, {timeout:g} s of wall "
+                                     "time each")
+                lost_wall = time.monotonic()
             command = node.latest_command()
         else:
             in_a_row = 0
         node.advance(command, core.steps_per_tick)
-    if core.done:  # /clock reaches duration_s; no tick: no command is wanted any more
+    if core.done or node.failsafe_over:  # /clock reaches the end; no tick: no command is wanted any more
         node.publish(names.TOPIC_CLOCK, ClockSample(core.stamp_ns))
     node.flush_held()
 
@@ -515,18 +651,28 @@ def run_lockstep(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
 def run_realtime(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
     """Realtime: one physics step per ms of wall time; tick and /clock at the control rate.
 
-    A step that starts more than one control tick late is counted in ``late_steps``.
+    Starts after :func:`wait_for_first_command` (tick 0 is out and answered). A step that
+    starts more than one control tick late is counted in ``late_steps``. At each tick the
+    controller is lost if the newest accepted command is more than ``controller_lost_s`` of
+    sim time old: the fail-safe command for ``failsafe_s``, then the flight ends.
     """
     core = node.core
     dt = core.dt_s
     t0 = time.monotonic()
     lag_limit = core.tick_s
-    ticked = -1
+    lost_after_ns = round(node.cfg.controller_lost_s * 1e9)
+    ticked = core.sim.step_index if node.last_tick_ns == core.stamp_ns else -1
     while not core.done and not should_stop():
         i = core.sim.step_index
         if i % core.steps_per_tick == 0 and i != ticked:
+            if node.lost_at_ns is None and core.stamp_ns - node.newest_command_ns > lost_after_ns:
+                node.controller_lost(f"no command for {node.cfg.controller_lost_s:g} s of sim time")
+            if node.failsafe_over:
+                break
             node.publish_tick()
             ticked = i
+            if node.lost_at_ns is not None:
+                node.failsafe_ticks += 1
         target = t0 + core.sim.step_index * dt
         now = time.monotonic()
         if now < target:
@@ -538,7 +684,7 @@ def run_realtime(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
             node.late_steps += 1
         executor.spin_once(timeout_sec=0.0)
         node.advance(node.latest_command(), 1)
-    if core.done:
+    if core.done or node.failsafe_over:
         node.publish(names.TOPIC_CLOCK, ClockSample(core.stamp_ns))
 
 
@@ -573,7 +719,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``thor-sim-node``: run the simulator node until its duration or SIGINT/SIGTERM.
 
     Exit codes: 0 done (or stopped), 2 bad parameter, 3 the simulation failed (an extra
-    physics model raised, a non-finite state), 4 the graph did not come up in time.
+    physics model raised, a non-finite state), 4 the graph did not come up in time (or, in
+    realtime, the controller did not answer the first tick), 5 the controller was lost and
+    the fail-safe ended the flight.
     """
     import rclpy
     from rclpy.experimental import EventsExecutor
@@ -608,6 +756,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"thor-sim-node: the graph did not come up within start_timeout_s = "
                       f"{node.cfg.start_timeout_s} s (controller and subscribers)", file=sys.stderr)
                 code = 4
+        elif not node.lockstep and not wait_for_first_command(node, executor, should_stop):
+            if not stop["flag"]:
+                print(f"thor-sim-node: the controller did not answer the first tick within start_timeout_s = "
+                      f"{node.cfg.start_timeout_s} s; sim time was not started", file=sys.stderr)
+                code = 4
         else:
             log.info(f"{node.cfg.mode} run of {node.cfg.vehicle}, {node.cfg.duration_s} s")
             try:
@@ -616,6 +769,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"thor-sim-node: simulation stopped at t = {node.core.sim.t:.3f} s: {exc}",
                       file=sys.stderr)
                 code = 3
+            if code == 0 and node.lost_at_ns is not None:
+                print(f"thor-sim-node: controller lost at t = {node.lost_at_ns * 1e-9:.3f} s ({node.lost_reason}); "
+                      f"fail-safe: motors cut, flight ended at t = {node.core.sim.t:.3f} s", file=sys.stderr)
+                code = 5
             flush_publishers(node)
         summary = {**node.summary(), **usage.figures()}
         print("thor_sim summary " + json.dumps(summary), flush=True)

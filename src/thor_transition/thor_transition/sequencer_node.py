@@ -14,7 +14,9 @@ follows, so in lockstep the setpoint of a seed is the same run after run) and pu
 
 It also listens to the controller's ``/thor/actuators``: once a command has come, a tick
 more than ``controller_timeout_s`` of sim time after the newest command means the controller
-is gone (killed, hung). The node then reports the fault (an error in its log, ``ERROR`` on
+is gone (killed, hung). Only commands of its own flight (``flight_id``, their
+``header.frame_id``) stamped at most ``controller_timeout_s`` after the newest tick count;
+ticks of another flight are ignored; both are counted. The node then reports the fault (an error in its log, ``ERROR`` on
 ``/thor/diagnostics``, ``controller_lost_at_s`` in its summary) and the sequencer goes to its
 ABORT safe mode (``abort_reason`` ``controller_lost``).
 
@@ -84,6 +86,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               "with, besides the controller on the setpoint, before this node listens to the tick", 0, 100),
     ParamSpec("controller_timeout_s", 0.1, "sim time after the newest /thor/actuators command after which the "
               "controller is taken as lost (fault reported, ABORT safe mode), s", 0.01, 60.0),
+    ParamSpec("flight_id", "", "this flight's id (the launcher's): ticks and commands of another flight are "
+              "ignored, the setpoints carry it in header.frame_id ('' = none)"),
 )
 
 
@@ -108,11 +112,16 @@ class SequencerNodeConfig:
     summary_file: str = ""
     min_subscribers: int = 0
     controller_timeout_s: float = 0.1
+    flight_id: str = ""
 
     def __post_init__(self) -> None:
         specs = {s.name: s for s in PARAMS}
         for f in fields(self):
             specs[f.name].check(getattr(self, f.name))
+        try:
+            convert.check_flight_id(self.flight_id)
+        except ValueError as exc:
+            raise ParameterError(f"parameter {exc}") from None
 
     def sequencer_config(self) -> SequencerConfig:
         """The :class:`SequencerConfig` of these parameters (the rest at their defaults)."""
@@ -184,6 +193,8 @@ class SequencerLoop:
         self.skipped_ticks = 0
         self.computed = 0
         self.last: PhaseSetpoint | None = None
+        self.tick_ns: int | None = None  # stamp of the newest tick received
+        self.commands_ahead = 0  # commands stamped too far after the newest tick: ignored
 
     @property
     def mode(self) -> str:
@@ -197,7 +208,12 @@ class SequencerLoop:
         self.snapshot.pose = s
 
     def on_command(self, s: ActuatorSample) -> None:
-        """A controller command: the controller is alive up to its stamp."""
+        """A controller command: the controller is alive up to its stamp. One stamped more
+        than ``controller_timeout_s`` after the newest tick (a bad clock, a stranger) is
+        ignored and counted: it would hide a lost controller for as long."""
+        if self.tick_ns is None or s.stamp_ns > self.tick_ns + self.controller_timeout_s * 1e9:
+            self.commands_ahead += 1
+            return
         if self.command_ns is None or s.stamp_ns > self.command_ns:
             self.command_ns = s.stamp_ns
 
@@ -206,6 +222,8 @@ class SequencerLoop:
         if self.pending is not None:
             self.skipped_ticks += 1
         self.pending, self.pending_since = tick, now_s
+        if self.tick_ns is None or tick.stamp_ns > self.tick_ns:
+            self.tick_ns = tick.stamp_ns
 
     def ready(self, now_s: float, wait_s: float) -> bool:
         """Whether to compute the pending tick now: it holds the gyro and pose the tick names
@@ -325,10 +343,15 @@ class SequencerNode(Node):
         sub = self.create_subscription
         # Raw, decoded by the project's codec, as the controller node does (docs/nodes.md, "On the wire").
         self.bad_messages: dict[str, int] = {}
+        self._flight = convert.flight_key(cfg.flight_id)
+        self.command_codec = convert.CommandCodec(cfg.flight_id)
+        self.foreign: dict[str, int] = {}  # ticks and commands of another flight, ignored
         for topic, store, profile in ((names.TOPIC_IMU, self.loop.on_imu, sensor_qos),
-                                      (names.TOPIC_MOCAP_POSE, self.loop.on_pose, sensor_qos),
-                                      (names.TOPIC_ACTUATORS, self.loop.on_command, qos.COMMAND)):
+                                      (names.TOPIC_MOCAP_POSE, self.loop.on_pose, sensor_qos)):
             sub(convert.topic_class(topic), topic, self._raw_handler(topic, store), profile, raw=True)
+        sub(convert.topic_class(names.TOPIC_ACTUATORS), names.TOPIC_ACTUATORS,
+            convert.raw_handler(names.TOPIC_ACTUATORS, self._on_command, self.bad_messages,
+                                self.get_logger().error, decode=self.command_codec.decode), qos.COMMAND, raw=True)
         # The tick once this node's writers are matched with the recorders (as the controller
         # node does, docs/nodes.md "Parameters"): what it publishes before would go unrecorded.
         self._tick_sub: Any = None
@@ -356,8 +379,24 @@ class SequencerNode(Node):
                 self._raw_handler(topics_ext.TOPIC_SIM_TICK, self._on_tick), qos.COMMAND, raw=True)
 
     def _publish(self, topic: str, sample: Any) -> None:
-        self._pubs[topic].publish(convert.to_msg(sample))
+        msg = convert.to_msg(sample)
+        if topic == topics_ext.TOPIC_SEQUENCER_SETPOINT:
+            msg.header.frame_id = self.cfg.flight_id  # the follower takes its own flight's only
+        self._pubs[topic].publish(msg)
         self.published[topic] = self.published.get(topic, 0) + 1
+
+    def _count_foreign(self, what: str) -> None:
+        n = self.foreign[what] = self.foreign.get(what, 0) + 1
+        if n == 1:
+            self.get_logger().warning(f"ignoring {what} of another flight (this flight: {self.cfg.flight_id!r})")
+
+    def _on_command(self, decoded: tuple[ActuatorSample, str]) -> None:
+        sample, frame_id = decoded
+        if self.cfg.flight_id and frame_id != self.cfg.flight_id:
+            self._count_foreign("commands")
+            return
+        self.loop.on_command(sample)
+        self._poll()
 
     def _publish_mode(self, stamp_ns: int) -> None:
         self.mode_log.append((stamp_ns, self._mode))
@@ -371,6 +410,9 @@ class SequencerNode(Node):
         return convert.raw_handler(topic, store_and_poll, self.bad_messages, self.get_logger().error)
 
     def _on_tick(self, tick: SimTick) -> None:
+        if self._flight and tick.flight != self._flight:
+            self._count_foreign("ticks")
+            return
         self.loop.on_tick(tick, time.monotonic())
 
     def _log_request(self, r: RequestResult) -> None:
@@ -438,7 +480,9 @@ class SequencerNode(Node):
                 "requests": [{"accepted": r.accepted, "phase": r.phase, "source": r.source, "reason": r.reason,
                               "t_s": r.t_s} for r in self.loop.requests],
                 "computed": self.loop.computed, "late_ticks": self.loop.late_ticks,
-                "skipped_ticks": self.loop.skipped_ticks, "wall_time_s": time.monotonic() - self._wall0}
+                "skipped_ticks": self.loop.skipped_ticks, "commands_ahead": self.loop.commands_ahead,
+                "foreign": dict(self.foreign), "flight_id": self.cfg.flight_id,
+                "wall_time_s": time.monotonic() - self._wall0}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
