@@ -13,21 +13,33 @@ and with ``--sequencer`` also
 
 each in its own process and session (a Ctrl-C on the terminal reaches the launcher only,
 which decides the order), with the DDS environment of :mod:`thor_msgs_py.env`
-(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) and ``--domain-id`` as ``ROS_DOMAIN_ID``.
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, receiving sockets on 127.0.0.1).
 The simulator starts its flight once the recorder and the controller are matched.
 
+The ROS domain (:mod:`thor_msgs_py.domain`): before any node starts, the launcher claims
+one that no other process on this machine is on: ``ROS_DOMAIN_ID`` (0 if unset) if free,
+else the first free of 215-232, 1-101, said in one line. An explicit ``--domain-id`` in use
+is refused in one line (exit 2) unless ``--allow-busy-domain``.
+
+The flight id (:mod:`thor_msgs_py.flight`, ``--flight-id``, default a fresh one): every node
+gets it; the simulator flies only commands of this flight (and none stamped after its newest
+tick), the controller and the sequencer take only this flight's ticks and setpoints.
+
 Supervision: a node that dies is reported with its exit code (``thor_controller exited
-with code -9``); the flight goes on without it (the simulator holds the last command, the
-recorder keeps recording). The flight is over when the simulator exits (its duration) or
-on SIGINT/SIGTERM to the launcher. Shutdown order: simulator, controller, sequencer, then,
+with code -9``); the simulator takes a controller that stops answering as lost and its
+fail-safe ends the flight (exit 5). The flight is over when the simulator exits or on
+SIGINT/SIGTERM to the launcher. Shutdown order: simulator, controller, sequencer, then,
 after ``--drain`` s, the recorder (last, so that it loses nothing); each gets SIGINT, then
-SIGKILL after ``--kill-after`` s.
+SIGKILL after ``--kill-after`` s. The nodes die with the launcher: a SIGKILLed launcher's
+nodes get SIGTERM from the kernel (:func:`thor_msgs_py.env.die_with_parent`) and stop as
+on SIGINT, the recorder closing its recording.
 
 Logs and summaries go to ``<out>.logs/`` (``*.log``, ``*_summary.json``, ``pids.json``);
-the launcher prints one JSON line ``thor-launch summary {...}`` at the end.
+the launcher prints one line per fault found in the nodes' summaries (``thor-launch: fault:
+...``) and one JSON line ``thor-launch summary {...}`` at the end.
 
-Exit codes: 0 the flight ran and every node closed cleanly; 1 a node failed or was killed;
-2 bad arguments.
+Exit codes: 0 the flight ran and every node closed cleanly; 1 a node failed or was killed
+(the fail-safe ended the flight); 2 bad arguments (a busy ``--domain-id`` too).
 """
 from __future__ import annotations
 
@@ -45,8 +57,13 @@ from pathlib import Path
 from typing import IO, Any
 
 from thor_msgs_py.cli_args import non_negative, positive
-from thor_msgs_py.env import SCHED_ENV, apply_ros_env
+from thor_msgs_py.domain import DomainBusy, claim_domain
+from thor_msgs_py.env import NETWORK_ENV, PARENT_ENV, SCHED_ENV, apply_ros_env
+from thor_msgs_py.flight import check_flight_id, new_flight_id
 from thor_msgs_py.topics_ext import NODE_CONTROLLER, NODE_RECORDER, NODE_SEQUENCER, NODE_SIM
+
+#: The recorder's default chunk (thor_msgs_py.record.RECORDER_CHUNK_SIZE; not imported: rclpy).
+DEFAULT_CHUNK_SIZE = 256 * 1024
 
 
 @dataclass
@@ -65,8 +82,9 @@ class Child:
 
     def start(self, env: dict[str, str]) -> None:
         self.log = open(self.log_path, "wb")
-        self.proc = subprocess.Popen(self.cmd, stdout=self.log, stderr=subprocess.STDOUT, env=env,
-                                     start_new_session=True)
+        # PARENT_ENV: the node ends with this launcher, even a SIGKILLed one (env.die_with_parent).
+        self.proc = subprocess.Popen(self.cmd, stdout=self.log, stderr=subprocess.STDOUT,
+                                     env={**env, PARENT_ENV: str(os.getpid())}, start_new_session=True)
 
     def poll(self) -> int | None:
         if self.proc is not None and self.returncode is None:
@@ -102,11 +120,21 @@ def _ros_args(params: dict[str, Any]) -> list[str]:
         elif isinstance(v, (list, tuple)):
             text = json.dumps([str(x) for x in v])
         elif isinstance(v, str):
-            text = json.dumps(v) if (v == "" or any(c in v for c in " :,[]{}#'\"")) else v
+            # quoted where YAML would read another type ('123456789012', 'true') or a special char
+            text = json.dumps(v) if (v == "" or any(c in v for c in " :,[]{}#'\"") or not _yaml_is_str(v)) else v
         else:
             text = repr(v)
         out += ["-p", f"{k}:={text}"]
     return out
+
+
+def _yaml_is_str(text: str) -> bool:
+    import yaml  # type: ignore[import-untyped]
+
+    try:
+        return isinstance(yaml.safe_load(text), str)
+    except yaml.YAMLError:
+        return False
 
 
 def build_children(args: argparse.Namespace) -> list[Child]:
@@ -118,20 +146,22 @@ def build_children(args: argparse.Namespace) -> list[Child]:
     common_model = {"vehicle": args.vehicle, "scenario": args.scenario, "disable": args.disable or [],
                     "ground_effect": args.ground_effect}
     extra_file = ["--params-file", args.params_file] if args.params_file else []
+    flight = {"flight_id": args.flight_id} if args.flight_id else {}
     sim_params = {**common_model, "seed": args.seed, "mode": args.mode, "duration_s": float(args.duration),
                   "extra_physics": args.extra_physics or [], "command_timeout_s": args.command_timeout,
                   "sensor_noise": not args.no_noise, "min_subscribers": 0 if args.no_record else 1,
+                  "failsafe_s": float(args.failsafe), **flight,
                   "summary_file": str(logs / "sim_summary.json")}
     ctl_params = {**common_model, "controller": args.controller,
                   "sensor_qos": "reliable" if args.mode == "lockstep" else "best_effort",
-                  "min_subscribers": 0 if args.no_record else 1,
+                  "min_subscribers": 0 if args.no_record else 1, **flight,
                   "summary_file": str(logs / "controller_summary.json")}
     if args.sequencer:
         ctl_params.update(follow_sequencer=True, sequencer_min_subscribers=0 if args.no_record else 1)
     seq_params = {"vehicle": args.vehicle, "target_heading_rad": float(args.target_heading),
                   "request_transition_at_s": float(args.request_transition_at),
                   "sensor_qos": "reliable" if args.mode == "lockstep" else "best_effort",
-                  "min_subscribers": 0 if args.no_record else 1,
+                  "min_subscribers": 0 if args.no_record else 1, **flight,
                   "summary_file": str(logs / "sequencer_summary.json")}
     if args.ft_table:
         seq_params["table"] = args.ft_table
@@ -194,9 +224,29 @@ def run_flight(args: argparse.Namespace) -> int:
               "overwritten", file=sys.stderr)
         return 2
     env = dict(os.environ)
+    if args.network:
+        env[NETWORK_ENV] = "1"
+        print("thor-launch: --network: DDS discovery on the subnet, UDP on every interface", flush=True)
     apply_ros_env(env)
-    if args.domain_id is not None:
-        env["ROS_DOMAIN_ID"] = str(args.domain_id)
+    try:
+        base = int(env.get("ROS_DOMAIN_ID", "0") or 0)
+    except ValueError:
+        print(f"thor-launch: ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID')!r}: not a domain id", file=sys.stderr)
+        return 2
+    try:
+        claim = claim_domain(args.domain_id, base, allow_busy=args.allow_busy_domain)
+    except DomainBusy as exc:
+        print(f"thor-launch: {exc}", file=sys.stderr)
+        return 2
+    try:
+        return _fly(args, out, env, claim)
+    finally:
+        claim.release()
+
+
+def _fly(args: argparse.Namespace, out: Path, env: dict[str, str], claim: Any) -> int:
+    env["ROS_DOMAIN_ID"] = str(claim.domain_id)
+    print(f"thor-launch: ROS {claim.note}; flight id {args.flight_id or '(none)'}", flush=True)
     busy = busy_cores() if args.sched == "auto" and args.mode == "lockstep" else None
     sched, sched_why = sched_policy_for(args.sched, args.mode, busy)
     env[SCHED_ENV] = sched
@@ -242,22 +292,52 @@ def run_flight(args: argparse.Namespace) -> int:
             _report(c, ok_codes=(0,))
         for s, h in old.items():
             signal.signal(s, h)
+    nodes = {name: _read_json(logs / f"{stem}_summary.json")
+             for name, stem in ((NODE_SIM, "sim"), (NODE_CONTROLLER, "controller"),
+                                (NODE_SEQUENCER, "sequencer"), (NODE_RECORDER, "recorder"))
+             if name in by_name}
+    found = faults(nodes)
+    for line in found:
+        print(f"thor-launch: fault: {line}", file=sys.stderr, flush=True)
     summary = {
-        "out": str(out), "sched_policy": sched, "sched_reason": sched_why,
+        "out": str(out), "domain_id": claim.domain_id, "domain": claim.note, "flight_id": args.flight_id,
+        "sched_policy": sched, "sched_reason": sched_why,
         "stopped_by_signal": stop["signal"],
         "exit_codes": {c.name: c.returncode for c in children},
         "events": {c.name: c.events for c in children if c.events},
+        "faults": found,
         "wall_time_s": time.monotonic() - t0,
-        "nodes": {name: _read_json(logs / f"{stem}_summary.json")
-                  for name, stem in ((NODE_SIM, "sim"), (NODE_CONTROLLER, "controller"),
-                                     (NODE_SEQUENCER, "sequencer"), (NODE_RECORDER, "recorder"))
-                  if name in by_name},
+        "nodes": nodes,
         "logs": str(logs),
     }
     (logs / "launch_summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
     print("thor-launch summary " + json.dumps(summary), flush=True)
     clean = all(c.returncode == 0 and not c.events for c in children)
     return 0 if clean else 1
+
+
+def faults(nodes: dict[str, Any]) -> list[str]:
+    """One sentence per fault the nodes' summaries hold: a lost controller and its fail-safe,
+    rejected commands, command timeouts, a slow plug-in, another flight's messages."""
+    out: list[str] = []
+    sim = nodes.get(NODE_SIM) or {}
+    if sim.get("controller_lost_at_s") is not None:
+        out.append(f"controller lost at t = {sim['controller_lost_at_s']:.3f} s ({sim.get('controller_lost_reason')}); "
+                   f"fail-safe: motors cut, the flight ended at t = {sim.get('sim_time_s', 0.0):.3f} s")
+    rejected = sim.get("rejected_commands") or {}
+    if rejected:
+        why = {"foreign": "of another flight", "ahead": "stamped after the newest tick"}
+        out.append(f"the simulator rejected {sum(rejected.values())} /thor/actuators commands ("
+                   + ", ".join(f"{n} {why.get(k, k)}" for k, n in sorted(rejected.items())) + "); none was flown")
+    if sim.get("command_timeouts"):
+        out.append(f"{sim['command_timeouts']} command timeouts (ticks flown on the previous command)")
+    out += [f"simulator: {w}" for w in sim.get("warnings") or []]
+    for name in (NODE_CONTROLLER, NODE_SEQUENCER):
+        foreign = (nodes.get(name) or {}).get("foreign") or {}
+        if foreign:
+            out.append(f"{name} ignored " + ", ".join(f"{n} {k}" for k, n in sorted(foreign.items()))
+                       + " of another flight")
+    return out
 
 
 #: ``--sched auto`` in lockstep picks ``other`` when other work (nice'd or not) keeps more
@@ -311,6 +391,13 @@ def _finite(text: str) -> float:
     return v
 
 
+def _flight_id(text: str) -> str:
+    try:
+        return check_flight_id(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _domain(text: str) -> int:
     v = int(text)
     if not 0 <= v <= 232:
@@ -333,10 +420,21 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--disable", action="append", help="model effect to switch off (repeatable)")
     f.add_argument("--ground-effect", default="cheeseman_bennett")
     f.add_argument("--no-noise", action="store_true", help="sensors without noise")
-    f.add_argument("--domain-id", type=_domain, default=None, help="ROS_DOMAIN_ID for every node")
+    f.add_argument("--domain-id", type=_domain, default=None,
+                   help="ROS domain of every node; refused if in use on this machine (default: ROS_DOMAIN_ID, "
+                        "else a free one)")
+    f.add_argument("--allow-busy-domain", action="store_true",
+                   help="fly on --domain-id even if other DDS participants are on it")
+    f.add_argument("--flight-id", type=_flight_id, default=None,
+                   help="this flight's id in every command, tick and setpoint (default: a fresh one; '' none)")
+    f.add_argument("--failsafe", type=non_negative, default=1.0,
+                   help="s of sim time flown with the motors cut after the controller is lost, then the end")
+    f.add_argument("--network", action="store_true",
+                   help="a real multi-machine setup: DDS discovery on the subnet, UDP on every interface "
+                        "(default: this machine only, sockets on 127.0.0.1)")
     f.add_argument("--params-file", default=None, help="ros__parameters YAML passed to the sim and controller")
     f.add_argument("--topics", action="append", help="topic pattern to record (repeatable; default /thor/** and /clock)")
-    f.add_argument("--chunk-size", type=int, default=1024 * 1024, help="recorder MCAP chunk size, bytes")
+    f.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE, help="recorder MCAP chunk size, bytes")
     f.add_argument("--command-timeout", type=positive, default=1.0, help="lockstep command timeout, s")
     f.add_argument("--no-record", action="store_true", help="no recorder")
     f.add_argument("--drain", type=non_negative, default=0.5, help="s between stopping the controller and the recorder")
@@ -360,6 +458,12 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point ``thor-launch``."""
     args = parser().parse_args(None if argv is None else list(argv))
+    if args.flight_id is None:
+        args.flight_id = new_flight_id()
+    if args.allow_busy_domain and args.domain_id is None:
+        print("thor-launch: --allow-busy-domain: only with --domain-id (without it a free domain is picked)",
+              file=sys.stderr)
+        return 2
     if args.params_file and not Path(args.params_file).is_file():
         print(f"thor-launch: --params-file {args.params_file}: no such file", file=sys.stderr)
         return 2
