@@ -45,3 +45,11 @@ class _TransitionOnRequest(OmegaLockController):
 
 def transition_on_request(p, opts, x0):
     return _TransitionOnRequest(p, SCENARIOS["hover"].schedule)
+
+
+def slow_to_start(p, opts, x0):
+    """The hover omega lock after 3 s of start-up (imports, a table to load...)."""
+    import time
+
+    time.sleep(3.0)
+    return OmegaLockController(p, SCENARIOS["hover"].schedule)

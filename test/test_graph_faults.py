@@ -311,13 +311,15 @@ def test_a_sigkilled_launcher_takes_its_nodes_with_it_and_the_bag_is_closed(tmp_
 
 
 def test_in_realtime_a_killed_recorder_loses_one_chunk_and_a_killed_controller_ends_the_flight(tmp_path):
-    """Realtime (sim time = wall time): the recorder SIGKILLed 1.5 s into the flight leaves a
+    """Realtime (sim time = wall time), with a controller that takes 3 s to start: sim time
+    waits for it. The recorder SIGKILLed 1.5 s into the flight leaves a
     bag the foreign readers open, ending at most a chunk period (0.25 s) plus delivery before
     the kill; the controller SIGKILLed at 2.5 s is lost controller_lost_s (0.25 s) after its
     last command, and the fail-safe ends the flight 1 s later (exit 5)."""
     before = shm_files()
     out = tmp_path / "rt"
-    proc = launch(out, "--mode", "realtime", "--duration", 20.0, "--timeout", 120)
+    proc = launch(out, "--mode", "realtime", "--duration", 20.0, "--timeout", 120,
+                  "--controller", "controllers_for_tests:slow_to_start")
     try:
         pids = _pids(out)
         wait_for_text(Path(str(out) + ".logs") / "sim.log", "realtime run of")
@@ -336,7 +338,8 @@ def test_in_realtime_a_killed_recorder_loses_one_chunk_and_a_killed_controller_e
     summary = summary_line(stdout, "thor-launch")
     sim = summary["nodes"][topics_ext.NODE_SIM]
     assert summary["exit_codes"][topics_ext.NODE_SIM] == 5, stderr
-    assert sim["first_command_wait_s"] is not None  # sim time started on the controller's first answer
+    # sim time started once the controller (3 s to start) was up and had answered tick 0
+    assert sim["graph_wait_s"] > 3.0 and sim["first_command_wait_s"] is not None
     lost, newest = sim["controller_lost_at_s"], sim["newest_command_s"]
     assert 0.25 <= lost - newest <= 0.26, (lost, newest)  # controller_lost_s after its last command
     assert sim["sim_time_s"] == pytest.approx(lost + 1.0, abs=0.005)

@@ -342,6 +342,7 @@ class SimNode(Node):
         self.lost_reason = ""
         self.failsafe_ticks = 0
         self.first_command_wait_s: float | None = None  # realtime: graph up -> first command
+        self.graph_wait_s: float | None = None  # node up -> graph up (the controller, the recorders)
         self._said: set[str] = set()
         self._pubs: dict[str, Any] = {}
         for topic in (names.TOPIC_IMU, names.TOPIC_MAG, names.TOPIC_MOCAP_POSE, names.TOPIC_GROUND_TRUTH,
@@ -535,7 +536,7 @@ class SimNode(Node):
                 "flight_id": self.cfg.flight_id,
                 "controller_lost_at_s": None if self.lost_at_ns is None else self.lost_at_ns * 1e-9,
                 "controller_lost_reason": self.lost_reason, "failsafe_ticks": self.failsafe_ticks,
-                "first_command_wait_s": self.first_command_wait_s,
+                "graph_wait_s": self.graph_wait_s, "first_command_wait_s": self.first_command_wait_s,
                 "newest_command_s": self._command_stamp_ns * 1e-9 if self._command_stamp_ns >= 0 else None,
                 "extra_physics": self.core.sim.plugin_report(), "warnings": list(self.core.sim.warnings)}
 
@@ -567,13 +568,15 @@ LOST_AFTER = 3
 
 def wait_for_graph(node: SimNode, executor: Any, should_stop: StopFlag) -> bool:
     """Spin until :meth:`SimNode.graph_ready` (True) or ``start_timeout_s`` / stop (False)."""
-    deadline = time.monotonic() + node.cfg.start_timeout_s
+    t0 = time.monotonic()
+    deadline = t0 + node.cfg.start_timeout_s
     while not should_stop():
         if node.graph_ready():
             # Endpoints of one participant are discovered one by one: give the rest a moment.
             settle = time.monotonic() + 0.3
             while time.monotonic() < settle:
                 executor.spin_once(timeout_sec=0.05)
+            node.graph_wait_s = time.monotonic() - t0
             return True
         if time.monotonic() > deadline:
             return False
