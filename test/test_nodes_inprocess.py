@@ -216,6 +216,8 @@ def test_a_future_stamped_or_foreign_command_is_rejected_counted_and_never_flown
             n.destroy_node()
         ex.shutdown()
     s = sim.summary()
+    print(f"{mode}: rejected {s['rejected_commands']}, accepted {s['commands_accepted']} for {s['ticks']} ticks, "
+          f"timeouts {s['command_timeouts']}, {s['sim_time_s']:.1f} s of sim in {wall:.2f} s")
     assert s["rejected_commands"] == {"ahead": 1, "foreign": 1}, s
     assert s["command_timeouts"] == 0 and s["controller_lost_at_s"] is None
     assert s["commands_accepted"] >= (125 if mode == "lockstep" else 100)
@@ -253,6 +255,8 @@ def test_rejected_commands_do_not_reset_the_lost_controller_count(ctx):
             n.destroy_node()
         ex.shutdown()
     s = sim.summary()
+    print(f"mute controller beside a stranger: rejected {s['rejected_commands']}, timeouts {s['command_timeouts']}, "
+          f"lost at {s['controller_lost_at_s']:.3f} s")
     assert s["rejected_commands"]["ahead"] >= 3 and s["rejected_commands"]["foreign"] >= 3
     assert s["command_timeouts"] == LOST_AFTER and s["controller_lost_at_s"] == pytest.approx(0.008)
     assert s["commands_accepted"] == 0 and sim.core.sim.t == pytest.approx(0.012)  # failsafe_s = 0: that step

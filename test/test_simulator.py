@@ -152,7 +152,8 @@ def test_a_non_finite_state_names_the_plugin_that_pushed_it(tmp_path, spartan):
     out = tmp_path / "rec"
     s = run_scenario(spartan, "hover", 0, out, duration_s=1.0, extra_physics=("plugins_for_tests:huge_force",))
     assert s.error is not None and "non-finite" in s.error
-    assert "'plugins_for_tests:huge_force' (largest force 1e+200 N" in s.error
+    print(f"1e200 N plug-in: {s.error}")
+    assert "'plugins_for_tests:huge_force' (largest force 1e+200 N" in s.error and "\n" not in s.error
     assert not read_recording(out).truncated
 
 
@@ -161,6 +162,7 @@ def test_a_slow_plugin_is_reported_once_with_its_cost(spartan):
     sim = Simulator(spartan, extra_physics=["plugins_for_tests:takes_5_ms", "plugins_for_tests:constant_lift"])
     sim.on_warning = said.append
     sim.step(np.zeros(6), 30)
+    print(f"slow plug-in: {said[0]}")
     assert len(said) == 1 and said == sim.warnings
     assert "'plugins_for_tests:takes_5_ms' takes" in said[0] and "ms a call (mean of 10 calls)" in said[0]
     cost_ms = float(said[0].split(" takes ")[1].split(" ms")[0])

@@ -338,7 +338,7 @@ class Simulator:
                 f"largest torque {st.max_torque_nm:.3g} N m)" for st in self.plugin_stats)
         raise SimulationError(
             f"state became non-finite at t = {(self.step_index + i) * self.config.dt_s:.4f} s "
-            f"(last finite state {np.array2string(self.x, precision=3)}){acting}"
+            f"(last finite state {np.array2string(self.x, precision=3, max_line_width=10**6)}){acting}"
         )
 
 

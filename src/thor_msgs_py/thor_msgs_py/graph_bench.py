@@ -15,8 +15,10 @@ Prints, one figure a line:
 
 ``--repeat N`` flies N lockstep flights and prints their factors and median; ``--sched
 both`` alternates the nodes' scheduling policies (``other``, ``batch``: docs/nodes.md,
-Scheduling) and prints a median for each. Uses ``ROS_DOMAIN_ID`` of the environment
-(``--domain-id`` to set one) and temporary folders.
+Scheduling) and prints a median for each; ``--flight-id-ab`` alternates flights without a
+flight id (``--flight-id ''``: no sender checks) and with the launcher's (the default) and
+prints a median for each. Uses ``ROS_DOMAIN_ID`` of the environment (``--domain-id`` to set
+one; the launcher moves off a busy one) and temporary folders.
 """
 from __future__ import annotations
 
@@ -37,9 +39,10 @@ from thor_msgs_py.env import apply_ros_env
 from thor_msgs_py.samples import ImuSample
 
 
-def _flight(out: Path, mode: str, duration: float, domain: int | None, sched: str = "auto") -> dict[str, Any]:
+def _flight(out: Path, mode: str, duration: float, domain: int | None, sched: str = "auto",
+            extra: tuple[str, ...] = ()) -> dict[str, Any]:
     cmd = [sys.executable, "-m", "thor_msgs_py.launch", "flight", "--out", str(out), "--mode", mode,
-           "--duration", str(duration), "--timeout", str(10 * duration + 60), "--sched", sched]
+           "--duration", str(duration), "--timeout", str(10 * duration + 60), "--sched", sched, *extra]
     if domain is not None:
         cmd += ["--domain-id", str(domain)]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=apply_ros_env(dict(os.environ)))
@@ -93,6 +96,34 @@ def sink_throughput(n: int = 50_000) -> tuple[float, float]:
         sink.close()
         dt = time.perf_counter() - t0
     return n / dt, n * len(payload) / dt / 1e6
+
+
+def checkpoint_costs(chunks: tuple[int, ...] = (100, 1000, 5000)) -> list[tuple[int, int, float]]:
+    """What a recording's interim summary (rewritten after every chunk: a killed writer leaves a
+    readable file) costs as chunks accumulate: (chunks, summary bytes, microseconds per chunk
+    over the last 20 chunks: its 20 IMU messages, compression, the summary and the pwrite)."""
+    from thor_msgs_py.recording import RecordingWriter
+
+    payload = cdr.encode(ImuSample(0, (0.1, 0.2, 31.0), (0.0, 0.0, 9.81)))
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        writer = RecordingWriter(Path(tmp) / "c.mcap", chunk_size=20 * len(payload))
+        i = 0
+
+        def write() -> None:
+            nonlocal i
+            writer.write_raw(names.TOPIC_IMU, cdr.IMU, i * 2_000_000, payload)
+            i += 1
+        for target in chunks:
+            while writer._interim.chunk_count < target - 20:
+                write()
+            t0 = time.perf_counter()
+            while writer._interim.chunk_count < target:
+                write()
+            dt = (time.perf_counter() - t0) / 20
+            out.append((target, len(writer._interim.tail(writer._sink.tell())), dt * 1e6))
+        writer.close()
+    return out
 
 
 def codec_costs(n: int = 20_000) -> dict[str, float]:
@@ -169,6 +200,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sched", choices=("auto", "batch", "other", "both"), default="auto",
                    help="the launcher's --sched for the flights; both: alternate other and batch "
                         "lockstep flights (--repeat of each) and print the two medians")
+    p.add_argument("--flight-id-ab", action="store_true",
+                   help="alternate lockstep flights without a flight id and with one (--repeat of each) and "
+                        "print the two medians")
     p.add_argument("--repeat", type=int, default=1,
                    help="lockstep flights to fly (their factors and the median are printed; the other "
                         "lockstep lines are of the last)")
@@ -183,17 +217,23 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory(prefix="thor_graph_bench_") as tmp:
         policies = ("other", "batch") if args.sched == "both" else (args.sched,)
-        factors: dict[str, list[float]] = {s: [] for s in policies}
-        chosen: dict[str, list[str]] = {s: [] for s in policies}  # what the launcher chose, per flight
+        # (label, --sched, extra launcher arguments), alternated so that a change of load hits all alike
+        variants = [(f"--sched {sched}", sched, ()) for sched in policies]
+        if args.flight_id_ab:
+            variants = [(f"{label}, {what}", sched, extra) for label, sched, _e in variants
+                        for what, extra in (("no flight id", ("--flight-id", "")), ("flight id", ()))]
+        factors: dict[str, list[float]] = {v[0]: [] for v in variants}
+        chosen: dict[str, list[str]] = {v[0]: [] for v in variants}  # what the launcher chose, per flight
         for k in range(args.repeat):
-            for sched in policies:  # alternated, so that a change of load hits both alike
-                ls = _flight(Path(tmp) / f"lockstep{k}_{sched}", "lockstep", args.lockstep_s, args.domain_id, sched)
-                factors[sched].append(ls["nodes"][topics_ext.NODE_SIM]["sim_time_factor"])
-                chosen[sched].append(ls["sched_policy"])
-        for sched, fs in factors.items():
-            if args.repeat > 1 or len(policies) > 1:
-                print(f"lockstep sim-time factor of {args.repeat} flights (--sched {sched}, nodes "
-                      f"{'/'.join(sorted(set(chosen[sched])))}): " + ", ".join(f"{f:.2f}" for f in fs)
+            for i, (label, sched, extra) in enumerate(variants):
+                ls = _flight(Path(tmp) / f"lockstep{k}_{i}", "lockstep", args.lockstep_s, args.domain_id, sched,
+                             extra)
+                factors[label].append(ls["nodes"][topics_ext.NODE_SIM]["sim_time_factor"])
+                chosen[label].append(ls["sched_policy"])
+        for label, fs in factors.items():
+            if args.repeat > 1 or len(variants) > 1:
+                print(f"lockstep sim-time factor of {args.repeat} flights ({label}, nodes "
+                      f"{'/'.join(sorted(set(chosen[label])))}): " + ", ".join(f"{f:.2f}" for f in fs)
                       + f"; median {statistics.median(fs):.2f}, min {min(fs):.2f}, max {max(fs):.2f}")
         sim = ls["nodes"][topics_ext.NODE_SIM]
         rec = ls["nodes"][topics_ext.NODE_RECORDER]
@@ -221,6 +261,9 @@ def main(argv: list[str] | None = None) -> int:
         print("realtime " + cpu_line(rt))
     rate, mb = sink_throughput()
     print(f"recorder core alone: {rate:.0f} raw messages/s ({mb:.1f} MB/s of IMU payloads)")
+    for n, size, us in checkpoint_costs():
+        print(f"recording interim summary after {n} chunks: {size / 1e3:.1f} kB; a chunk of 20 IMU messages "
+              f"written, compressed and committed with it: {us:.0f} us")
     for name, us in codec_costs().items():
         print(f"one IMU sample, {name}: {us:.1f} us")
     for name, r in executor_throughput().items():
