@@ -373,6 +373,7 @@ def test_two_launchers_two_seconds_apart_fly_on_two_domains_without_crosstalk(tm
         assert p.returncode == 0, results[k][1]
         summaries[k] = summary_line(results[k][0], "thor-launch")
     a, b = summaries["a"], summaries["b"]
+    print(f"two launchers 2 s apart: A on domain {a['domain_id']}, B on {b['domain']}")
     assert a["domain_id"] != b["domain_id"] and a["flight_id"] != b["flight_id"]
     assert "in use by thor-launch" in b["domain"], b["domain"]
     for k, s in summaries.items():
@@ -427,27 +428,33 @@ def test_a_busy_domain_asked_for_is_refused_and_with_allow_busy_a_stray_publishe
         refused = subprocess.run([sys.executable, "-m", "thor_msgs_py.launch", "flight", "--out", str(tmp_path / "x"),
                                   "--domain-id", str(domain)], capture_output=True, text=True, timeout=60,
                                  env=child_env())
-        proc = launch(tmp_path / "busy", "--duration", 2.0, "--domain-id", domain, "--allow-busy-domain",
-                      "--timeout", 120)
+        # realtime: 4 s of wall time in which the stray's commands reach the simulator, whatever
+        # the discovery delay between the two processes (seen up to 2.5 s)
+        proc = launch(tmp_path / "busy", "--mode", "realtime", "--duration", 4.0, "--domain-id", domain,
+                      "--allow-busy-domain", "--timeout", 120)
         stdout, stderr = proc.communicate(timeout=180)
     finally:
         stray.kill()
         stray.wait()
         cleanup_shm(before)
+    print(f"busy --domain-id: {refused.stderr.strip()}")
     assert refused.returncode == 2 and not (tmp_path / "x").exists()
     lines = refused.stderr.strip().splitlines()
     assert len(lines) == 1 and f"ROS domain {domain} is in use" in lines[0] and "PID" in lines[0], lines
     assert proc.returncode == 0, stderr  # it started although another node publishes /thor/actuators
     summary = summary_line(stdout, "thor-launch")
     sim = summary["nodes"][topics_ext.NODE_SIM]
-    assert sim["sim_time_s"] == pytest.approx(2.0) and sim["command_timeouts"] == 0
-    assert sim["rejected_commands"].get("foreign", 0) > 10 and sim["commands_accepted"] == 500
+    print(f"beside a stray /thor/actuators publisher (--allow-busy-domain): accepted {sim['commands_accepted']} "
+          f"for {sim['ticks']} ticks, rejected {sim['rejected_commands']}")
+    assert sim["sim_time_s"] == pytest.approx(4.0) and sim["controller_lost_at_s"] is None
+    assert sim["rejected_commands"].get("foreign", 0) > 10 and sim["commands_accepted"] > 900
     assert any("of another flight" in f for f in summary["faults"])
     # the recorder takes both (one domain); the flight id tells them apart
     frames = defaultdict(int)
     for _topic, _type, _log, payload in iter_raw(tmp_path / "busy", topics=[names.TOPIC_ACTUATORS]):
         frames[cdr.decode_joint_state(bytes(payload)).frame_id] += 1
-    assert frames[summary["flight_id"]] == 500 and frames["an_old_flight"] > 10
+    assert frames[summary["flight_id"]] == summary["nodes"][topics_ext.NODE_CONTROLLER]["published"][names.TOPIC_ACTUATORS]
+    assert frames["an_old_flight"] > 10
 
 
 def test_a_plugin_raising_system_exit_ends_the_flight_as_its_error(tmp_path):

@@ -81,6 +81,7 @@ def test_report_and_plot_say_when_imu_samples_are_nan_and_the_recording_is_trunc
     assert proc.returncode == 0, proc.stderr
     md = (tmp_path / "r" / "summary.md").read_text()
     head = md.split("| phase |")[0]
+    print(head)
     assert "## Data quality" in head and "truncated" in head
     assert "20 of " in head and "IMU samples hold NaN or inf (first at t = 5.000 s)" in head
     assert "mean omega_z 31.00 rad/s" in md  # the NaNs are skipped, not averaged in
