@@ -194,3 +194,36 @@ def test_player_skips_an_unknown_topic_with_a_warning(tmp_path):
     assert "skipping /thor/alien" in proc.stderr
     # no /clock in the file: one is synthesised from the log times
     assert summary_line(proc.stdout, "thor-play")["published"] == {names.TOPIC_IMU: 1, names.TOPIC_CLOCK: 1}
+
+
+def test_player_refuses_a_domain_on_which_a_flight_flies(flight, tmp_path):
+    """A thor-launch flight holds its domain's lock: a player there would feed the flight's
+    nodes the recorded sensor samples. One line, exit 1; --allow-busy-domain plays anyway."""
+    import os
+
+    from thor_msgs_py.domain import try_lock
+
+    out, _ = flight
+    domain = (int(os.environ.get("ROS_DOMAIN_ID", "0")) + 41) % 100 + 1
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from thor_msgs_py.domain import try_lock; "
+                               f"lock = try_lock({domain}); print('held' if lock else 'busy', flush=True); "
+                               "time.sleep(60)"], stdout=subprocess.PIPE, text=True, env=child_env())
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        env = {**child_env(), "ROS_DOMAIN_ID": str(domain)}
+        refused = subprocess.run([sys.executable, "-m", "thor_msgs_py.play", str(out)], capture_output=True,
+                                 text=True, timeout=60, env=env)
+        before = shm_files()
+        allowed = subprocess.run([sys.executable, "-m", "thor_msgs_py.play", str(out), "--rate", "20",
+                                  "--allow-busy-domain"], capture_output=True, text=True, timeout=120, env=env)
+        cleanup_shm(before)
+    finally:
+        holder.kill()
+        holder.wait()
+    assert refused.returncode == 1
+    lines = refused.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"ROS domain {domain}: a thor-launch flight (PID {holder.pid})" in lines[0]
+    assert allowed.returncode == 0, allowed.stderr
+    lock = try_lock(domain)  # released with the holder
+    assert lock is not None
+    lock.close()

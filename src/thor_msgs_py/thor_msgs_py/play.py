@@ -17,6 +17,11 @@ that has no schema is skipped with a warning.
 
 Timing: the player sleeps to about 2 ms before each message and spins for the rest, and
 reports the median and 99th percentile of (actual - scheduled) publish time at the end.
+
+A ROS domain on which a ``thor-launch`` flight flies (its lock, :mod:`thor_msgs_py.domain`) is
+refused in one line (exit 1) unless ``--allow-busy-domain``: the flight's nodes would take
+the recorded sensor samples as their own (the recorded commands and ticks carry the old
+flight's id, and are ignored).
 """
 from __future__ import annotations
 
@@ -221,7 +226,32 @@ def parser() -> argparse.ArgumentParser:
                    help="wait until every topic has this many subscribers before playing")
     p.add_argument("--wait-timeout", type=positive, default=10.0, help="s, for --wait-for-subscribers")
     p.add_argument("--summary-file", default="", help="write the JSON summary here")
+    p.add_argument("--allow-busy-domain", action="store_true",
+                   help="play even into a ROS domain on which a thor-launch flight flies")
     return p
+
+
+def flight_on_domain(environ: Any = None) -> str | None:
+    """Who holds the lock of the ``ROS_DOMAIN_ID`` domain (a thor-launch flight), or None."""
+    import os
+
+    from thor_msgs_py.domain import lock_path, try_lock
+
+    env = os.environ if environ is None else environ
+    try:
+        domain_id = int(env.get("ROS_DOMAIN_ID", "0") or 0)
+    except ValueError:
+        return None
+    lock = try_lock(domain_id)
+    if lock is not None:
+        lock.close()
+        return None
+    try:
+        pid = lock_path(domain_id).read_text(encoding="utf-8").strip()
+    except OSError:
+        pid = "?"
+    return f"ROS domain {domain_id}: a thor-launch flight (PID {pid}) flies there, and its nodes would take " \
+           "the recorded sensor samples; set another ROS_DOMAIN_ID, or --allow-busy-domain"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -232,6 +262,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         open_recording(args.path, args.topics, args.allow_truncated)
     except PlayError as exc:
         print(f"thor-play: {exc}", file=sys.stderr)
+        return 1
+    busy = None if args.allow_busy_domain else flight_on_domain()
+    if busy is not None:
+        print(f"thor-play: {busy}", file=sys.stderr)
         return 1
     import rclpy
     from rclpy.signals import SignalHandlerOptions
