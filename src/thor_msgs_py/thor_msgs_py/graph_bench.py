@@ -218,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="thor_graph_bench_") as tmp:
         policies = ("other", "batch") if args.sched == "both" else (args.sched,)
         # (label, --sched, extra launcher arguments), alternated so that a change of load hits all alike
-        variants = [(f"--sched {sched}", sched, ()) for sched in policies]
+        variants: list[tuple[str, str, tuple[str, ...]]] = [(f"--sched {sched}", sched, ()) for sched in policies]
         if args.flight_id_ab:
             variants = [(f"{label}, {what}", sched, extra) for label, sched, _e in variants
                         for what, extra in (("no flight id", ("--flight-id", "")), ("flight id", ()))]
