@@ -47,15 +47,18 @@ def test_the_profile_sets_scheduling_and_heartbeats_and_no_ros_qos():
     assert not root.findall("d:profiles/d:data_reader", NS)
 
 
-def test_the_profile_keeps_shared_memory_and_binds_udp_to_the_loopback_interface():
+def test_the_profile_binds_udp_to_the_loopback_interface_and_leaves_shared_memory_to_rmw():
+    """One UDPv4 transport whitelisted to 127.0.0.1; no shared-memory transport of its own:
+    rmw_fastrtps adds one under LOCALHOST, and a second one doubles every sample (the node
+    test checks a process maps one segment)."""
     root = ET.parse(FASTDDS_PROFILES).getroot()
     descriptors = {d.findtext("d:transport_id", namespaces=NS): d
                    for d in root.findall("d:profiles/d:transport_descriptors/d:transport_descriptor", NS)}
     rtps = root.find("d:profiles/d:participant/d:rtps", NS)
     used = [t.text for t in rtps.findall("d:userTransports/d:transport_id", NS)]
     assert rtps.findtext("d:useBuiltinTransports", namespaces=NS) == "false"
-    assert sorted(descriptors[t].findtext("d:type", namespaces=NS) for t in used) == ["SHM", "UDPv4"]
-    udp = next(descriptors[t] for t in used if descriptors[t].findtext("d:type", namespaces=NS) == "UDPv4")
+    assert [descriptors[t].findtext("d:type", namespaces=NS) for t in used] == ["UDPv4"]
+    udp = descriptors[used[0]]
     assert [a.text for a in udp.findall("d:interfaceWhiteList/d:address", NS)] == ["127.0.0.1"]
 
 

@@ -259,14 +259,19 @@ def _assert_nothing_from_outside_is_read(pids, domain_id):
 
     rtps_ports = {discovery_port(domain_id, p) + k for p in range(120) for k in (0, 1)}
     others = []
+    segments = set()
     for name, pid in pids.items():
         socks = _udp_sockets(pid)
         assert socks, name
+        with open(f"/proc/{pid}/maps") as f:  # each maps its own segment and those it reads from
+            segments |= {line.split()[-1] for line in f if "/dev/shm/fastrtps_" in line and "port" not in line}
         for addr, port, _rx in socks:
             if port in rtps_ports:
                 assert addr == "127.0.0.1", (name, addr, port)  # a receiving port
             elif addr != "127.0.0.1":
                 others.append((name, pid, addr, port))
+    # one shared-memory transport per process (a second one sent every sample twice)
+    assert len(segments) == len(pids), segments
     probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     for _name, _pid, addr, port in others:
         probe.sendto(b"not RTPS", ("127.0.0.1" if addr == "0.0.0.0" else addr, port))

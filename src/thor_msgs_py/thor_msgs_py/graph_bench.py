@@ -17,7 +17,8 @@ Prints, one figure a line:
 both`` alternates the nodes' scheduling policies (``other``, ``batch``: docs/nodes.md,
 Scheduling) and prints a median for each; ``--flight-id-ab`` alternates flights without a
 flight id (``--flight-id ''``: no sender checks) and with the launcher's (the default) and
-prints a median for each. Uses ``ROS_DOMAIN_ID`` of the environment (``--domain-id`` to set
+prints a median for each; ``--transports-ab`` the same for Fast DDS's built-in transports
+(the profile without its transports) against the profile's. Uses ``ROS_DOMAIN_ID`` of the environment (``--domain-id`` to set
 one; the launcher moves off a busy one) and temporary folders.
 """
 from __future__ import annotations
@@ -40,16 +41,30 @@ from thor_msgs_py.samples import ImuSample
 
 
 def _flight(out: Path, mode: str, duration: float, domain: int | None, sched: str = "auto",
-            extra: tuple[str, ...] = ()) -> dict[str, Any]:
+            extra: tuple[str, ...] = (), env: dict[str, str] | None = None) -> dict[str, Any]:
     cmd = [sys.executable, "-m", "thor_msgs_py.launch", "flight", "--out", str(out), "--mode", mode,
            "--duration", str(duration), "--timeout", str(10 * duration + 60), "--sched", sched, *extra]
     if domain is not None:
         cmd += ["--domain-id", str(domain)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=apply_ros_env(dict(os.environ)))
+    udp0 = _udp_datagrams_received()
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=apply_ros_env({**os.environ, **(env or {})}))
+    udp1 = _udp_datagrams_received()
     for line in proc.stdout.splitlines():
         if line.startswith("thor-launch summary "):
-            return dict(json.loads(line[len("thor-launch summary "):]))
+            summary = dict(json.loads(line[len("thor-launch summary "):]))
+            summary["udp_datagrams"] = None if udp0 is None or udp1 is None else udp1 - udp0
+            return summary
     raise RuntimeError(f"launcher failed (code {proc.returncode}): {proc.stderr.strip()[-500:]}")
+
+
+def _udp_datagrams_received() -> int | None:
+    """UDP datagrams this machine has received (``/proc/net/snmp``), None where unreadable."""
+    try:
+        with open("/proc/net/snmp", encoding="ascii") as f:
+            rows = [line.split() for line in f if line.startswith("Udp:")]
+        return int(rows[1][rows[0].index("InDatagrams")])
+    except (OSError, IndexError, ValueError):
+        return None
 
 
 def _lost(summary: dict[str, Any]) -> tuple[int, int, dict[str, int]]:
@@ -203,6 +218,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--flight-id-ab", action="store_true",
                    help="alternate lockstep flights without a flight id and with one (--repeat of each) and "
                         "print the two medians")
+    p.add_argument("--transports-ab", action="store_true",
+                   help="alternate lockstep flights with Fast DDS's built-in transports (the profile without "
+                        "its transports, fastdds_profiles_network.xml) and the profile's loopback ones")
     p.add_argument("--repeat", type=int, default=1,
                    help="lockstep flights to fly (their factors and the median are printed; the other "
                         "lockstep lines are of the last)")
@@ -218,16 +236,24 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="thor_graph_bench_") as tmp:
         policies = ("other", "batch") if args.sched == "both" else (args.sched,)
         # (label, --sched, extra launcher arguments), alternated so that a change of load hits all alike
-        variants: list[tuple[str, str, tuple[str, ...]]] = [(f"--sched {sched}", sched, ()) for sched in policies]
+        Variant = tuple[str, str, tuple[str, ...], dict[str, str]]
+        variants: list[Variant] = [(f"--sched {sched}", sched, (), {}) for sched in policies]
         if args.flight_id_ab:
-            variants = [(f"{label}, {what}", sched, extra) for label, sched, _e in variants
+            variants = [(f"{label}, {what}", sched, extra, env) for label, sched, _x, env in variants
                         for what, extra in (("no flight id", ("--flight-id", "")), ("flight id", ()))]
+        if args.transports_ab:
+            from thor_msgs_py.env import FASTDDS_PROFILES_NETWORK
+
+            variants = [(f"{label}, {what}", sched, extra, {**env, **more}) for label, sched, extra, env in variants
+                        for what, more in (("built-in transports", {"FASTRTPS_DEFAULT_PROFILES_FILE":
+                                                                    str(FASTDDS_PROFILES_NETWORK)}),
+                                           ("loopback transports", {}))]
         factors: dict[str, list[float]] = {v[0]: [] for v in variants}
         chosen: dict[str, list[str]] = {v[0]: [] for v in variants}  # what the launcher chose, per flight
         for k in range(args.repeat):
-            for i, (label, sched, extra) in enumerate(variants):
+            for i, (label, sched, extra, env) in enumerate(variants):
                 ls = _flight(Path(tmp) / f"lockstep{k}_{i}", "lockstep", args.lockstep_s, args.domain_id, sched,
-                             extra)
+                             extra, env)
                 factors[label].append(ls["nodes"][topics_ext.NODE_SIM]["sim_time_factor"])
                 chosen[label].append(ls["sched_policy"])
         for label, fs in factors.items():
@@ -241,6 +267,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lockstep: {sim['sim_time_s']:.1f} s sim in {sim['flight_wall_s']:.2f} s wall: sim-time factor "
               f"{sim['sim_time_factor']:.2f}; command timeouts {sim['command_timeouts']}; "
               f"{pub} messages published, {got} recorded, lost {lost or 0}")
+        print(f"UDP datagrams received on this machine during the lockstep flight (launch to exit): "
+              f"{ls.get('udp_datagrams')} for {pub} messages published (the data goes by shared memory)")
         print(f"recorder in the lockstep flight: {got / sim['flight_wall_s']:.0f} messages/s "
               f"({rec['bytes'] / sim['flight_wall_s'] / 1e6:.2f} MB/s) sustained")
         print(f"lockstep simulator: {1e6 * sim['flight_cpu_s'] / sim['ticks']:.0f} us CPU and "

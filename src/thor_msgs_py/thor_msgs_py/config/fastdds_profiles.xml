@@ -19,21 +19,21 @@
   change 3 s early, and a lost tick would have cost the lockstep its 1 s command timeout.
   rmw_fastrtps applies the ROS QoS (reliability, history, durability) over this profile.
 
-  Transports: shared memory (the data path between the nodes) and UDPv4 on the loopback
-  interface only (interfaceWhiteList 127.0.0.1): every socket Fast DDS receives on is bound
-  to 127.0.0.1, so nothing from another machine reaches a node (the defaults bind 0.0.0.0).
-  Fast DDS 2.14 still opens its send sockets on 0.0.0.0 and on each interface's address
-  (ephemeral ports, never read: test_graph_faults). A real multi-machine setup uses
-  fastdds_profiles_network.xml instead (THOR_DDS_NETWORK=1, thor-launch - -network):
-  the same without the transports. docs/nodes.md, "Sockets".
+  Transports: UDPv4 on the loopback interface only (interfaceWhiteList 127.0.0.1), listed
+  first, so that it binds the RTPS ports: every socket Fast DDS receives on is bound to
+  127.0.0.1 and nothing from another machine reaches a node (the defaults bind 0.0.0.0).
+  Under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST rmw_fastrtps (8.4.3) appends its own shared
+  memory transport (the data path between the nodes) and a UDPv4 transport without a
+  whitelist; the latter finds the ports taken and keeps only send sockets (0.0.0.0 and each
+  interface's address, ephemeral ports, never read: test_graph_faults). A shared-memory
+  transport listed here too would be a second one, and every sample would go out twice (the
+  lockstep flight ran slower). A real multi-machine setup uses fastdds_profiles_network.xml
+  instead (THOR_DDS_NETWORK=1, thor-launch - -network): the same without the transports.
+  docs/nodes.md, "Sockets".
 -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>
     <transport_descriptors>
-      <transport_descriptor>
-        <transport_id>thor_shm</transport_id>
-        <type>SHM</type>
-      </transport_descriptor>
       <transport_descriptor>
         <transport_id>thor_udp_loopback</transport_id>
         <type>UDPv4</type>
@@ -46,7 +46,6 @@
       <rtps>
         <useBuiltinTransports>false</useBuiltinTransports>
         <userTransports>
-          <transport_id>thor_shm</transport_id>
           <transport_id>thor_udp_loopback</transport_id>
         </userTransports>
         <timed_events_thread>
