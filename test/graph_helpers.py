@@ -91,13 +91,6 @@ def kill(pid, sig=signal.SIGKILL):
         pass
 
 
-def private_domain():
-    """A ROS_DOMAIN_ID other than this run's, for a test that SIGKILLs nodes: the DDS
-    participants of killed processes linger (lease duration) and would count as
-    subscribers in the next test's graph."""
-    return (int(os.environ.get("ROS_DOMAIN_ID", "0")) + 33) % 233
-
-
 def spin(executor, seconds, until=None, each=None):
     """Spin ``executor`` for ``seconds`` of wall time, or until ``until()`` holds (True then);
     ``each()`` after every spin (e.g. a recorder's discovery)."""
