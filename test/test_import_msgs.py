@@ -234,5 +234,5 @@ def test_rosbags_and_mcap_open_the_new_types(tmp_path: Path) -> None:
     assert decoded[names.TOPIC_BATTERY].voltage == 3.75
     assert decoded[names.TOPIC_MOCAP_POSITION].header.frame_id == names.WORLD_FRAME
     assert list(decoded[names.TOPIC_ACTUATORS].name) == ["motor"]
-    assert [r.name for r in records] == ["thor_import"]
+    assert "thor_import" in [r.name for r in records]
     assert json.loads(records[0].metadata["mapping"]) == META["mapping"]

@@ -15,8 +15,11 @@ Prints, one figure a line:
 
 ``--repeat N`` flies N lockstep flights and prints their factors and median; ``--sched
 both`` alternates the nodes' scheduling policies (``other``, ``batch``: docs/nodes.md,
-Scheduling) and prints a median for each. Uses ``ROS_DOMAIN_ID`` of the environment
-(``--domain-id`` to set one) and temporary folders.
+Scheduling) and prints a median for each; ``--flight-id-ab`` alternates flights without a
+flight id (``--flight-id ''``: no sender checks) and with the launcher's (the default) and
+prints a median for each; ``--transports-ab`` the same for Fast DDS's built-in transports
+(the profile without its transports) against the profile's. Uses ``ROS_DOMAIN_ID`` of the environment (``--domain-id`` to set
+one; the launcher moves off a busy one) and temporary folders.
 """
 from __future__ import annotations
 
@@ -37,16 +40,31 @@ from thor_msgs_py.env import apply_ros_env
 from thor_msgs_py.samples import ImuSample
 
 
-def _flight(out: Path, mode: str, duration: float, domain: int | None, sched: str = "auto") -> dict[str, Any]:
+def _flight(out: Path, mode: str, duration: float, domain: int | None, sched: str = "auto",
+            extra: tuple[str, ...] = (), env: dict[str, str] | None = None) -> dict[str, Any]:
     cmd = [sys.executable, "-m", "thor_msgs_py.launch", "flight", "--out", str(out), "--mode", mode,
-           "--duration", str(duration), "--timeout", str(10 * duration + 60), "--sched", sched]
+           "--duration", str(duration), "--timeout", str(10 * duration + 60), "--sched", sched, *extra]
     if domain is not None:
         cmd += ["--domain-id", str(domain)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=apply_ros_env(dict(os.environ)))
+    udp0 = _udp_datagrams_received()
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=apply_ros_env({**os.environ, **(env or {})}))
+    udp1 = _udp_datagrams_received()
     for line in proc.stdout.splitlines():
         if line.startswith("thor-launch summary "):
-            return dict(json.loads(line[len("thor-launch summary "):]))
+            summary = dict(json.loads(line[len("thor-launch summary "):]))
+            summary["udp_datagrams"] = None if udp0 is None or udp1 is None else udp1 - udp0
+            return summary
     raise RuntimeError(f"launcher failed (code {proc.returncode}): {proc.stderr.strip()[-500:]}")
+
+
+def _udp_datagrams_received() -> int | None:
+    """UDP datagrams this machine has received (``/proc/net/snmp``), None where unreadable."""
+    try:
+        with open("/proc/net/snmp", encoding="ascii") as f:
+            rows = [line.split() for line in f if line.startswith("Udp:")]
+        return int(rows[1][rows[0].index("InDatagrams")])
+    except (OSError, IndexError, ValueError):
+        return None
 
 
 def _lost(summary: dict[str, Any]) -> tuple[int, int, dict[str, int]]:
@@ -93,6 +111,34 @@ def sink_throughput(n: int = 50_000) -> tuple[float, float]:
         sink.close()
         dt = time.perf_counter() - t0
     return n / dt, n * len(payload) / dt / 1e6
+
+
+def checkpoint_costs(chunks: tuple[int, ...] = (100, 1000, 5000)) -> list[tuple[int, int, float]]:
+    """What a recording's interim summary (rewritten after every chunk: a killed writer leaves a
+    readable file) costs as chunks accumulate: (chunks, summary bytes, microseconds per chunk
+    over the last 20 chunks: its 20 IMU messages, compression, the summary and the pwrite)."""
+    from thor_msgs_py.recording import RecordingWriter
+
+    payload = cdr.encode(ImuSample(0, (0.1, 0.2, 31.0), (0.0, 0.0, 9.81)))
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        writer = RecordingWriter(Path(tmp) / "c.mcap", chunk_size=20 * len(payload))
+        i = 0
+
+        def write() -> None:
+            nonlocal i
+            writer.write_raw(names.TOPIC_IMU, cdr.IMU, i * 2_000_000, payload)
+            i += 1
+        for target in chunks:
+            while writer._interim.chunk_count < target - 20:
+                write()
+            t0 = time.perf_counter()
+            while writer._interim.chunk_count < target:
+                write()
+            dt = (time.perf_counter() - t0) / 20
+            out.append((target, len(writer._interim.tail(writer._sink.tell())), dt * 1e6))
+        writer.close()
+    return out
 
 
 def codec_costs(n: int = 20_000) -> dict[str, float]:
@@ -169,6 +215,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sched", choices=("auto", "batch", "other", "both"), default="auto",
                    help="the launcher's --sched for the flights; both: alternate other and batch "
                         "lockstep flights (--repeat of each) and print the two medians")
+    p.add_argument("--flight-id-ab", action="store_true",
+                   help="alternate lockstep flights without a flight id and with one (--repeat of each) and "
+                        "print the two medians")
+    p.add_argument("--transports-ab", action="store_true",
+                   help="alternate lockstep flights with Fast DDS's built-in transports (the profile without "
+                        "its transports, fastdds_profiles_network.xml) and the profile's loopback ones")
     p.add_argument("--repeat", type=int, default=1,
                    help="lockstep flights to fly (their factors and the median are printed; the other "
                         "lockstep lines are of the last)")
@@ -183,17 +235,31 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory(prefix="thor_graph_bench_") as tmp:
         policies = ("other", "batch") if args.sched == "both" else (args.sched,)
-        factors: dict[str, list[float]] = {s: [] for s in policies}
-        chosen: dict[str, list[str]] = {s: [] for s in policies}  # what the launcher chose, per flight
+        # (label, --sched, extra launcher arguments), alternated so that a change of load hits all alike
+        Variant = tuple[str, str, tuple[str, ...], dict[str, str]]
+        variants: list[Variant] = [(f"--sched {sched}", sched, (), {}) for sched in policies]
+        if args.flight_id_ab:
+            variants = [(f"{label}, {what}", sched, extra, env) for label, sched, _x, env in variants
+                        for what, extra in (("no flight id", ("--flight-id", "")), ("flight id", ()))]
+        if args.transports_ab:
+            from thor_msgs_py.env import FASTDDS_PROFILES_NETWORK
+
+            variants = [(f"{label}, {what}", sched, extra, {**env, **more}) for label, sched, extra, env in variants
+                        for what, more in (("built-in transports", {"FASTRTPS_DEFAULT_PROFILES_FILE":
+                                                                    str(FASTDDS_PROFILES_NETWORK)}),
+                                           ("loopback transports", {}))]
+        factors: dict[str, list[float]] = {v[0]: [] for v in variants}
+        chosen: dict[str, list[str]] = {v[0]: [] for v in variants}  # what the launcher chose, per flight
         for k in range(args.repeat):
-            for sched in policies:  # alternated, so that a change of load hits both alike
-                ls = _flight(Path(tmp) / f"lockstep{k}_{sched}", "lockstep", args.lockstep_s, args.domain_id, sched)
-                factors[sched].append(ls["nodes"][topics_ext.NODE_SIM]["sim_time_factor"])
-                chosen[sched].append(ls["sched_policy"])
-        for sched, fs in factors.items():
-            if args.repeat > 1 or len(policies) > 1:
-                print(f"lockstep sim-time factor of {args.repeat} flights (--sched {sched}, nodes "
-                      f"{'/'.join(sorted(set(chosen[sched])))}): " + ", ".join(f"{f:.2f}" for f in fs)
+            for i, (label, sched, extra, env) in enumerate(variants):
+                ls = _flight(Path(tmp) / f"lockstep{k}_{i}", "lockstep", args.lockstep_s, args.domain_id, sched,
+                             extra, env)
+                factors[label].append(ls["nodes"][topics_ext.NODE_SIM]["sim_time_factor"])
+                chosen[label].append(ls["sched_policy"])
+        for label, fs in factors.items():
+            if args.repeat > 1 or len(variants) > 1:
+                print(f"lockstep sim-time factor of {args.repeat} flights ({label}, nodes "
+                      f"{'/'.join(sorted(set(chosen[label])))}): " + ", ".join(f"{f:.2f}" for f in fs)
                       + f"; median {statistics.median(fs):.2f}, min {min(fs):.2f}, max {max(fs):.2f}")
         sim = ls["nodes"][topics_ext.NODE_SIM]
         rec = ls["nodes"][topics_ext.NODE_RECORDER]
@@ -201,6 +267,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lockstep: {sim['sim_time_s']:.1f} s sim in {sim['flight_wall_s']:.2f} s wall: sim-time factor "
               f"{sim['sim_time_factor']:.2f}; command timeouts {sim['command_timeouts']}; "
               f"{pub} messages published, {got} recorded, lost {lost or 0}")
+        print(f"UDP datagrams received on this machine during the lockstep flight (launch to exit): "
+              f"{ls.get('udp_datagrams')} for {pub} messages published (the data goes by shared memory)")
         print(f"recorder in the lockstep flight: {got / sim['flight_wall_s']:.0f} messages/s "
               f"({rec['bytes'] / sim['flight_wall_s'] / 1e6:.2f} MB/s) sustained")
         print(f"lockstep simulator: {1e6 * sim['flight_cpu_s'] / sim['ticks']:.0f} us CPU and "
@@ -221,6 +289,9 @@ def main(argv: list[str] | None = None) -> int:
         print("realtime " + cpu_line(rt))
     rate, mb = sink_throughput()
     print(f"recorder core alone: {rate:.0f} raw messages/s ({mb:.1f} MB/s of IMU payloads)")
+    for n, size, us in checkpoint_costs():
+        print(f"recording interim summary after {n} chunks: {size / 1e3:.1f} kB; a chunk of 20 IMU messages "
+              f"written, compressed and committed with it: {us:.0f} us")
     for name, us in codec_costs().items():
         print(f"one IMU sample, {name}: {us:.1f} us")
     for name, r in executor_throughput().items():

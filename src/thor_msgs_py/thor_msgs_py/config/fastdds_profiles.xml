@@ -18,11 +18,36 @@
   repaired after the writer's next heartbeat. With 3 s the recorder logged an unstamped mode
   change 3 s early, and a lost tick would have cost the lockstep its 1 s command timeout.
   rmw_fastrtps applies the ROS QoS (reliability, history, durability) over this profile.
+
+  Transports: UDPv4 on the loopback interface only (interfaceWhiteList 127.0.0.1), listed
+  first, so that it binds the RTPS ports: every socket Fast DDS receives on is bound to
+  127.0.0.1 and nothing from another machine reaches a node (the defaults bind 0.0.0.0).
+  Under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST rmw_fastrtps (8.4.3) appends its own shared
+  memory transport (the data path between the nodes) and a UDPv4 transport without a
+  whitelist; the latter finds the ports taken and keeps only send sockets (0.0.0.0 and each
+  interface's address, ephemeral ports, never read: test_graph_faults). A shared-memory
+  transport listed here too would be a second one, and every sample would go out twice (the
+  lockstep flight ran slower). A real multi-machine setup uses fastdds_profiles_network.xml
+  instead (THOR_DDS_NETWORK=1, thor-launch - -network): the same without the transports.
+  docs/nodes.md, "Sockets".
 -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>thor_udp_loopback</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList>
+          <address>127.0.0.1</address>
+        </interfaceWhiteList>
+      </transport_descriptor>
+    </transport_descriptors>
     <participant profile_name="thor_participant" is_default_profile="true">
       <rtps>
+        <useBuiltinTransports>false</useBuiltinTransports>
+        <userTransports>
+          <transport_id>thor_udp_loopback</transport_id>
+        </userTransports>
         <timed_events_thread>
           <scheduling_policy>3</scheduling_policy>
           <priority>0</priority>
