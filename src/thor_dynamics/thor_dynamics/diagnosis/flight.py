@@ -500,9 +500,11 @@ def from_streams(s: _Streams, vehicle: MonocopterDescription, st: FlightSettings
         rates_source += " + mocap attitude"
     rates_dot = np.column_stack([np.convolve(np.nan_to_num(rates[:, j]), smoother.rate_dot, mode="same")
                                  if np.isfinite(rates[:, j]).all() else np.full(n, np.nan) for j in range(3)])
+    # every derivative and every smoothed prediction at a sample uses the samples within the
+    # kernel's half width w of it: those of an invalid sample, and the ends, are invalid
     bad = ~valid
-    bad[: 2 * w] = True
-    bad[-2 * w:] = True
+    bad[:w] = True
+    bad[-w:] = True
     spread = np.convolve(bad.astype(float), np.ones(2 * w + 1), mode="same") > 0
     valid = ~spread
     contact = position[:, 2] < vehicle.rest_height_m + st.contact_margin_m

@@ -64,6 +64,7 @@ def run(folder: Path, out: Path | None = None) -> list[dict[str, Any]]:
                     if r["fitted"]:
                         row[r["name"]] = (round(r["value"], 4), None if r["sigma"] is None else round(r["sigma"], 4))
                 row["named"] = [e["candidate"] for e in seg["named"]]
+                row["named_values"] = {k: round(v, 4) for e in seg["named"] for k, v in {**e["values"], **e["nonlinear"]}.items()}
                 row["suspected"] = [e["candidate"] for e in seg["suspected"]]
                 row["unexplained"] = [u["channel"] for u in seg["unexplained"]]
             rows.append(row)
