@@ -27,5 +27,9 @@ setup(
             "controller_node = thor_control.controller_node:main",
             "thor-control-bench = thor_control.bench:main",
         ],
+        # the scenario registry of thor_dynamics.scenarios.all_scenarios (no import upwards)
+        "thor.scenarios": [
+            "thor_control = thor_control.scenarios:CONTROL_SCENARIOS",
+        ],
     },
 )

@@ -24,7 +24,7 @@ def _fail(msg: str, code: int = EXIT_BAD_INPUT) -> int:
 def sim_main(argv: Sequence[str] | None = None) -> int:
     from .model import GROUND_EFFECT_FORMS, ModelOptions
     from .params import ParameterError, load_vehicle
-    from .scenarios import all_scenarios, run_scenario
+    from .scenarios import PLUGIN_ERRORS, all_scenarios, run_scenario
     from .simulator import INTEGRATOR_NAMES, ExtraPhysicsError, SimConfig
 
     scenarios = all_scenarios()
@@ -50,6 +50,8 @@ def sim_main(argv: Sequence[str] | None = None) -> int:
     if args.cmd == "list":
         for s in scenarios.values():
             print(f"{s.name:16s} {s.duration_s:5.0f} s  {s.description}")
+        for err in PLUGIN_ERRORS:
+            print(f"note: scenario plug-in not loaded: {err}", file=sys.stderr)
         return 0
     if args.scenario not in scenarios:
         return _fail(f"--scenario {args.scenario!r}: unknown; choose one of {', '.join(scenarios)}")

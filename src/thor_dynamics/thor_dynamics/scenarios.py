@@ -1,9 +1,16 @@
 """Headless scenarios reproducing the paper's experiments, recorded in the INTERFACES.md format.
 
 No ROS graph is needed: the simulator core, the sensor models and the yaw-rate PI of
-Eq. (22) (``thor_control.yaw_rate``) run in one loop, and the recording is written with
+Eq. (22) (:mod:`thor_dynamics.omega_lock`) run in one loop, and the recording is written with
 ``thor_msgs_py.recording``. The controller sees only the simulated sensors (the gyro),
 never the true state.
+
+**Registry.** :func:`all_scenarios` is these plus the scenarios that higher packages
+register: through an ``importlib.metadata`` entry point of the group
+:data:`SCENARIO_ENTRY_POINT_GROUP` (``thor.scenarios``; thor_control declares its
+``CONTROL_SCENARIOS`` there in its setup.py), or at run time with
+:func:`register_scenarios`. This package never imports the packages above it (a test
+blocks ``thor_control`` and imports every module here).
 
 Scenarios (``--scenario``):
 
@@ -32,12 +39,12 @@ from typing import Callable, Protocol
 import numpy as np
 from scipy.optimize import brentq
 
-from thor_control.yaw_rate import YawRateGains, YawRatePI
 from thor_msgs_py import names
 from thor_msgs_py.recording import RecordingWriter
 from thor_msgs_py.samples import ActuatorSample, ImuSample, MagSample, ModeSample, PoseSample
 
 from .model import ModelOptions, derivative_numpy, initial_state
+from .omega_lock import YawRateGains, YawRatePI
 from .params import VehicleParams
 from .sensors import SampleClock, SensorSuite
 from .simulator import SimConfig, Simulator
@@ -180,17 +187,75 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
+#: Entry-point group of the scenario registry: each entry point names a mapping
+#: ``{name: Scenario}`` (or a callable returning one), e.g. in a setup.py
+#: ``entry_points={"thor.scenarios": ["thor_control = thor_control.scenarios:CONTROL_SCENARIOS"]}``.
+SCENARIO_ENTRY_POINT_GROUP = "thor.scenarios"
+
+_REGISTERED: dict[str, Scenario] = {}
+#: Entry points that did not load at the last :func:`all_scenarios` call: "name (value): why".
+PLUGIN_ERRORS: list[str] = []
+
+
+def register_scenarios(scenarios: "dict[str, Scenario]") -> None:
+    """Add scenarios to the registry at run time (a package above this one, a test).
+
+    Raises
+    ------
+    ValueError
+        A key that is not its scenario's name, or a value that is not a :class:`Scenario`.
+    """
+    for name, sc in scenarios.items():
+        if not isinstance(sc, Scenario) or sc.name != name:
+            raise ValueError(f"register_scenarios: {name!r} must map to a Scenario of that name, got {sc!r}")
+    _REGISTERED.update(scenarios)
+
+
+def _entry_point_scenarios() -> dict[str, Scenario]:
+    from importlib.metadata import entry_points
+
+    found: dict[str, Scenario] = {}
+    PLUGIN_ERRORS.clear()
+    for ep in sorted(entry_points(group=SCENARIO_ENTRY_POINT_GROUP), key=lambda e: e.name):
+        try:
+            obj = ep.load()
+            table = obj() if callable(obj) else obj
+            items = dict(table)
+            if not all(isinstance(v, Scenario) for v in items.values()):
+                raise TypeError("not a mapping of name -> Scenario")
+        except Exception as exc:  # noqa: BLE001 - a broken plug-in is reported, the others still load
+            PLUGIN_ERRORS.append(f"{ep.name} ({ep.value}): {type(exc).__name__}: {exc}")
+            continue
+        found.update(items)
+    return found
+
+
 def all_scenarios() -> dict[str, Scenario]:
-    """These scenarios plus the closed-loop ones of ``thor_control.scenarios`` (when present)."""
+    """These scenarios, then the registered ones (entry points, :func:`register_scenarios`).
+
+    A name registered twice keeps the later one (entry points in name order, then run-time
+    registrations); an entry point that does not load is left out and named in
+    :data:`PLUGIN_ERRORS`.
+    """
     merged = dict(SCENARIOS)
-    try:
-        from thor_control.scenarios import CONTROL_SCENARIOS  # type: ignore[import-not-found]
-    except ModuleNotFoundError as exc:
-        if exc.name not in ("thor_control.scenarios", "thor_control"):
-            raise
-        return merged
-    merged.update(CONTROL_SCENARIOS)
+    merged.update(_entry_point_scenarios())
+    merged.update(_REGISTERED)
     return merged
+
+
+def find_scenario(name: str) -> Scenario:
+    """The scenario ``name`` of :func:`all_scenarios`.
+
+    Raises
+    ------
+    ValueError
+        Naming the scenario, the known ones and any plug-in that did not load.
+    """
+    known = all_scenarios()
+    if name in known:
+        return known[name]
+    why = f" (not loaded: {'; '.join(PLUGIN_ERRORS)})" if PLUGIN_ERRORS else ""
+    raise ValueError(f"unknown scenario {name!r}; known: {', '.join(known)}{why}")
 
 
 def trim_throttle(p: VehicleParams, omega_z_rad_s: float, height_m: float, opts: ModelOptions = ModelOptions()) -> float:
@@ -239,10 +304,7 @@ def run_scenario(p: VehicleParams, scenario: str | Scenario, seed: int, out: str
     readable.
     """
     if isinstance(scenario, str):
-        known = all_scenarios()
-        if scenario not in known:
-            raise ValueError(f"unknown scenario {scenario!r}; known: {', '.join(known)}")
-        sc = known[scenario]
+        sc = find_scenario(scenario)
     else:
         sc = scenario
     duration = sc.duration_s if duration_s is None else float(duration_s)

@@ -43,7 +43,8 @@ from thor_msgs_py.samples import ActuatorSample, ClockSample, Sample
 
 from .model import GROUND_EFFECT_FORMS, ModelOptions, initial_state
 from .params import VehicleParams, load_vehicle
-from .scenarios import SCENARIOS, Scenario, trim_throttle
+from .scenarios import Scenario, trim_throttle
+from .scenarios import find_scenario as _find_scenario
 from .sensors import SampleClock, SensorSuite
 from .simulator import INTEGRATOR_NAMES, ExtraPhysicsError, SimConfig, SimulationError, Simulator
 
@@ -52,7 +53,7 @@ MODES = ("lockstep", "realtime")
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("vehicle", "spartan", "vehicle: 'spartan' (Table A.1), 'mini' (Table A.2) or a YAML path"),
     ParamSpec("scenario", "hover", "scenario whose initial state is used: a name of "
-              "thor_dynamics.scenarios.SCENARIOS or thor_control.scenarios.CONTROL_SCENARIOS"),
+              "thor_dynamics.scenarios.all_scenarios() (thor-sim list)"),
     ParamSpec("seed", 0, "seed of the sensor-noise generator", 0, 2**31 - 1),
     ParamSpec("mode", "lockstep", "lockstep (sim time, waits for each command) or realtime (wall clock)",
               choices=MODES),
@@ -114,25 +115,18 @@ class SimNodeConfig:
 
 
 def find_scenario(name: str) -> Scenario:
-    """The scenario ``name``: of :data:`thor_dynamics.scenarios.SCENARIOS`, else of
-    ``thor_control.scenarios.CONTROL_SCENARIOS`` (the closed-loop controllers' scenarios).
+    """The scenario ``name`` of :func:`thor_dynamics.scenarios.all_scenarios` (this package's,
+    and those higher packages register, e.g. thor_control's closed-loop ones).
 
     Raises
     ------
     ParameterError
         Naming the parameter and the known scenarios.
     """
-    if name in SCENARIOS:
-        return SCENARIOS[name]
     try:
-        from thor_control.scenarios import CONTROL_SCENARIOS
-    except Exception as exc:  # noqa: BLE001 - another package; say why it is not there
-        raise ParameterError(f"parameter scenario: {name!r} is not one of {', '.join(SCENARIOS)} "
-                             f"(thor_control.scenarios does not import: {exc})") from None
-    if name in CONTROL_SCENARIOS:
-        return CONTROL_SCENARIOS[name]
-    raise ParameterError(f"parameter scenario: {name!r} is not one of "
-                         f"{', '.join([*SCENARIOS, *CONTROL_SCENARIOS])}")
+        return _find_scenario(name)
+    except ValueError as exc:
+        raise ParameterError(f"parameter scenario: {exc}") from None
 
 
 def scenario_start(p: VehicleParams, scenario: Scenario, options: ModelOptions
