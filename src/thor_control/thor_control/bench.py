@@ -1,8 +1,13 @@
-"""``thor-control-bench``: microseconds per controller update (hover and FT-a stacks).
+"""``thor-control-bench``: microseconds per controller update (hover and FT-a stacks, the whole flight).
 
 Feeds each controller synthetic sensor snapshots of a spinning craft (new IMU every tick,
 magnetometer every 2.5 ticks, mocap every 2 ticks at 250 Hz control) and times
 ``update``. Prints one line per stack; nothing is asserted (speed is measured, not tested).
+
+``--full-flight TRACE``: the whole-flight controller of the ``full_flight`` scenario
+(:func:`thor_control.flight.build_transition_flight`), replayed on a recorded trace of its
+own headless flight (:mod:`thor_control.replay`; ``--record-trace`` makes one), timed per
+tick and per flight mode, ``--repeat`` times (the median per mode is printed).
 """
 from __future__ import annotations
 
@@ -10,6 +15,8 @@ import argparse
 import math
 import sys
 import time
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -49,7 +56,15 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="thor-control-bench", description=__doc__.splitlines()[0])
     ap.add_argument("--vehicle", default="mini", help="spartan, mini or a vehicle YAML (default mini)")
     ap.add_argument("--updates", type=int, default=2000, help="updates timed per stack (default 2000)")
+    ap.add_argument("--full-flight", default=None, metavar="TRACE",
+                    help="time the whole-flight controller replayed on this trace (.npz, thor_control.replay)")
+    ap.add_argument("--record-trace", default=None, metavar="TRACE",
+                    help="fly full_flight headless (--seconds, seed 1) and write its controller trace here first")
+    ap.add_argument("--seconds", type=float, default=40.0, help="--record-trace: sim time, s (default 40)")
+    ap.add_argument("--repeat", type=int, default=3, help="--full-flight: replays (default 3)")
     args = ap.parse_args(argv)
+    if args.full_flight is not None or args.record_trace is not None:
+        return _full_flight_main(args)
     if args.updates <= 0:
         print(f"thor-control-bench: --updates must be > 0, got {args.updates}", file=sys.stderr)
         return 2
@@ -69,6 +84,74 @@ def main(argv: list[str] | None = None) -> int:
               f"(effectiveness table built once in {build_ms:.0f} ms)")
     else:
         print(f"FT-a stack: skipped, {p.name} has no collective servo")
+    return 0
+
+
+def record_full_flight_trace(path: str, seconds: float, seed: int = 1) -> Any:
+    """Fly ``full_flight`` headless for ``seconds`` and save its controller trace to ``path``."""
+    import tempfile
+
+    from thor_dynamics.model import ModelOptions
+    from thor_dynamics.scenarios import find_scenario, run_scenario
+
+    from .replay import TraceRecorder
+
+    p = load_vehicle("mini")
+    sc = find_scenario("full_flight")
+    assert sc.controller is not None and sc.initial_state is not None
+    rec = TraceRecorder(sc.controller(p, ModelOptions(), sc.initial_state(p)))
+    with tempfile.TemporaryDirectory() as tmp:
+        summary = run_scenario(p, sc, seed, Path(tmp) / "flight.mcap", duration_s=seconds, controller=rec)
+    if summary.error:
+        raise RuntimeError(f"the flight stopped: {summary.error}")
+    tr = rec.trace()
+    tr.save(path)
+    return tr
+
+
+def _full_flight_main(args: argparse.Namespace) -> int:
+    from statistics import median
+
+    from thor_dynamics.model import ModelOptions
+    from thor_dynamics.scenarios import find_scenario
+
+    from .replay import ControllerTrace, replay
+
+    if args.record_trace is not None:
+        if not args.seconds > 0:
+            print(f"thor-control-bench: --seconds must be > 0, got {args.seconds}", file=sys.stderr)
+            return 2
+        tr = record_full_flight_trace(args.record_trace, args.seconds)
+        print(f"recorded {len(tr.t)} ticks of full_flight to {args.record_trace}")
+        if args.full_flight is None:
+            return 0
+    try:
+        trace = ControllerTrace.load(args.full_flight)
+    except (OSError, KeyError, ValueError) as exc:
+        print(f"thor-control-bench: --full-flight {args.full_flight!r}: not a controller trace ({exc})", file=sys.stderr)
+        return 2
+    if args.repeat < 1:
+        print(f"thor-control-bench: --repeat must be >= 1, got {args.repeat}", file=sys.stderr)
+        return 2
+    p = load_vehicle("mini")
+    sc = find_scenario("full_flight")
+    assert sc.controller is not None and sc.initial_state is not None
+    per_mode: dict[str, list[float]] = {}
+    build: list[float] = []
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        ctl = sc.controller(p, ModelOptions(), sc.initial_state(p))
+        build.append(time.perf_counter() - t0)
+        _, _, wall = replay(ctl, trace, timed=True)
+        assert wall is not None
+        for m in dict.fromkeys(trace.modes):
+            per_mode.setdefault(str(m), []).append(float(np.mean(wall[trace.modes == m])) * 1e6)
+        per_mode.setdefault("all", []).append(float(np.mean(wall)) * 1e6)
+    n = {m: int(np.sum(trace.modes == m)) for m in dict.fromkeys(trace.modes)}
+    print(f"whole-flight controller (full_flight, {len(trace.t)} ticks, median of {args.repeat} replays): "
+          + ", ".join(f"{m} {median(v):.0f} us/tick" + (f" ({n[m]} ticks)" if m in n else "")
+                      for m, v in per_mode.items())
+          + f"; built in {1e3 * median(build):.0f} ms")
     return 0
 
 

@@ -30,27 +30,55 @@ from thor_dynamics.params import VehicleParams
 
 from .azimuth import wrap_angle
 from .ft_a import (AttitudeController, AttitudeGains, AllocationWeights, ControlAllocator, EffectivenessTable,
-                   RateController, RateGains, quat_integrate, quat_rotate)
+                   RateController, RateGains, _qintegrate, _qrot)
+
+
+def _quat_from_columns(x: Any, y: Any, z: Any) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z), w >= 0, of the rotation whose matrix has the columns x, y, z."""
+    m00, m10, m20 = x
+    m01, m11, m21 = y
+    m02, m12, m22 = z
+    tr = m00 + m11 + m22
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = [0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s]
+    else:
+        m = ((m00, m01, m02), (m10, m11, m12), (m20, m21, m22))
+        d = (m00, m11, m22)
+        i = 0 if d[0] >= d[1] and d[0] >= d[2] else (1 if d[1] >= d[2] else 2)  # np.argmax: first maximum
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(1.0 + m[i][i] - m[j][j] - m[k][k])
+        q = [0.0, 0.0, 0.0, 0.0]
+        q[0] = (m[k][j] - m[j][k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (m[j][i] + m[i][j]) / s
+        q[1 + k] = (m[k][i] + m[i][k]) / s
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    sign = -1.0 if q[0] / n < 0 else 1.0
+    return (sign * q[0] / n, sign * q[1] / n, sign * q[2] / n, sign * q[3] / n)
 
 
 def quat_from_matrix(r: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) with w >= 0 of a rotation matrix (body -> world)."""
     m = np.asarray(r, float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        q = np.array([0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s])
-    else:
-        i = int(np.argmax([m[0, 0], m[1, 1], m[2, 2]]))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
-        q = np.zeros(4)
-        q[0] = (m[k, j] - m[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (m[j, i] + m[i, j]) / s
-        q[1 + k] = (m[k, i] + m[i, k]) / s
-    q /= np.linalg.norm(q)
-    return -q if q[0] < 0 else q
+    return np.array(_quat_from_columns(m[:, 0].tolist(), m[:, 1].tolist(), m[:, 2].tolist()))
+
+
+def _cruise_attitude(course_rad: float, pitch_rad: float, bank_rad: float) -> tuple[float, float, float, float]:
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    f = (cp * math.cos(course_rad), cp * math.sin(course_rad), sp)
+    up = (-sp * f[0], -sp * f[1], 1.0 - sp * f[2])
+    n = math.sqrt(up[0] * up[0] + up[1] * up[1] + up[2] * up[2])
+    up = (up[0] / n, up[1] / n, up[2] / n)
+    right = _cross(f, up)
+    cb, sb = math.cos(bank_rad), math.sin(bank_rad)
+    y_b = (-(cb * up[0] + sb * right[0]), -(cb * up[1] + sb * right[1]), -(cb * up[2] + sb * right[2]))
+    x_b = _cross(y_b, f)
+    return _quat_from_columns(x_b, y_b, f)
+
+
+def _cross(a: Any, b: Any) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 def cruise_attitude(course_rad: float, pitch_rad: float, bank_rad: float) -> np.ndarray:
@@ -58,15 +86,7 @@ def cruise_attitude(course_rad: float, pitch_rad: float, bank_rad: float) -> np.
 
     course: ENU direction of the forward axis' ground track (0 = east, CCW).
     """
-    f = np.array([math.cos(pitch_rad) * math.cos(course_rad), math.cos(pitch_rad) * math.sin(course_rad),
-                  math.sin(pitch_rad)])
-    up = np.array([0.0, 0.0, 1.0]) - math.sin(pitch_rad) * f
-    up /= np.linalg.norm(up)
-    right = np.cross(f, up)
-    up_b = math.cos(bank_rad) * up + math.sin(bank_rad) * right
-    y_b = -up_b
-    x_b = np.cross(y_b, f)
-    return quat_from_matrix(np.column_stack([x_b, y_b, f]))
+    return np.array(_cruise_attitude(course_rad, pitch_rad, bank_rad))
 
 
 @dataclass(frozen=True)
@@ -124,6 +144,14 @@ class CruiseConfig:
     airspeed_ramp_m_s2: float | None = None
 
 
+def cruise_effectiveness_table(p: VehicleParams, airspeed_m_s: float) -> EffectivenessTable:
+    """The cruise law's one-speed effectiveness table: the cruise wing angle +- 0.05 rad, roll
+    rates -3, 0, 3 rad/s, the air along body z at ``airspeed_m_s``."""
+    wing = p.actuators.cruise_wing_angle_rad
+    return EffectivenessTable.build(p, wing_angles_rad=[wing - 0.05, wing + 0.05], omegas_rad_s=[-3.0, 0.0, 3.0],
+                                    airspeed_m_s=airspeed_m_s)
+
+
 @dataclass
 class CruiseStatus:
     airspeed_m_s: float = 0.0
@@ -150,8 +178,7 @@ class CruiseController:
         self.config = CruiseConfig() if config is None else config
         c = self.config
         wing = p.actuators.cruise_wing_angle_rad
-        self.table = EffectivenessTable.build(p, wing_angles_rad=[wing - 0.05, wing + 0.05], omegas_rad_s=[-3.0, 0.0, 3.0],
-                                              airspeed_m_s=c.airspeed_sp_m_s) if table is None else table
+        self.table = cruise_effectiveness_table(p, c.airspeed_sp_m_s) if table is None else table
         self.attitude = AttitudeController(c.attitude)
         self.rates = RateController(c.rate)
         self.allocator = ControlAllocator(self.table, p.actuators.flap_limit_rad, c.allocation)
@@ -170,6 +197,7 @@ class CruiseController:
         self._i_speed = 0.0
         self._v_sp: float | None = None
         self._wing = wing
+        self._inertia = np.array(p.rigid_body.inertia_kg_m2, float).tolist()
 
     def prime(self, position_m: Any, velocity_world_m_s: Any, pose_stamp_ns: int, quaternion_wxyz: Any) -> None:
         """Start from another controller's estimates (the FT-b -> cruise hand-over).
@@ -191,7 +219,7 @@ class CruiseController:
         c, st, p = self.config, self.status, self.p
         dt = min(max(dt_s, 1e-4), 0.05) if math.isfinite(dt_s) else 0.004
         imu, pose = sensors.imu, sensors.pose
-        gyro = np.zeros(3) if imu is None else np.asarray(imu.gyro_rad_s, float)
+        gyro = (0.0, 0.0, 0.0) if imu is None else tuple(float(v) for v in imu.gyro_rad_s)
         if pose is not None and pose.stamp_ns != self._pose_ns:
             pos = np.asarray(pose.position_m, float)
             if self._pos is not None and self._pose_ns is not None:
@@ -203,16 +231,18 @@ class CruiseController:
             self._q = np.asarray(pose.quaternion_wxyz, float)
         if self._q is None or self._pos is None or self._pose_ns is None:
             return np.array([0.5, 0.5, 0.0, 0.0, self._wing, self._wing])
-        q = quat_integrate(self._q, gyro, max(0.0, t - self._pose_ns * 1e-9))
-        v = self._vel
-        speed = float(np.linalg.norm(v))
-        course = math.atan2(v[1], v[0]) if math.hypot(v[0], v[1]) > 1.0 else c.course_sp_rad
+        q0 = tuple(self._q.tolist())
+        qi = _qintegrate(q0, gyro[0], gyro[1], gyro[2], max(0.0, t - self._pose_ns * 1e-9))
+        q = q0 if qi is None else qi
+        vx, vy, vz = self._vel.tolist()
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+        course = math.atan2(vy, vx) if math.hypot(vx, vy) > 1.0 else c.course_sp_rad
         # course / orbit -> bank
         ff = 0.0
         chi_sp = c.course_sp_rad
         if c.orbit_center_m is not None:
-            r = self._pos[:2] - np.array(c.orbit_center_m)
-            chi_sp = math.atan2(r[1], r[0]) + math.pi / 2 + math.atan(c.orbit_gain_per_m * (float(np.hypot(*r)) - c.orbit_radius_m))
+            rx, ry = float(self._pos[0]) - c.orbit_center_m[0], float(self._pos[1]) - c.orbit_center_m[1]
+            chi_sp = math.atan2(ry, rx) + math.pi / 2 + math.atan(c.orbit_gain_per_m * (math.hypot(rx, ry) - c.orbit_radius_m))
             ff = -math.atan(speed * speed / (p.environment.gravity_m_s2 * c.orbit_radius_m))  # counter-clockwise: bank left
         g = p.environment.gravity_m_s2
         bank = -c.k_course * max(speed, 1.0) / g * wrap_angle(chi_sp - course) + ff
@@ -232,18 +262,19 @@ class CruiseController:
         if c.speed_scaled_trim:
             trim *= min(max((c.airspeed_sp_m_s / max(speed, 1e-3)) ** 2, 0.5), 2.0)
         bank_comp = trim * (1.0 / math.cos(bank) - 1.0)
-        pitch_raw = trim + bank_comp + c.k_overspeed_pitch_rad_s_per_m * max(0.0, speed - v_sp) + c.k_alt_rad_per_m * e_h + c.ki_alt_rad_per_m_s * self._i_alt - c.k_climb_rad_s_per_m * v[2]
+        pitch_raw = trim + bank_comp + c.k_overspeed_pitch_rad_s_per_m * max(0.0, speed - v_sp) + c.k_alt_rad_per_m * e_h + c.ki_alt_rad_per_m_s * self._i_alt - c.k_climb_rad_s_per_m * vz
         pitch = min(max(pitch_raw, c.min_pitch_rad), c.max_pitch_rad)
         if pitch == pitch_raw:
             self._i_alt += e_h * dt
             if c.ki_alt_rad_per_m_s > 0:
                 lim = c.alt_integral_limit_rad / c.ki_alt_rad_per_m_s
                 self._i_alt = min(max(self._i_alt, -lim), lim)
-        q_sp = cruise_attitude(course, pitch, bank)  # forward axis on the ground track; the bank turns it
+        q_sp = _cruise_attitude(course, pitch, bank)  # forward axis on the ground track; the bank turns it
         rate_sp = self.attitude.update(q, q_sp, dt)
         al = self.allocator.status if self.scheduled is None else self.scheduled
-        acc = self.rates.update(gyro, rate_sp, dt, al.saturated_pos[1:], al.saturated_neg[1:])
-        torque = np.array(p.rigid_body.inertia_kg_m2, float) @ acc
+        acc = self.rates.update(gyro, rate_sp, dt, al.saturated_pos[1:], al.saturated_neg[1:]).tolist()
+        ii = self._inertia
+        torque = [ii[r][0] * acc[0] + ii[r][1] * acc[1] + ii[r][2] * acc[2] for r in range(3)]
         e_v = v_sp - speed
         thrust = p.rigid_body.mass_kg * g * math.sin(pitch) + c.k_speed_n_s_per_m * e_v + c.ki_speed_n_per_m * self._i_speed
         clamped = thrust < c.min_thrust_n
@@ -251,10 +282,11 @@ class CruiseController:
         if not (al.saturated_pos[0] and e_v > 0) and not ((al.saturated_neg[0] or clamped) and e_v < 0):
             self._i_speed += e_v * dt
         if self.scheduled is None:
-            u4 = self.allocator.update(np.array([thrust, *torque]), self._wing, float(gyro[2]))
+            u4 = self.allocator.update((thrust, *torque), self._wing, gyro[2])
         else:
-            along = float(v @ quat_rotate(q, np.array([0.0, 0.0, 1.0])))
-            u4 = self.scheduled.update(np.array([thrust, *torque]), self._wing, float(gyro[2]), along)
+            nose = _qrot(q, (0.0, 0.0, 1.0))
+            along = vx * nose[0] + vy * nose[1] + vz * nose[2]
+            u4 = self.scheduled.update((thrust, *torque), self._wing, gyro[2], along)
         st.airspeed_m_s, st.course_rad, st.course_sp_rad = speed, course, chi_sp
         st.bank_sp_rad, st.pitch_sp_rad, st.thrust_n = bank, pitch, thrust
         return np.array([u4[0], u4[1], u4[2], u4[3], self._wing, self._wing])

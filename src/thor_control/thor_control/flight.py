@@ -31,7 +31,7 @@ from thor_transition.attitude import angle_between, nearest_upright
 from thor_transition.sequencer import FtFlightController, FtPhase, FtSequencer, FtSetpoint, SequencerConfig
 from thor_transition.tables import FtTable, default_table_path
 
-from .cruise import CruiseConfig, CruiseController, cruise_attitude
+from .cruise import CruiseConfig, CruiseController, cruise_attitude, cruise_effectiveness_table
 from .ft_a import EffectivenessTable, FtAController
 from .ft_b import FtBConfig, FtBRateFollower, SpeedScheduledAllocation
 from .hover import HoverController, default_hover_config
@@ -76,6 +76,12 @@ class CruisePlan:
     gains: CruiseConfig = CruiseConfig(k_climb_rad_s_per_m=0.2, k_speed_n_s_per_m=1.5, min_thrust_n=1.0,
                                        k_overspeed_pitch_rad_s_per_m=0.1, alt_integral_limit_rad=0.25,
                                        scheduled_airspeeds_m_s=CRUISE_AIRSPEEDS_M_S, airspeed_ramp_m_s2=1.0)
+
+
+def legacy_cruise_plan(**overrides: Any) -> CruisePlan:
+    """The cruise plan of commit 62b8217 (before issue 14): the one the recorded controller
+    trace of ``test_control_speed.py`` was flown with."""
+    return replace(CruisePlan(), **overrides)
 
 
 class _Hover:
@@ -233,7 +239,8 @@ class TransitionFlight(FtFlightController):
             step = plan.course_rate_rad_s * (dt_s if math.isfinite(dt_s) and dt_s > 0 else 0.004)
             err = math.remainder(float(sp.cruise.heading_enu_rad) - self._course_sp, 2.0 * math.pi)
             self._course_sp = math.remainder(self._course_sp + max(-step, min(step, err)), 2.0 * math.pi)
-            self.cruise.config = replace(self.cruise.config, course_sp_rad=self._course_sp)
+            if self._course_sp != self.cruise.config.course_sp_rad:  # (a replace a tick was 10 % of it)
+                self.cruise.config = replace(self.cruise.config, course_sp_rad=self._course_sp)
         if (plan.orbit_after_s is not None and not self._orbiting and self.cruise_since_s is not None
                 and t - self.cruise_since_s >= plan.orbit_after_s):
             self._orbiting = True
@@ -287,6 +294,12 @@ def build_transition_flight(p: VehicleParams, x0: np.ndarray, target_heading_rad
                             trim_throttle(p, w, h, opts))
     ft_a = FtAController(p, table=ft_a_table)
     follower = FtBRateFollower(p, ft_b_config, allocation=ft_b_allocation)
+    # the cruise law's tables now, not at the hand-over: built there they took one control
+    # tick of ~0.1-0.2 s (a late tick in realtime)
+    if cruise_table is None:
+        cruise_table = cruise_effectiveness_table(p, plan.airspeed_m_s)
+    if cruise_allocation is None and plan.gains.scheduled_airspeeds_m_s is not None:
+        cruise_allocation = SpeedScheduledAllocation(p, plan.gains.scheduled_airspeeds_m_s, plan.gains.allocation)
     flight = TransitionFlight(p, seq, hover, ft_a, follower, plan, cruise_table, cruise_allocation)
     flight.request_transition()
     return flight

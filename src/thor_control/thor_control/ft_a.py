@@ -26,6 +26,7 @@ same first-order + rate-limit model the simulator uses.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,12 +38,29 @@ from thor_dynamics.params import VehicleParams
 # ---------------------------------------------------------------- quaternions (w, x, y, z)
 
 
+def _qmul(a: Any, b: Any) -> tuple[float, float, float, float]:
+    """Hamilton product a (x) b of two 4-sequences, as a tuple (the per-tick core: no array)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+def _qrot(q: Any, v: Any) -> tuple[float, float, float]:
+    """v rotated by the unit quaternion q, as a tuple (v + w t + u x t, t = 2 u x v)."""
+    w, ux, uy, uz = q
+    vx, vy, vz = v
+    tx, ty, tz = 2 * (uy * vz - uz * vy), 2 * (uz * vx - ux * vz), 2 * (ux * vy - uy * vx)
+    return (vx + w * tx + (uy * tz - uz * ty), vy + w * ty + (uz * tx - ux * tz), vz + w * tz + (ux * ty - uy * tx))
+
+
+def _floats(v: Any) -> tuple[float, ...]:
+    return tuple(v.tolist()) if isinstance(v, np.ndarray) else tuple(float(x) for x in v)
+
+
 def quat_mul(a: Any, b: Any) -> np.ndarray:
     """Hamilton product a (x) b."""
-    aw, ax, ay, az = (float(v) for v in a)
-    bw, bx, by, bz = (float(v) for v in b)
-    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+    return np.array(_qmul(_floats(a), _floats(b)))
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:
@@ -55,26 +73,26 @@ def _cross3(a: Any, b: Any) -> tuple[float, float, float]:
 
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """v rotated by q (body -> world for the project's convention); q of unit norm."""
-    w, u = float(q[0]), (float(q[1]), float(q[2]), float(q[3]))
-    vv = (float(v[0]), float(v[1]), float(v[2]))
-    t = _cross3(u, vv)
-    t = (2 * t[0], 2 * t[1], 2 * t[2])
-    c = _cross3(u, t)
-    return np.array([vv[i] + w * t[i] + c[i] for i in range(3)])
+    return np.array(_qrot(_floats(q), _floats(v)))
+
+
+def _from_two(a: Any, b: Any) -> tuple[float, float, float, float]:
+    c = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    if c < -1.0 + 1e-9:
+        perp = _cross3(a, (1.0, 0.0, 0.0))
+        if math.sqrt(perp[0] ** 2 + perp[1] ** 2 + perp[2] ** 2) < 1e-6:
+            perp = _cross3(a, (0.0, 1.0, 0.0))
+        n = math.sqrt(perp[0] ** 2 + perp[1] ** 2 + perp[2] ** 2)
+        return (0.0, perp[0] / n, perp[1] / n, perp[2] / n)
+    ax = _cross3(a, b)
+    w = 1.0 + c
+    n = math.sqrt(w * w + ax[0] * ax[0] + ax[1] * ax[1] + ax[2] * ax[2])
+    return (w / n, ax[0] / n, ax[1] / n, ax[2] / n)
 
 
 def quat_from_two_vectors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Shortest rotation taking unit vector a to unit vector b (a half turn if opposite)."""
-    c = float(a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
-    if c < -1.0 + 1e-9:
-        perp = np.array(_cross3(a, (1.0, 0.0, 0.0)))
-        if np.linalg.norm(perp) < 1e-6:
-            perp = np.array(_cross3(a, (0.0, 1.0, 0.0)))
-        perp /= np.linalg.norm(perp)
-        return np.array([0.0, *perp])
-    ax = _cross3(a, b)
-    q = np.array([1.0 + c, ax[0], ax[1], ax[2]])
-    return q / math.sqrt(float(q @ q))
+    return np.array(_from_two(_floats(a), _floats(b)))
 
 
 def quat_canonical(q: np.ndarray) -> np.ndarray:
@@ -82,15 +100,22 @@ def quat_canonical(q: np.ndarray) -> np.ndarray:
     return -q if q[0] < 0 else q
 
 
-def quat_integrate(q: np.ndarray, omega_body: np.ndarray, dt: float) -> np.ndarray:
-    """q (x) exp(omega dt / 2): attitude propagated by body rates over dt."""
-    wx, wy, wz = (float(v) for v in omega_body)
+def _qintegrate(q: Any, wx: float, wy: float, wz: float, dt: float) -> tuple[float, float, float, float] | None:
+    """q (x) exp(omega dt / 2), normalised; None when the rotation is below 1e-12 rad (q unchanged)."""
     n = math.sqrt(wx * wx + wy * wy + wz * wz)
     if n * dt < 1e-12:
-        return q
+        return None
     s = math.sin(0.5 * n * dt) / n
-    out = quat_mul(q, (math.cos(0.5 * n * dt), s * wx, s * wy, s * wz))
-    return out / math.sqrt(float(out @ out))
+    o = _qmul(q, (math.cos(0.5 * n * dt), s * wx, s * wy, s * wz))
+    m = math.sqrt(o[0] * o[0] + o[1] * o[1] + o[2] * o[2] + o[3] * o[3])
+    return (o[0] / m, o[1] / m, o[2] / m, o[3] / m)
+
+
+def quat_integrate(q: np.ndarray, omega_body: np.ndarray, dt: float) -> np.ndarray:
+    """q (x) exp(omega dt / 2): attitude propagated by body rates over dt."""
+    wx, wy, wz = _floats(omega_body)
+    out = _qintegrate(_floats(q), wx, wy, wz, dt)
+    return q if out is None else np.array(out)
 
 
 # ---------------------------------------------------------------- attitude
@@ -130,36 +155,40 @@ class AttitudeController:
 
     def update(self, q: np.ndarray, q_sp: np.ndarray, dt_s: float, yaw_rate_ff: float = 0.0) -> np.ndarray:
         st, g = self.status, self.gains
-        q = np.asarray(q, float)
-        qd = np.asarray(q_sp, float)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and math.isfinite(yaw_rate_ff)
-                and np.linalg.norm(q) > 0 and np.linalg.norm(qd) > 0):
+        qa, qb = _floats(q), _floats(q_sp)
+        na = math.sqrt(sum(v * v for v in qa)) if len(qa) == 4 else 0.0
+        nb = math.sqrt(sum(v * v for v in qb)) if len(qb) == 4 else 0.0
+        if not (math.isfinite(na) and math.isfinite(nb) and math.isfinite(yaw_rate_ff) and na > 0 and nb > 0):
             st.invalid_input = True
             st.invalid_count += 1
             return np.array(st.rate_sp)
         st.invalid_input = False
-        q = q / math.sqrt(float(q @ q))
-        qd = qd / math.sqrt(float(qd @ qd))
-        e_z = quat_rotate(q, _EZ)
-        e_z_d = quat_rotate(qd, _EZ)
+        qa = (qa[0] / na, qa[1] / na, qa[2] / na, qa[3] / na)
+        qd = (qb[0] / nb, qb[1] / nb, qb[2] / nb, qb[3] / nb)
+        e_z = _qrot(qa, (0.0, 0.0, 1.0))
+        e_z_d = _qrot(qd, (0.0, 0.0, 1.0))
         # tilt priority: first the rotation that only aligns the thrust axes ...
-        qd_red = quat_mul(quat_from_two_vectors(e_z, e_z_d), q)
+        qd_red = _qmul(_from_two(e_z, e_z_d), qa)
         # ... then the yaw about it, weighted
-        q_mix = quat_canonical(quat_mul(quat_conj(qd_red), qd))
-        wz = min(max(q_mix[0], -1.0), 1.0)
-        zz = min(max(q_mix[3], -1.0), 1.0)
-        q_mix = np.array([math.cos(g.yaw_weight * math.acos(wz)), 0.0, 0.0, math.sin(g.yaw_weight * math.asin(zz))])
-        qd = quat_mul(qd_red, q_mix)
-        qe = quat_canonical(quat_mul(quat_conj(q), qd))
-        err = 2.0 * qe[1:]
-        rate = np.array(g.kp) * err
+        m = _qmul((qd_red[0], -qd_red[1], -qd_red[2], -qd_red[3]), qd)
+        if m[0] < 0:
+            m = (-m[0], -m[1], -m[2], -m[3])
+        wz = min(max(m[0], -1.0), 1.0)
+        zz = min(max(m[3], -1.0), 1.0)
+        qd = _qmul(qd_red, (math.cos(g.yaw_weight * math.acos(wz)), 0.0, 0.0, math.sin(g.yaw_weight * math.asin(zz))))
+        qe = _qmul((qa[0], -qa[1], -qa[2], -qa[3]), qd)
+        sgn = -2.0 if qe[0] < 0 else 2.0
+        err = (sgn * qe[1], sgn * qe[2], sgn * qe[3])
+        kp, lim = g.kp, g.max_rate_rad_s
+        rate = [kp[0] * err[0], kp[1] * err[1], kp[2] * err[2]]
         # yaw-rate feed-forward about the world Z axis, expressed in the body frame
         if yaw_rate_ff != 0.0:
-            rate = rate + quat_rotate(quat_conj(q), _EZ) * yaw_rate_ff
-        rate = np.clip(rate, -np.array(g.max_rate_rad_s), np.array(g.max_rate_rad_s))
-        st.rate_sp = (float(rate[0]), float(rate[1]), float(rate[2]))
-        st.error = (float(err[0]), float(err[1]), float(err[2]))
-        return rate
+            zb = _qrot((qa[0], -qa[1], -qa[2], -qa[3]), (0.0, 0.0, 1.0))
+            rate = [rate[i] + zb[i] * yaw_rate_ff for i in range(3)]
+        r = (min(max(rate[0], -lim[0]), lim[0]), min(max(rate[1], -lim[1]), lim[1]), min(max(rate[2], -lim[2]), lim[2]))
+        st.rate_sp = r
+        st.error = err
+        return np.array(r)
 
 
 # ---------------------------------------------------------------- body rates
@@ -203,16 +232,18 @@ class RateController:
         self.reset()
 
     def reset(self) -> None:
-        self._i = np.zeros(3)
-        self._last_rate: np.ndarray | None = None
+        self._i = [0.0, 0.0, 0.0]
+        self._last_rate: tuple[float, ...] | None = None
         self.status = RateStatus()
 
     def update(self, rate: np.ndarray, rate_sp: np.ndarray, dt_s: float,
                saturated_pos: Any = (False, False, False), saturated_neg: Any = (False, False, False)) -> np.ndarray:
         g, st = self.gains, self.status
-        w = np.asarray(rate, float).reshape(3)
-        sp = np.asarray(rate_sp, float).reshape(3)
-        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(sp))):
+        w = _floats(rate)
+        sp = _floats(rate_sp)
+        if len(w) != 3 or len(sp) != 3:
+            raise ValueError(f"rate and rate_sp must have 3 values, got {len(w)} and {len(sp)}")
+        if not all(map(math.isfinite, w + sp)):
             st.invalid_input = True
             st.invalid_count += 1
             return np.array(st.output)
@@ -220,21 +251,26 @@ class RateController:
         if not math.isfinite(dt_s) or dt_s < g.dt_min_s or dt_s > g.dt_max_s:
             st.dt_clamped_count += 1
             dt_s = g.dt_min_s if not math.isfinite(dt_s) or dt_s < g.dt_min_s else g.dt_max_s
-        e = sp - w
-        accel = np.zeros(3) if self._last_rate is None else (w - self._last_rate) / dt_s
+        last = self._last_rate
         self._last_rate = w
-        ki = np.array(g.ki)
+        integ = self._i
+        out = [0.0, 0.0, 0.0]
+        e = [0.0, 0.0, 0.0]
         for i in range(3):
-            di = e[i] * dt_s
+            ei = sp[i] - w[i]
+            e[i] = ei
+            di = ei * dt_s
             if (di > 0 and saturated_pos[i]) or (di < 0 and saturated_neg[i]):
                 di = 0.0
-            lim = g.integral_limit[i] / ki[i] if ki[i] > 0 else 0.0
-            self._i[i] = min(max(self._i[i] + di, -lim), lim)
-        out = np.array(g.kp) * e + ki * self._i - np.array(g.kd) * accel + np.array(g.ff) * sp
-        st.output = (float(out[0]), float(out[1]), float(out[2]))
-        st.integral = (float(self._i[0]), float(self._i[1]), float(self._i[2]))
-        st.error = (float(e[0]), float(e[1]), float(e[2]))
-        return out
+            ki = g.ki[i]
+            lim = g.integral_limit[i] / ki if ki > 0 else 0.0
+            integ[i] = min(max(integ[i] + di, -lim), lim)
+            acc = 0.0 if last is None else (w[i] - last[i]) / dt_s
+            out[i] = g.kp[i] * ei + ki * integ[i] - g.kd[i] * acc + g.ff[i] * sp[i]
+        st.output = (out[0], out[1], out[2])
+        st.integral = (integ[0], integ[1], integ[2])
+        st.error = (e[0], e[1], e[2])
+        return np.array(out)
 
 
 # ---------------------------------------------------------------- allocation
@@ -295,22 +331,82 @@ class EffectivenessTable:
         |omega_z| there, a roll at -1 rad/s got the damping torque of +1 rad/s, 0.7 N m the
         wrong way (the FT-b asymmetry between yaw_init -3 and +3, docs/control.md).
         """
-        ti, tf = _bracket(self.wing_angles_rad, wing_angle_rad)
-        signed = float(self.omegas_rad_s[0]) < 0.0
-        oi, of = _bracket(self.omegas_rad_s, omega_z_rad_s if signed else abs(omega_z_rad_s))
+        w0, b, _ = self._lookup(wing_angle_rad, omega_z_rad_s, self._stack_w0b, 4)
+        return w0, b
 
-        def lerp(a: np.ndarray) -> np.ndarray:
-            lo = a[ti, oi] * (1 - of) + a[ti, oi + 1] * of
-            hi = a[ti + 1, oi] * (1 - of) + a[ti + 1, oi + 1] * of
-            return lo * (1 - tf) + hi * tf
+    # The per-tick lookups work on precomputed stacks (one bilinear blend of 20 numbers
+    # instead of two of 4 and 16) and Python lists for the bracketing (bisect instead of
+    # np.searchsorted); test_control_speed.py checks them against the formulas above.
+    def __post_init__(self) -> None:
+        w0 = np.asarray(self.w0, float)
+        b = np.asarray(self.b, float)
+        c0 = w0 - np.einsum("...ij,j->...i", b, np.asarray(self.u_ref, float))
+        flat = b.reshape(*b.shape[:2], 16)
+        object.__setattr__(self, "_stack_w0b", np.concatenate([w0, flat], axis=-1))
+        object.__setattr__(self, "_stack_c0b", np.concatenate([c0, flat], axis=-1))
+        object.__setattr__(self, "_theta_list", [float(v) for v in self.wing_angles_rad])
+        object.__setattr__(self, "_omega_list", [float(v) for v in self.omegas_rad_s])
+        object.__setattr__(self, "_signed", float(self.omegas_rad_s[0]) < 0.0)
 
-        return lerp(self.w0), lerp(self.b)
+    def cell(self, wing_angle_rad: float, omega_z_rad_s: float) -> tuple[int, float, int, float]:
+        """(theta index, fraction, omega index, fraction) of the bilinear lookup (as :meth:`at`)."""
+        ti, tf = _bracket_list(self._theta_list, wing_angle_rad)  # type: ignore[attr-defined]
+        oi, of = _bracket_list(self._omega_list,  # type: ignore[attr-defined]
+                               omega_z_rad_s if self._signed else abs(omega_z_rad_s))  # type: ignore[attr-defined]
+        return ti, tf, oi, of
+
+    def _lookup(self, wing_angle_rad: float, omega_z_rad_s: float, stack: np.ndarray, _n: int
+                ) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+        ti, tf, oi, of = self.cell(wing_angle_rad, omega_z_rad_s)
+        v = blend_cell(stack, ti, tf, oi, of)
+        return v[:4], v[4:].reshape(4, 4), (ti, oi)
+
+    def affine_at(self, wing_angle_rad: float, omega_z_rad_s: float) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+        """(c0 (4,), B (4, 4), cell): the wrench as c0 + B u (c0 = w0 - B u_ref), bilinearly
+        interpolated, and the (theta, omega) cell it came from."""
+        return self._lookup(wing_angle_rad, omega_z_rad_s, self._stack_c0b, 4)  # type: ignore[attr-defined]
+
+    def corner_matrices(self, cell: tuple[int, int]) -> list[np.ndarray]:
+        """The four B of a cell's corners (the interpolated B is a convex combination of them)."""
+        ti, oi = cell
+        return [self.b[ti, oi], self.b[ti + 1, oi], self.b[ti, oi + 1], self.b[ti + 1, oi + 1]]
+
+
+def blend_cell(stack: np.ndarray, ti: int, tf: float, oi: int, of: float) -> np.ndarray:
+    """Bilinear blend of ``stack[ti:ti+2, oi:oi+2]`` (last axis kept)."""
+    lo = stack[ti, oi] * (1 - of) + stack[ti, oi + 1] * of
+    hi = stack[ti + 1, oi] * (1 - of) + stack[ti + 1, oi + 1] * of
+    return lo * (1 - tf) + hi * tf
 
 
 def _bracket(grid: np.ndarray, v: float) -> tuple[int, float]:
     v = min(max(v, float(grid[0])), float(grid[-1]))
     i = min(max(int(np.searchsorted(grid, v)) - 1, 0), len(grid) - 2)
     return i, (v - grid[i]) / (grid[i + 1] - grid[i])
+
+
+def _bracket_list(grid: list[float], v: float) -> tuple[int, float]:
+    """As :func:`_bracket` on a list (bisect_left is np.searchsorted's default side)."""
+    v = min(max(v, grid[0]), grid[-1])
+    i = min(max(bisect_left(grid, v) - 1, 0), len(grid) - 2)
+    return i, (v - grid[i]) / (grid[i + 1] - grid[i])
+
+
+def certified_full_rank(corners: list[np.ndarray], row_weights_sqrt: np.ndarray, rcond: float = 1e-6,
+                        margin: float = 10.0) -> bool:
+    """Whether every convex combination B of ``corners`` has, weighted (A = diag(w) B), its
+    smallest singular value above ``margin * rcond`` times its largest.
+
+    Weyl's inequality: sigma_min(A) >= sigma_min(A_0) - max_c ||A_c - A_0||_2 and sigma_max(A)
+    <= max_c sigma_max(A_c). Where it holds, ``lstsq(A, ., rcond)`` truncates nothing, so it
+    equals the solution of the square system, which :class:`ControlAllocator` then solves by
+    LU (``np.linalg.solve``, a third of lstsq's cost).
+    """
+    a = [row_weights_sqrt[:, None] * np.asarray(c, float) for c in corners]
+    s0 = np.linalg.svd(a[0], compute_uv=False)
+    spread = max(float(np.linalg.norm(c - a[0], 2)) for c in a)
+    smax = max(float(np.linalg.svd(c, compute_uv=False)[0]) for c in a)
+    return bool(s0[-1] - spread > margin * rcond * smax)
 
 
 @dataclass(frozen=True)
@@ -343,44 +439,91 @@ class ControlAllocator:
     weights: AllocationWeights = field(default_factory=AllocationWeights)
     status: AllocationStatus = field(default_factory=AllocationStatus)
 
+    def __post_init__(self) -> None:
+        f = self.flap_limit_rad
+        self._lo = (0.0, 0.0, -f, -f)
+        self._hi = (1.0, 1.0, f, f)
+        self._lo_a = np.array(self._lo)
+        self._hi_a = np.array(self._hi)
+        self._sw = np.sqrt(np.array(self.weights.weights))
+        self._certified: dict[Any, bool] = {}
+
     def reset(self) -> None:
         self.status = AllocationStatus()
 
-    def update(self, demand: np.ndarray, wing_angle_rad: float, omega_z_rad_s: float) -> np.ndarray:
+    def is_certified(self, key: Any, corners: Any) -> bool:
+        """Cached :func:`certified_full_rank` of a cell (``corners``: a callable giving its corner matrices)."""
+        ok = self._certified.get(key)
+        if ok is None:
+            ok = self._certified[key] = certified_full_rank(corners(), self._sw)
+        return ok
+
+    def update(self, demand: np.ndarray, wing_angle_rad: float, omega_z_rad_s: float,
+               affine: tuple[np.ndarray, np.ndarray, bool] | None = None) -> np.ndarray:
+        """Commands (4,) for ``demand``; ``affine`` = (c0, B, certified) instead of the table's
+        (a blend of several tables, :class:`~thor_control.ft_b.SpeedScheduledAllocation`)."""
         st = self.status
-        d = np.asarray(demand, float).reshape(4)
-        if not (np.all(np.isfinite(d)) and math.isfinite(wing_angle_rad) and math.isfinite(omega_z_rad_s)):
+        d = _floats(demand)
+        if len(d) != 4:
+            raise ValueError(f"demand must have 4 values, got {len(d)}")
+        if not (all(map(math.isfinite, d)) and math.isfinite(wing_angle_rad) and math.isfinite(omega_z_rad_s)):
             st.invalid_input = True
             st.invalid_count += 1
             return np.array(st.command)
         st.invalid_input = False
-        w0, b = self.table.at(wing_angle_rad, omega_z_rad_s)
-        lo = np.array([0.0, 0.0, -self.flap_limit_rad, -self.flap_limit_rad])
-        hi = np.array([1.0, 1.0, self.flap_limit_rad, self.flap_limit_rad])
-        sw = np.sqrt(np.array(self.weights.weights))
-        target = d - w0 + b @ self.table.u_ref
-        u = np.zeros(4)
-        free = np.ones(4, dtype=bool)
-        for _ in range(4):
-            rhs = target - b[:, ~free] @ u[~free]
-            a = sw[:, None] * b[:, free]
-            sol, *_ = np.linalg.lstsq(a, sw * rhs, rcond=1e-6)
-            u[free] = sol
-            over = free & ((u < lo) | (u > hi))
-            u = np.clip(u, lo, hi)
-            if not np.any(over):
+        if affine is None:
+            table = self.table
+            c0, b, cell = table.affine_at(wing_angle_rad, omega_z_rad_s)
+            certified = self.is_certified(cell, lambda: table.corner_matrices(cell))
+        else:
+            c0, b, certified = affine
+        return self._solve(d, c0, b, certified)
+
+    def _solve(self, d: tuple[float, ...], c0: np.ndarray, b: np.ndarray, certified: bool) -> np.ndarray:
+        """Weighted least squares with box limits: solve, clip the actuators past a limit, fix
+        them and solve again for the others (at most 4 passes). A first pass with all four
+        free on a certified cell is the square system's LU solution (= lstsq there)."""
+        st = self.status
+        lo, hi, sw = self._lo, self._hi, self._sw
+        target = np.array(d) - c0
+        u = [0.0, 0.0, 0.0, 0.0]
+        free = [True, True, True, True]
+        for n_pass in range(4):
+            idx = [i for i in range(4) if free[i]]
+            if n_pass == 0 and certified:
+                sol = np.linalg.solve(b, target).tolist()
+            elif len(idx) == 4:
+                sol = np.linalg.lstsq(sw[:, None] * b, sw * target, rcond=1e-6)[0].tolist()
+            else:
+                fixed = [i for i in range(4) if not free[i]]
+                rhs = target - b[:, fixed] @ np.array([u[i] for i in fixed])
+                sol = np.linalg.lstsq(sw[:, None] * b[:, idx], sw * rhs, rcond=1e-6)[0].tolist()
+            over = []
+            for i, v in zip(idx, sol):
+                if v < lo[i]:
+                    over.append(i)
+                    v = lo[i]
+                elif v > hi[i]:
+                    over.append(i)
+                    v = hi[i]
+                u[i] = v
+            if not over:
                 break
-            free &= ~over
-            if not np.any(free):
+            for i in over:
+                free[i] = False
+            if not any(free):
                 break
-        achieved = w0 + b @ (u - self.table.u_ref)
-        miss = d - achieved
-        tol = 1e-6 + 1e-3 * np.abs(d)
-        st.command = tuple(float(v) for v in u)  # type: ignore[assignment]
-        st.achieved = tuple(float(v) for v in achieved)  # type: ignore[assignment]
-        st.saturated_pos = tuple(bool(m > t) for m, t in zip(miss, tol))  # type: ignore[assignment]
-        st.saturated_neg = tuple(bool(m < -t) for m, t in zip(miss, tol))  # type: ignore[assignment]
-        return u
+        achieved = (c0 + b @ np.array(u)).tolist()
+        st.command = (u[0], u[1], u[2], u[3])
+        st.achieved = (achieved[0], achieved[1], achieved[2], achieved[3])
+        pos, neg = [False] * 4, [False] * 4
+        for i in range(4):
+            m = d[i] - achieved[i]
+            tol = 1e-6 + 1e-3 * abs(d[i])
+            pos[i], neg[i] = m > tol, m < -tol
+        st.saturated_pos = (pos[0], pos[1], pos[2], pos[3])
+        st.saturated_neg = (neg[0], neg[1], neg[2], neg[3])
+        return np.array(u)
 
 
 # ---------------------------------------------------------------- the FT-a controller

@@ -35,6 +35,7 @@ samples; position; velocity from differenced positions) and the gyro.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -43,8 +44,8 @@ import numpy as np
 from thor_dynamics.model import motor_rate_rad_s
 from thor_dynamics.params import VehicleParams
 
-from .ft_a import (AllocationWeights, ControlAllocator, EffectivenessTable, RateController, RateGains,
-                   quat_canonical, quat_conj, quat_integrate, quat_mul, quat_rotate)
+from .ft_a import (AllocationWeights, ControlAllocator, EffectivenessTable, RateController, RateGains, _qintegrate,
+                   _qmul, _qrot, blend_cell, quat_canonical, quat_conj, quat_integrate, quat_mul, quat_rotate)
 
 
 @dataclass(frozen=True)
@@ -127,23 +128,48 @@ class SpeedScheduledAllocation:
         self.saturated_pos = (False, False, False, False)
         self.saturated_neg = (False, False, False, False)
         self.last_throttle = 0.5
+        self._speed_list = [float(v) for v in speeds]
+        self._thr_list = [float(v) for v in thr]
 
     def _at_throttle(self, i: int, throttle: float) -> EffectivenessTable:
         """Speed ``i``'s effectiveness at ``throttle``: the two neighbouring tables' predictions
-        w0_k + B_k (u - u_ref_k) blended linearly, written as one table about u = 0."""
+        w0_k + B_k (u - u_ref_k) blended linearly, written as one table about u = 0.
+
+        (The allocation itself blends the two tables' affine forms at the looked-up cell,
+        :meth:`_affine`, which is the same linear combination taken in the other order.)"""
         row = self.tables[i]
         if len(row) == 1:
             return row[0]
-        thr = self.throttles
-        v = min(max(throttle, float(thr[0])), float(thr[-1]))
-        k = int(np.clip(np.searchsorted(thr, v) - 1, 0, len(thr) - 2))
-        a = (v - thr[k]) / (thr[k + 1] - thr[k])
+        k, a = self._throttle_bracket(throttle)
         w0 = np.zeros_like(row[k].w0)
         b = np.zeros_like(row[k].b)
         for t, wgt in ((row[k], 1.0 - a), (row[k + 1], a)):
             w0 += wgt * (t.w0 - np.einsum("...ij,j->...i", t.b, t.u_ref))
             b += wgt * t.b
         return EffectivenessTable(row[k].wing_angles_rad, row[k].omegas_rad_s, w0, b, np.zeros(4))
+
+    def _throttle_bracket(self, throttle: float) -> tuple[int, float]:
+        thr = self._thr_list
+        v = min(max(throttle, thr[0]), thr[-1])
+        k = min(max(bisect_left(thr, v) - 1, 0), len(thr) - 2)
+        return k, (v - thr[k]) / (thr[k + 1] - thr[k])
+
+    def _affine(self, i: int, wing_angle_rad: float, omega_z_rad_s: float) -> tuple[np.ndarray, np.ndarray, bool]:
+        """(c0, B, certified) of speed ``i`` at the last throttle: the wrench c0 + B u."""
+        row = self.tables[i]
+        alloc = self.allocators[i]
+        t0 = row[0]
+        ti, tf, oi, of = t0.cell(wing_angle_rad, omega_z_rad_s)
+        if len(row) == 1:
+            v = blend_cell(t0._stack_c0b, ti, tf, oi, of)  # type: ignore[attr-defined]
+            cert = alloc.is_certified((0, ti, oi), lambda: t0.corner_matrices((ti, oi)))
+        else:
+            k, a = self._throttle_bracket(self.last_throttle)
+            lo, hi = row[k], row[k + 1]
+            v = ((1.0 - a) * blend_cell(lo._stack_c0b, ti, tf, oi, of)  # type: ignore[attr-defined]
+                 + a * blend_cell(hi._stack_c0b, ti, tf, oi, of))  # type: ignore[attr-defined]
+            cert = alloc.is_certified((k, ti, oi), lambda: lo.corner_matrices((ti, oi)) + hi.corner_matrices((ti, oi)))
+        return v[:4], v[4:].reshape(4, 4), cert
 
     def update(self, demand: np.ndarray, wing_angle_rad: float, omega_z_rad_s: float, airspeed_m_s: float,
                throttle: float | None = None) -> np.ndarray:
@@ -154,29 +180,31 @@ class SpeedScheduledAllocation:
         """
         if throttle is not None and math.isfinite(throttle):
             self.last_throttle = float(throttle)
-        v = min(max(airspeed_m_s, float(self.speeds[0])), float(self.speeds[-1])) if math.isfinite(airspeed_m_s) \
-            else float(self.speeds[0])
-        k = int(np.clip(np.searchsorted(self.speeds, v) - 1, 0, max(len(self.speeds) - 2, 0)))
-        if len(self.speeds) == 1:
+        speeds = self._speed_list
+        v = min(max(airspeed_m_s, speeds[0]), speeds[-1]) if math.isfinite(airspeed_m_s) else speeds[0]
+        if len(speeds) == 1:
             pairs = [(0, 1.0)]
         else:
-            a = (v - self.speeds[k]) / (self.speeds[k + 1] - self.speeds[k])
+            k = min(max(bisect_left(speeds, v) - 1, 0), len(speeds) - 2)
+            a = (v - speeds[k]) / (speeds[k + 1] - speeds[k])
             pairs = [(k, 1.0 - a), (k + 1, a)]
         u = np.zeros(4)
         sp = [False] * 4
         sn = [False] * 4
+        finite = math.isfinite(wing_angle_rad) and math.isfinite(omega_z_rad_s)
         for i, wgt in pairs:
             alloc = self.allocators[i]
-            if len(self.throttles) > 1:
-                alloc.table = self._at_throttle(i, self.last_throttle)
-            u += wgt * alloc.update(demand, wing_angle_rad, omega_z_rad_s)
+            affine = self._affine(i, wing_angle_rad, omega_z_rad_s) if finite else None
+            u += wgt * alloc.update(demand, wing_angle_rad, omega_z_rad_s, affine)
             if wgt > 0.0:
-                sp = [s or b for s, b in zip(sp, alloc.status.saturated_pos)]
-                sn = [s or b for s, b in zip(sn, alloc.status.saturated_neg)]
+                st = alloc.status
+                sp = [s or b for s, b in zip(sp, st.saturated_pos)]
+                sn = [s or b for s, b in zip(sn, st.saturated_neg)]
         self.saturated_pos = tuple(sp)  # type: ignore[assignment]
         self.saturated_neg = tuple(sn)  # type: ignore[assignment]
-        if np.all(np.isfinite(u[:2])):
-            self.last_throttle = float(0.5 * (u[0] + u[1]))
+        u0, u1 = float(u[0]), float(u[1])
+        if math.isfinite(u0) and math.isfinite(u1):
+            self.last_throttle = 0.5 * (u0 + u1)
         return u
 
 

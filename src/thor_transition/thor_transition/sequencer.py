@@ -250,6 +250,7 @@ class FtSequencer:
         self._ref_t = np.zeros(0)
         self._ref_q = np.zeros((0, 4))
         self._ref_w = np.zeros((0, 3))
+        self._cruise_sp: tuple[float, FtSetpoint] | None = None
 
     @classmethod
     def from_table_file(cls, p: VehicleParams, path: str | Path, config: SequencerConfig = SequencerConfig()) -> "FtSequencer":
@@ -387,11 +388,14 @@ class FtSequencer:
                           wing_angle_rad=self.p.actuators.cruise_wing_angle_rad, altitude_m=self._ft_start_altitude)
 
     def _cruise_setpoint(self) -> FtSetpoint:
+        # the same every tick of CRUISE for a target heading: made once (it was 10 % of a cruise tick)
         h = self.config.target_heading_rad
-        cmd = CruiseCommand(heading_rad=wrap_pi(h), heading_enu_rad=enu_yaw_from_paper_heading(h),
-                            attitude_wxyz=cruise_attitude(h))
-        return FtSetpoint(FtPhase.CRUISE, attitude_wxyz=cmd.attitude_wxyz, wing_angle_rad=self.p.actuators.cruise_wing_angle_rad,
-                          cruise=cmd)
+        if self._cruise_sp is None or self._cruise_sp[0] != h:
+            cmd = CruiseCommand(heading_rad=wrap_pi(h), heading_enu_rad=enu_yaw_from_paper_heading(h),
+                                attitude_wxyz=cruise_attitude(h))
+            self._cruise_sp = (h, FtSetpoint(FtPhase.CRUISE, attitude_wxyz=cmd.attitude_wxyz,
+                                             wing_angle_rad=self.p.actuators.cruise_wing_angle_rad, cruise=cmd))
+        return self._cruise_sp[1]
 
     def _safe(self, m: FtMeasurement) -> FtSetpoint:
         """Setpoint of the ABORT safe mode (module docstring), from the last good measurement."""
@@ -467,9 +471,9 @@ class FtSequencer:
     def _fresh(self, m: FtMeasurement) -> bool:
         if m.quaternion_wxyz is None or m.body_rates_rad_s is None or m.altitude_m is None:
             return False
-        vals = np.concatenate([np.asarray(m.quaternion_wxyz, dtype=float), np.asarray(m.body_rates_rad_s, dtype=float),
-                               [float(m.altitude_m)]])
-        if not np.all(np.isfinite(vals)) or np.linalg.norm(vals[:4]) < 0.5:
+        q = [float(v) for v in m.quaternion_wxyz]
+        vals = q + [float(v) for v in m.body_rates_rad_s] + [float(m.altitude_m)]
+        if not all(map(math.isfinite, vals)) or math.sqrt(sum(v * v for v in q)) < 0.5:
             return False
         for s in (m.attitude_stamp_s, m.rates_stamp_s, m.altitude_stamp_s):
             if s is None or m.t_s - s > self.config.sensor_timeout_s:
