@@ -393,20 +393,47 @@ def _bracket_list(grid: list[float], v: float) -> tuple[int, float]:
 
 
 def certified_full_rank(corners: list[np.ndarray], row_weights_sqrt: np.ndarray, rcond: float = 1e-6,
-                        margin: float = 10.0) -> bool:
-    """Whether every convex combination B of ``corners`` has, weighted (A = diag(w) B), its
-    smallest singular value above ``margin * rcond`` times its largest.
+                        margin: float = 10.0, depth: int = 3) -> bool:
+    """Whether every multilinear interpolation B of ``corners`` (2, 4 or 8 matrices, the
+    corners of a cell in index order: bit j of the index is the cell's axis j) has, weighted
+    (A = diag(w) B), its smallest singular value above ``margin * rcond`` times its largest.
 
-    Weyl's inequality: sigma_min(A) >= sigma_min(A_0) - max_c ||A_c - A_0||_2 and sigma_max(A)
-    <= max_c sigma_max(A_c). Where it holds, ``lstsq(A, ., rcond)`` truncates nothing, so it
-    equals the solution of the square system, which :class:`ControlAllocator` then solves by
-    LU (``np.linalg.solve``, a third of lstsq's cost).
+    Weyl's inequality on a box: A is a convex combination of the corner matrices A_c, so with
+    A_m their mean (the value at the box's centre) sigma_min(A) >= sigma_min(A_m) - max_c
+    ||A_c - A_m||_F, and sigma_max(A) <= max_c ||A_c||_F. Where that does not settle it the box
+    is halved along every axis (its sub-corners interpolated) down to ``depth`` times. Where it
+    holds, ``lstsq(A, ., rcond)`` truncates nothing and equals the square system's solution,
+    which :class:`ControlAllocator` then solves by LU (``np.linalg.solve``, a third of the cost).
     """
-    a = [row_weights_sqrt[:, None] * np.asarray(c, float) for c in corners]
-    s0 = np.linalg.svd(a[0], compute_uv=False)
-    spread = max(float(np.linalg.norm(c - a[0], 2)) for c in a)
-    smax = max(float(np.linalg.svd(c, compute_uv=False)[0]) for c in a)
-    return bool(s0[-1] - spread > margin * rcond * smax)
+    a = row_weights_sqrt[None, :, None] * np.asarray(corners, float)
+    k = int(round(math.log2(len(a))))
+    if len(a) != 2 ** k:
+        raise ValueError(f"corners: 2, 4 or 8 matrices, got {len(a)}")
+    thresh = margin * rcond * float(np.max(np.linalg.norm(a, axis=(1, 2))))
+    # index i = sum_j bit_j 2^j: numpy's C order has the last axis fastest, so reverse the axes
+    grid = np.transpose(a.reshape((2,) * k + (4, 4)), tuple(reversed(range(k))) + (k, k + 1))
+    return _certify_box(grid, k, thresh, depth)
+
+
+def _certify_box(grid: np.ndarray, k: int, thresh: float, depth: int) -> bool:
+    corners = grid.reshape(-1, 4, 4)
+    mid = corners.mean(axis=0)
+    smin = float(np.linalg.svd(mid, compute_uv=False)[-1])
+    spread = float(np.max(np.linalg.norm(corners - mid, axis=(1, 2))))
+    if smin - spread > thresh:
+        return True
+    if depth == 0 or smin <= thresh:
+        return False
+    fine = grid
+    for j in range(k):  # insert the midpoints along axis j: 2 -> 3 points
+        lo = np.take(fine, [0], axis=j)
+        hi = np.take(fine, [1], axis=j)
+        fine = np.concatenate([lo, 0.5 * (lo + hi), hi], axis=j)
+    for bits in range(2 ** k):
+        sl = tuple(slice((bits >> j) & 1, ((bits >> j) & 1) + 2) for j in range(k))
+        if not _certify_box(fine[sl], k, thresh, depth - 1):
+            return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -447,6 +474,11 @@ class ControlAllocator:
         self._hi_a = np.array(self._hi)
         self._sw = np.sqrt(np.array(self.weights.weights))
         self._certified: dict[Any, bool] = {}
+        # every cell now (a few ms a table), not at its first visit in flight
+        t = self.table
+        for ti in range(len(t.wing_angles_rad) - 1):
+            for oi in range(len(t.omegas_rad_s) - 1):
+                self.is_certified((ti, oi), lambda: t.corner_matrices((ti, oi)))
 
     def reset(self) -> None:
         self.status = AllocationStatus()
@@ -487,11 +519,16 @@ class ControlAllocator:
         lo, hi, sw = self._lo, self._hi, self._sw
         target = np.array(d) - c0
         u = [0.0, 0.0, 0.0, 0.0]
+        u_a = None
         free = [True, True, True, True]
         for n_pass in range(4):
             idx = [i for i in range(4) if free[i]]
             if n_pass == 0 and certified:
-                sol = np.linalg.solve(b, target).tolist()
+                sol_a = np.linalg.solve(b, target)
+                sol = sol_a.tolist()
+                if all(lo_i <= v <= hi_i for v, lo_i, hi_i in zip(sol, lo, hi)):
+                    u, u_a = sol, sol_a  # inside the limits: done in one pass
+                    break
             elif len(idx) == 4:
                 sol = np.linalg.lstsq(sw[:, None] * b, sw * target, rcond=1e-6)[0].tolist()
             else:
@@ -513,7 +550,9 @@ class ControlAllocator:
                 free[i] = False
             if not any(free):
                 break
-        achieved = (c0 + b @ np.array(u)).tolist()
+        if u_a is None:
+            u_a = np.array(u)
+        achieved = (c0 + b @ u_a).tolist()
         st.command = (u[0], u[1], u[2], u[3])
         st.achieved = (achieved[0], achieved[1], achieved[2], achieved[3])
         pos, neg = [False] * 4, [False] * 4
@@ -523,7 +562,7 @@ class ControlAllocator:
             pos[i], neg[i] = m > tol, m < -tol
         st.saturated_pos = (pos[0], pos[1], pos[2], pos[3])
         st.saturated_neg = (neg[0], neg[1], neg[2], neg[3])
-        return np.array(u)
+        return u_a
 
 
 # ---------------------------------------------------------------- the FT-a controller

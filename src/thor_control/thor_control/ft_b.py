@@ -130,6 +130,16 @@ class SpeedScheduledAllocation:
         self.last_throttle = 0.5
         self._speed_list = [float(v) for v in speeds]
         self._thr_list = [float(v) for v in thr]
+        # (speed, throttle, theta, omega, 20): every table's c0 | B, for one blend of a speed pair
+        self._stack = np.array([[t._stack_c0b for t in row] for row in self.tables])  # type: ignore[attr-defined]
+        # the throttle-blended cells too, at construction (the tables' own cells are done)
+        for alloc, row in zip(self.allocators, self.tables):
+            t0 = row[0]
+            for k in range(len(row) - 1):
+                for ti in range(len(t0.wing_angles_rad) - 1):
+                    for oi in range(len(t0.omegas_rad_s) - 1):
+                        alloc.is_certified((k, ti, oi), lambda: row[k].corner_matrices((ti, oi))
+                                           + row[k + 1].corner_matrices((ti, oi)))
 
     def _at_throttle(self, i: int, throttle: float) -> EffectivenessTable:
         """Speed ``i``'s effectiveness at ``throttle``: the two neighbouring tables' predictions
@@ -154,22 +164,25 @@ class SpeedScheduledAllocation:
         k = min(max(bisect_left(thr, v) - 1, 0), len(thr) - 2)
         return k, (v - thr[k]) / (thr[k + 1] - thr[k])
 
-    def _affine(self, i: int, wing_angle_rad: float, omega_z_rad_s: float) -> tuple[np.ndarray, np.ndarray, bool]:
-        """(c0, B, certified) of speed ``i`` at the last throttle: the wrench c0 + B u."""
-        row = self.tables[i]
-        alloc = self.allocators[i]
-        t0 = row[0]
+    def _affines(self, idx: list[int], wing_angle_rad: float, omega_z_rad_s: float
+                 ) -> list[tuple[np.ndarray, np.ndarray, bool]]:
+        """(c0, B, certified) of the speeds ``idx`` at the last throttle: the wrench c0 + B u,
+        blended over the throttle and bilinearly at the (wing angle, roll rate) cell, all the
+        speeds at once (the tables share their grids)."""
+        t0 = self.tables[0][0]
         ti, tf, oi, of = t0.cell(wing_angle_rad, omega_z_rad_s)
-        if len(row) == 1:
-            v = blend_cell(t0._stack_c0b, ti, tf, oi, of)  # type: ignore[attr-defined]
-            cert = alloc.is_certified((0, ti, oi), lambda: t0.corner_matrices((ti, oi)))
+        sub = self._stack[idx[0]:idx[-1] + 1, :, ti:ti + 2, oi:oi + 2]  # (n, n_throttle, 2, 2, 20)
+        if len(self._thr_list) == 1:
+            key: tuple[int, ...] = (ti, oi)
+            sub = sub[:, 0]
         else:
             k, a = self._throttle_bracket(self.last_throttle)
-            lo, hi = row[k], row[k + 1]
-            v = ((1.0 - a) * blend_cell(lo._stack_c0b, ti, tf, oi, of)  # type: ignore[attr-defined]
-                 + a * blend_cell(hi._stack_c0b, ti, tf, oi, of))  # type: ignore[attr-defined]
-            cert = alloc.is_certified((k, ti, oi), lambda: lo.corner_matrices((ti, oi)) + hi.corner_matrices((ti, oi)))
-        return v[:4], v[4:].reshape(4, 4), cert
+            key = (k, ti, oi)
+            sub = (1.0 - a) * sub[:, k] + a * sub[:, k + 1]
+        lo = sub[:, 0, 0] * (1 - of) + sub[:, 0, 1] * of
+        hi = sub[:, 1, 0] * (1 - of) + sub[:, 1, 1] * of
+        v = lo * (1 - tf) + hi * tf
+        return [(v[j, :4], v[j, 4:].reshape(4, 4), self.allocators[i]._certified[key]) for j, i in enumerate(idx)]
 
     def update(self, demand: np.ndarray, wing_angle_rad: float, omega_z_rad_s: float, airspeed_m_s: float,
                throttle: float | None = None) -> np.ndarray:
@@ -188,24 +201,25 @@ class SpeedScheduledAllocation:
             k = min(max(bisect_left(speeds, v) - 1, 0), len(speeds) - 2)
             a = (v - speeds[k]) / (speeds[k + 1] - speeds[k])
             pairs = [(k, 1.0 - a), (k + 1, a)]
-        u = np.zeros(4)
+        finite = math.isfinite(wing_angle_rad) and math.isfinite(omega_z_rad_s)
+        affines = (self._affines([i for i, _ in pairs], wing_angle_rad, omega_z_rad_s) if finite
+                   else [None] * len(pairs))
+        u = [0.0, 0.0, 0.0, 0.0]
         sp = [False] * 4
         sn = [False] * 4
-        finite = math.isfinite(wing_angle_rad) and math.isfinite(omega_z_rad_s)
-        for i, wgt in pairs:
+        for (i, wgt), affine in zip(pairs, affines):
             alloc = self.allocators[i]
-            affine = self._affine(i, wing_angle_rad, omega_z_rad_s) if finite else None
-            u += wgt * alloc.update(demand, wing_angle_rad, omega_z_rad_s, affine)
+            ui = alloc.update(demand, wing_angle_rad, omega_z_rad_s, affine).tolist()
+            u = [u[j] + wgt * ui[j] for j in range(4)]
             if wgt > 0.0:
                 st = alloc.status
                 sp = [s or b for s, b in zip(sp, st.saturated_pos)]
                 sn = [s or b for s, b in zip(sn, st.saturated_neg)]
         self.saturated_pos = tuple(sp)  # type: ignore[assignment]
         self.saturated_neg = tuple(sn)  # type: ignore[assignment]
-        u0, u1 = float(u[0]), float(u[1])
-        if math.isfinite(u0) and math.isfinite(u1):
-            self.last_throttle = 0.5 * (u0 + u1)
-        return u
+        if math.isfinite(u[0]) and math.isfinite(u[1]):
+            self.last_throttle = 0.5 * (u[0] + u[1])
+        return np.array(u)
 
 
 class FtBRateFollower:
