@@ -142,6 +142,105 @@ class CruiseConfig:
     #: Ramp of the airspeed setpoint, m/s^2, down from the speed at the first update (if above)
     #: to ``airspeed_sp_m_s``; None: the setpoint at once (the orbit's law).
     airspeed_ramp_m_s2: float | None = None
+    #: Level-flight trim past the stall, (airspeeds m/s, body angle of attack rad, thrust N),
+    #: from the model (:func:`post_stall_trim`): the pitch trim and the thrust feed-forward are
+    #: then looked up at the measured speed instead of ``pitch_trim_rad`` and m g sin(pitch).
+    #: None: the fixed trim (the orbit's law).
+    trim_schedule: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None = None
+    #: Keep the wing past its stall: the pitch is held at or above the flight-path angle plus
+    #: the body angle of attack at which the wing's local angle (Eqs. 30-31, the slipstream of
+    #: the thrust demanded) is the section's stall angle plus this margin (a local angle, rad),
+    #: and the thrust below the one whose slipstream would bring the local angle of the angle
+    #: of attack flown under that (a slipstream re-attaches the flow), at speeds of
+    #: the trim schedule (below its first speed there is no level flight past the stall, and
+    #: the slipstream keeps the flow attached). None: no floor.
+    stall_floor_margin_rad: float | None = None
+    #: Thrust per metre below the altitude setpoint, N/m, and per m/s of climb rate, N s/m (the
+    #: total-energy share of the thrust: past the stall the craft flies on the back of its
+    #: power curve, where pitch alone cannot hold the height; at the stall floor it has none).
+    #: 0, 0: the orbit's law (thrust for the speed alone).
+    k_height_thrust_n_per_m: float = 0.0
+    k_climb_thrust_n_s_per_m: float = 0.0
+
+
+#: Local angle of attack (rad) at which the NACA 0012 section of the wing model stalls (its
+#: lift peaks at 9 deg and drops to a sixth by 10 deg: thor_dynamics.section, the table data).
+SECTION_STALL_RAD = math.radians(9.5)
+
+
+def body_alpha_at_local(p: VehicleParams, local_alpha_rad: float, airspeed_m_s: float, thrust_n: float) -> float:
+    """Body angle of attack (rad, air along body z) at which the wings' local angle is ``local_alpha``.
+
+    Eqs. (30)-(31): v_sum^2 = (V cos a)^2 + 2 F_prop / (rho A_prop) with F_prop = thrust / 2
+    per motor, tan(local) = V sin a / v_sum, so sin^2 a = k^2 (V^2 + c) / (V^2 (1 + k^2)),
+    k = tan(local), c = thrust / (rho A_prop). The slipstream makes it grow with the thrust.
+    """
+    a_prop = math.pi * (0.5 * p.geometry.propeller_diameter_m) ** 2
+    c = max(thrust_n, 0.0) / (p.environment.air_density_kg_m3 * a_prop)
+    v2 = max(airspeed_m_s, 0.5) ** 2
+    k = math.tan(local_alpha_rad)
+    return math.asin(min(1.0, math.sqrt(k * k * (v2 + c) / (v2 * (1.0 + k * k)))))
+
+
+def thrust_at_local(p: VehicleParams, local_alpha_rad: float, airspeed_m_s: float, body_alpha_rad: float) -> float:
+    """Total thrust (N) whose slipstream puts the wings' local angle at ``local_alpha`` for the
+    body angle ``body_alpha`` (the inverse of :func:`body_alpha_at_local`): more thrust than
+    this at that angle re-attaches the flow. 0 when the angle is below it even without thrust."""
+    a_prop = math.pi * (0.5 * p.geometry.propeller_diameter_m) ** 2
+    v2 = max(airspeed_m_s, 0.5) ** 2
+    k = math.tan(local_alpha_rad)
+    s2 = math.sin(max(body_alpha_rad, 0.0)) ** 2
+    c = v2 * (1.0 + k * k) * s2 / (k * k) - v2
+    return max(c, 0.0) * p.environment.air_density_kg_m3 * a_prop
+
+
+def post_stall_trim(p: VehicleParams, airspeeds_m_s: Any = (6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0)
+                    ) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """Level, straight flight past the stall at each airspeed, from the model's own wrench
+    (:func:`thor_dynamics.model.wrench`): (airspeeds m/s, body angle of attack rad, total thrust N)
+    at which the forces along and across the flight path balance (flaps at 0, both throttles equal).
+
+    The wing model has two level-flight branches at 8 m/s: attached flow (angle ~0.12 rad), where
+    the thrust floor the flaps need exceeds the drag (the craft accelerates to ~12 m/s), and past
+    the stall (~0.57 rad, thrust about the weight), where the cruise law flies (docs/control.md).
+    """
+    key = (p.digest(), tuple(float(v) for v in airspeeds_m_s))
+    if key in _TRIM_CACHE:
+        return _TRIM_CACHE[key]
+    from scipy.optimize import fsolve
+
+    from thor_dynamics.model import motor_thrust, rotation_matrix, wrench
+
+    m, g = p.rigid_body.mass_kg, p.environment.gravity_m_s2
+    wing = p.actuators.cruise_wing_angle_rad
+
+    def residual(v: float, a: float, u: float) -> np.ndarray:
+        x = initial_state(p, position=(0.0, 0.0, 8.0))
+        x[3:6] = [v, 0.0, 0.0]
+        x[6:10] = cruise_attitude(0.0, a, 0.0)
+        x[10:13] = 0.0
+        x[13:15] = wing
+        w = wrench(list(x), [u, u, 0.0, 0.0, wing, wing], p)
+        f = np.array(rotation_matrix(x[6:10]), float) @ np.array([float(c) for c in w.force_body])
+        return np.array([f[0], f[2] - m * g])
+
+    speeds, alphas, thrusts = [], [], []
+    guess = np.array([0.75, 0.4])
+    for v in airspeeds_m_s:
+        sol, _, ier, _ = fsolve(lambda z: residual(float(v), z[0], z[1]), guess, full_output=True)
+        stall = body_alpha_at_local(p, SECTION_STALL_RAD, float(v), 2.0 * float(motor_thrust(sol[1], v, p, True)))
+        if ier != 1 or not (0.0 < sol[1] <= 1.0) or sol[0] <= stall:
+            raise ValueError(f"post_stall_trim: no level flight past the stall at {v} m/s (got angle {sol[0]:.3f} "
+                             f"rad, throttle {sol[1]:.3f}, stall at {stall:.3f} rad)")
+        speeds.append(float(v))
+        alphas.append(float(sol[0]))
+        thrusts.append(2.0 * float(motor_thrust(float(sol[1]), float(v) * math.cos(float(sol[0])), p, True)))
+        guess = sol
+    _TRIM_CACHE[key] = (tuple(speeds), tuple(alphas), tuple(thrusts))
+    return _TRIM_CACHE[key]
+
+
+_TRIM_CACHE: dict[Any, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = {}
 
 
 def cruise_effectiveness_table(p: VehicleParams, airspeed_m_s: float) -> EffectivenessTable:
@@ -160,6 +259,7 @@ class CruiseStatus:
     bank_sp_rad: float = 0.0
     pitch_sp_rad: float = 0.0
     thrust_n: float = 0.0
+    stall_floor_rad: float = 0.0
 
 
 class CruiseController:
@@ -198,6 +298,7 @@ class CruiseController:
         self._v_sp: float | None = None
         self._wing = wing
         self._inertia = np.array(p.rigid_body.inertia_kg_m2, float).tolist()
+        self._thrust_prev = p.rigid_body.mass_kg * p.environment.gravity_m_s2 * math.sin(self.config.pitch_trim_rad)
 
     def prime(self, position_m: Any, velocity_world_m_s: Any, pose_stamp_ns: int, quaternion_wxyz: Any) -> None:
         """Start from another controller's estimates (the FT-b -> cruise hand-over).
@@ -259,11 +360,28 @@ class CruiseController:
             v_sp = self._v_sp
         # in a bank the wings' lift tilts away from the vertical: more pitch by 1/cos(bank) - 1
         trim = c.pitch_trim_rad
+        trim_thrust = None
+        if c.trim_schedule is not None:
+            sched_v, sched_a, sched_t = c.trim_schedule
+            trim = float(np.interp(speed, sched_v, sched_a))
+            trim_thrust = float(np.interp(speed, sched_v, sched_t))
         if c.speed_scaled_trim:
             trim *= min(max((c.airspeed_sp_m_s / max(speed, 1e-3)) ** 2, 0.5), 2.0)
         bank_comp = trim * (1.0 / math.cos(bank) - 1.0)
         pitch_raw = trim + bank_comp + c.k_overspeed_pitch_rad_s_per_m * max(0.0, speed - v_sp) + c.k_alt_rad_per_m * e_h + c.ki_alt_rad_per_m_s * self._i_alt - c.k_climb_rad_s_per_m * vz
-        pitch = min(max(pitch_raw, c.min_pitch_rad), c.max_pitch_rad)
+        lo_pitch = c.min_pitch_rad
+        floor_active = (c.stall_floor_margin_rad is not None and c.trim_schedule is not None
+                        and speed >= c.trim_schedule[0][0])
+        gamma = 0.0
+        if floor_active:
+            assert c.stall_floor_margin_rad is not None
+            # past the stall, always: the flight-path angle plus the stall angle of the
+            # slipstreamed wing (Eqs. 30-31) at the thrust demanded last, plus a margin
+            gamma = math.atan2(vz, max(math.hypot(vx, vy), 1e-3))
+            stall = body_alpha_at_local(p, SECTION_STALL_RAD + c.stall_floor_margin_rad, speed, self._thrust_prev)
+            lo_pitch = max(lo_pitch, gamma + stall)
+            st.stall_floor_rad = lo_pitch
+        pitch = min(max(pitch_raw, lo_pitch), c.max_pitch_rad)
         if pitch == pitch_raw:
             self._i_alt += e_h * dt
             if c.ki_alt_rad_per_m_s > 0:
@@ -276,9 +394,18 @@ class CruiseController:
         ii = self._inertia
         torque = [ii[r][0] * acc[0] + ii[r][1] * acc[1] + ii[r][2] * acc[2] for r in range(3)]
         e_v = v_sp - speed
-        thrust = p.rigid_body.mass_kg * g * math.sin(pitch) + c.k_speed_n_s_per_m * e_v + c.ki_speed_n_per_m * self._i_speed
+        ff = p.rigid_body.mass_kg * g * math.sin(pitch) if trim_thrust is None else trim_thrust
+        thrust = (ff + c.k_speed_n_s_per_m * e_v + c.ki_speed_n_per_m * self._i_speed
+                  + c.k_height_thrust_n_per_m * e_h - c.k_climb_thrust_n_s_per_m * vz)
+        if floor_active:
+            # nor a slipstream that re-attaches the flow at the angle of attack flown now
+            nose = _qrot(q, (0.0, 0.0, 1.0))
+            alpha = math.asin(max(-1.0, min(1.0, nose[2]))) - gamma
+            thrust = min(thrust, max(thrust_at_local(p, SECTION_STALL_RAD + c.stall_floor_margin_rad, speed, alpha),
+                                     c.min_thrust_n))
         clamped = thrust < c.min_thrust_n
         thrust = max(thrust, c.min_thrust_n)
+        self._thrust_prev = thrust
         if not (al.saturated_pos[0] and e_v > 0) and not ((al.saturated_neg[0] or clamped) and e_v < 0):
             self._i_speed += e_v * dt
         if self.scheduled is None:

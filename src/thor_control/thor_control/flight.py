@@ -31,7 +31,9 @@ from thor_transition.attitude import angle_between, nearest_upright
 from thor_transition.sequencer import FtFlightController, FtPhase, FtSequencer, FtSetpoint, SequencerConfig
 from thor_transition.tables import FtTable, default_table_path
 
-from .cruise import CruiseConfig, CruiseController, cruise_attitude, cruise_effectiveness_table
+from .cruise import (SECTION_STALL_RAD, CruiseConfig, CruiseController, body_alpha_at_local, cruise_attitude,
+                     cruise_effectiveness_table, post_stall_trim, thrust_at_local)
+from .ft_a import quat_rotate
 from .ft_a import EffectivenessTable, FtAController
 from .ft_b import FtBConfig, FtBRateFollower, SpeedScheduledAllocation
 from .hover import HoverController, default_hover_config
@@ -69,6 +71,24 @@ class CruisePlan:
     capture_attitude_rad: float = 0.15
     capture_max_s: float = 1.5
     course_rate_rad_s: float = 0.2
+    #: Attitude gain (1/s) and rate limits (rad/s) of the capture (None: the FT-b follower's):
+    #: past ~10 m/s the flight path turns up with the attached wing's lift at ~3 rad/s, and the
+    #: nose must outrun it to stall the wing (docs/control.md, "Cruise hand-over").
+    capture_k_attitude_per_s: tuple[float, float, float] | None = (10.0, 4.0, 4.0)
+    capture_max_rate_rad_s: tuple[float, float, float] | None = (6.0, 6.0, 6.0)
+    #: FT-b ends nose up by this much from the paper's level q_f (the sequencer's
+    #: ``handover_pitch_rad``): the cruise trim pitch, so that the wing is never put back into
+    #: attached flow between FT-b and cruise (docs/control.md, "Cruise hand-over").
+    handover_pitch_rad: float = 0.0
+    #: Look the cruise trim (angle of attack past the stall, thrust) up at the measured speed
+    #: from the model's level-flight trim (:func:`~thor_control.cruise.post_stall_trim`) in the
+    #: capture and the cruise law, instead of the fixed 0.55 rad and m g sin(pitch).
+    post_stall_trim: bool = True
+    #: The cruise law's stall floor margin (``CruiseConfig.stall_floor_margin_rad``), rad; None: off.
+    stall_floor_margin_rad: float | None = 0.026
+    #: The cruise law's total-energy thrust gains (``CruiseConfig.k_height_thrust_n_per_m``,
+    #: ``k_climb_thrust_n_s_per_m``), N/m and N s/m.
+    height_thrust_gains: tuple[float, float] = (2.0, 2.0)
     #: Tuned on the FT-b hand-over (docs/control.md): 2.5x the climb damping and 2.5x the speed
     #: gain of the orbit's defaults (with the defaults the craft, leaving FT-b nose-level at
     #: 7-12 m/s, swung 5-10 m in height: a phugoid); the speed setpoint ramped down at 1 m/s^2
@@ -81,7 +101,22 @@ class CruisePlan:
 def legacy_cruise_plan(**overrides: Any) -> CruisePlan:
     """The cruise plan of commit 62b8217 (before issue 14): the one the recorded controller
     trace of ``test_control_speed.py`` was flown with."""
-    return replace(CruisePlan(), **overrides)
+    return replace(CruisePlan(handover_pitch_rad=0.0, post_stall_trim=False, stall_floor_margin_rad=None,
+                              height_thrust_gains=(0.0, 0.0), capture_k_attitude_per_s=None,
+                              capture_max_rate_rad_s=None), **overrides)
+
+
+def resolve_plan(p: VehicleParams, plan: CruisePlan) -> CruisePlan:
+    """The plan with the model-derived parts of its cruise gains filled in (the trim schedule)."""
+    g = plan.gains
+    if plan.post_stall_trim and g.trim_schedule is None:
+        g = replace(g, trim_schedule=post_stall_trim(p))
+    if plan.stall_floor_margin_rad is not None and g.stall_floor_margin_rad is None:
+        g = replace(g, stall_floor_margin_rad=plan.stall_floor_margin_rad)
+    if plan.height_thrust_gains != (g.k_height_thrust_n_per_m, g.k_climb_thrust_n_s_per_m):
+        g = replace(g, k_height_thrust_n_per_m=plan.height_thrust_gains[0],
+                    k_climb_thrust_n_s_per_m=plan.height_thrust_gains[1])
+    return plan if g is plan.gains else replace(plan, gains=g)
 
 
 class _Hover:
@@ -106,6 +141,59 @@ class _FtA:
             if sp.altitude_m is not None:
                 self.ft_a._height_sp = float(sp.altitude_m)
         return self.ft_a.update(t, sensors, dt_s)
+
+
+class _SpinUp:
+    """BT_SPIN (the back transition's spin-up; docs/control.md, "Back transition"): a fresh
+    :class:`HoverController` holding the position where BT_SPIN began at the altitude of the
+    back transition's start. Its omega_z PI (Eq. 22) saturates both motors while its collective
+    brings the wings from pi/2 back to the hover angle at the servo rate, and the chord-wise
+    thrust spins the craft up; while the wings still point that thrust upward (sin(theta) of
+    it lifts the craft) the throttle is capped at what holds the altitude (an altitude PD on
+    the vertical thrust less the wings' lift, taken as the weight times (omega_z / target)^2),
+    and the PI's integral is set back to the capped throttle (no wind-up). Without the cap the
+    abort's re-spin climbed 6 m (docs/control.md, "Re-spin").
+    """
+
+    def __init__(self, flight: "TransitionFlight") -> None:
+        self.flight = flight
+        self.hover: HoverController | None = None
+        self._wing = flight.p.actuators.cruise_wing_angle_rad
+        self._z_sp = 0.0
+        self.capped_ticks = 0
+
+    def update(self, t: float, sensors: Any, sp: FtSetpoint, dt_s: float) -> np.ndarray:
+        p = self.flight.p
+        fb = self.flight.ft_b
+        pos = fb.position_world_m
+        pos = np.zeros(3) if pos is None else pos
+        if self.hover is None:
+            self._z_sp = float(pos[2]) if sp.altitude_m is None else float(sp.altitude_m)
+            h = max(self._z_sp, p.geometry.rest_height_m)
+            self.hover = HoverController(p, default_hover_config(p, (float(pos[0]), float(pos[1]), h)),
+                                         trim_throttle(p, p.control.omega_z_target_rad_s, h))
+        u = np.asarray(self.hover.update(t, sensors, dt_s), dtype=float)
+        a = p.actuators
+        dt = min(max(dt_s, 1e-4), 0.05) if math.isfinite(dt_s) else 0.004
+        rate = min(max((float(u[4]) - self._wing) / a.wing_time_constant_s, -a.wing_rate_limit_rad_s),
+                   a.wing_rate_limit_rad_s)
+        self._wing += rate * dt  # the servo's position (the simulator's first order + rate limit)
+        imu = sensors.imu
+        wz = 0.0 if imu is None else float(imu.gyro_rad_s[2])
+        m, g = p.rigid_body.mass_kg, p.environment.gravity_m_s2
+        vz = float(fb.velocity_world_m_s[2])
+        lift = m * g * min(1.0, (wz / p.control.omega_z_target_rad_s) ** 2)
+        need = m * (g + 2.0 * (self._z_sp - float(pos[2])) - 2.0 * vz) - lift
+        per_motor = max(need, 0.0) / (2.0 * max(math.sin(self._wing), 0.2))
+        mot = p.motor
+        u_cap = min(max((per_motor - mot.thrust_offset_static_n) / mot.thrust_gain_static_n, 0.0), 1.0)
+        mean = 0.5 * (float(u[0]) + float(u[1]))
+        if mean > u_cap:
+            self.capped_ticks += 1
+            d = 0.5 * (float(u[1]) - float(u[0]))
+            u[0], u[1] = u_cap - d, u_cap + d
+            self.hover.yaw.reset(u_cap)
+        return u
 
 
 class _Late:
@@ -149,12 +237,16 @@ class TransitionFlight(FtFlightController):
         self._hover = _Hover(hover)
         self._ft_a = _FtA(ft_a, self._hover)
         late = _Late(self)
+        self._spin = _SpinUp(self)
         super().__init__(sequencer, {FtPhase.HOVER: self._hover, FtPhase.FT_A: self._ft_a,
-                                     FtPhase.FT_B: late, FtPhase.CRUISE: late, FtPhase.ABORT: late})
+                                     FtPhase.FT_B: late, FtPhase.CRUISE: late, FtPhase.ABORT: late,
+                                     FtPhase.BT_FLARE: late, FtPhase.BT_SPIN: self._spin})
 
     def update(self, t: float, sensors: Any, dt_s: float) -> np.ndarray:
         """As :meth:`FtFlightController.update`; the FT-b follower sees every pose (estimates stay warm)."""
         self.ft_b.observe(sensors)
+        if self._spin.hover is not None and self._hover.hover is not self._spin.hover:
+            self._hover.hover = self._spin.hover  # the hover after a back transition: the spin-up's
         return super().update(t, sensors, dt_s)
 
     def _follow(self, t: float, sensors: Any, sp: FtSetpoint, dt_s: float) -> np.ndarray:
@@ -207,13 +299,29 @@ class TransitionFlight(FtFlightController):
             v = self.ft_b.velocity_world_m_s
             track = (math.atan2(float(v[1]), float(v[0])) if math.hypot(float(v[0]), float(v[1])) > 1.0
                      else float(sp.cruise.heading_enu_rad))
-            q_trim = cruise_attitude(track, g.pitch_trim_rad, 0.0)
+            pitch_c = g.pitch_trim_rad
+            thrust = self.p.rigid_body.mass_kg * self.p.environment.gravity_m_s2 * math.sin(g.pitch_trim_rad)
+            if g.trim_schedule is not None:
+                speed = float(np.linalg.norm(v))
+                pitch_c = float(np.interp(speed, g.trim_schedule[0], g.trim_schedule[1]))
+                thrust = float(np.interp(speed, g.trim_schedule[0], g.trim_schedule[2]))
+            q_trim = cruise_attitude(track, pitch_c, 0.0)
             q = self.ft_b.quaternion_wxyz
             near = q is not None and angle_between(q, q_trim) < plan.capture_attitude_rad
+            if g.trim_schedule is not None and q is not None and speed >= 0.5 * g.trim_schedule[0][0]:
+                # while the wing is still in attached flow (FT-b ends nose level), the thrust at
+                # the floor the flaps need: the slipstream of the trim thrust raises both the
+                # stall angle and the attached lift (Eqs. 30-31), and pitching up through it at
+                # 6-13 m/s threw the craft up at 2-3 m/s
+                nose = quat_rotate(q, np.array([0.0, 0.0, 1.0]))
+                alpha = math.asin(max(-1.0, min(1.0, float(nose[2])))) - math.atan2(float(v[2]), math.hypot(float(v[0]), float(v[1])))
+                margin = g.stall_floor_margin_rad or 0.0
+                thrust = min(thrust, max(thrust_at_local(self.p, SECTION_STALL_RAD + margin, speed, alpha), g.min_thrust_n))
             if float(np.linalg.norm(w)) > plan.capture_rate_rad_s or not near:
                 # the trim thrust, not less: the flaps that pitch the nose up sit in the slipstream
-                thrust = self.p.rigid_body.mass_kg * self.p.environment.gravity_m_s2 * math.sin(g.pitch_trim_rad)
-                return self.ft_b.update(t, sensors, q_trim, None, dt_s, sp.wing_angle_rad, None, thrust_n=thrust)
+                return self.ft_b.update(t, sensors, q_trim, None, dt_s, sp.wing_angle_rad, None, thrust_n=thrust,
+                                        k_attitude_per_s=plan.capture_k_attitude_per_s,
+                                        max_rate_rad_s=plan.capture_max_rate_rad_s)
         if self.cruise is None:
             assert sp.cruise is not None
             alt = plan.altitude_m
@@ -281,8 +389,9 @@ def build_transition_flight(p: VehicleParams, x0: np.ndarray, target_heading_rad
     from thor_dynamics.model import ModelOptions
 
     opts = ModelOptions() if opts is None else opts
-    scfg = SequencerConfig(target_heading_rad=target_heading_rad) if sequencer_config is None \
-        else replace(sequencer_config, target_heading_rad=target_heading_rad)
+    plan = resolve_plan(p, plan)
+    scfg = replace(SequencerConfig() if sequencer_config is None else sequencer_config,
+                   target_heading_rad=target_heading_rad, handover_pitch_rad=plan.handover_pitch_rad)
     if table is not None:
         seq = FtSequencer(p, table, scfg)
     else:

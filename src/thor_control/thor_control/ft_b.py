@@ -316,10 +316,12 @@ class FtBRateFollower:
 
     def update(self, t: float, sensors: Any, q_ref: Any, rate_ff: Any, dt_s: float,
                wing_angle_rad: float, altitude_sp_m: float | None = None,
-               thrust_n: float | None = None) -> np.ndarray:
+               thrust_n: float | None = None, k_attitude_per_s: tuple[float, float, float] | None = None,
+               max_rate_rad_s: tuple[float, float, float] | None = None) -> np.ndarray:
         """Command (6,) in ACTUATOR_NAMES order for [t, t + dt_s).
 
-        ``thrust_n``: thrust demand along body z (N) instead of the altitude law.
+        ``thrust_n``: thrust demand along body z (N) instead of the altitude law;
+        ``k_attitude_per_s``, ``max_rate_rad_s``: instead of the config's (the cruise capture).
         """
         c, st, p = self.config, self.status, self.p
         dt = min(max(dt_s, 1e-4), 0.05) if math.isfinite(dt_s) else 0.004
@@ -336,8 +338,9 @@ class FtBRateFollower:
         if q_ref is not None:
             qe = quat_canonical(quat_mul(quat_conj(q), np.asarray(q_ref, dtype=float)))
             err = 2.0 * qe[1:]
-        lim = np.array(c.max_rate_rad_s)
-        rate_sp = np.clip(ff + np.array(c.k_attitude_per_s) * err, -lim, lim)
+        lim = np.array(c.max_rate_rad_s if max_rate_rad_s is None else max_rate_rad_s)
+        kat = c.k_attitude_per_s if k_attitude_per_s is None else k_attitude_per_s
+        rate_sp = np.clip(ff + np.array(kat) * err, -lim, lim)
         al = self.allocation
         acc = self.rates.update(gyro, rate_sp, dt, al.saturated_pos[1:], al.saturated_neg[1:])
         # Eq. (3) solved for the torque, with the propellers' precession torque -omega x h of

@@ -22,8 +22,10 @@ is random too. All draws come from one ``np.random.Generator(seed)``.
 
 Reported per case: initial yaw, target heading, yaw_init, the phase times (FT-a length,
 FT-b length against the table's t_f), the altitude lost in the transition (altitude at the
-start of FT-a minus the lowest altitude until CRUISE), the lowest altitude later, and why a
-case failed.
+start of FT-a minus the lowest altitude until CRUISE), the lowest altitude over the whole
+flight after the start of FT-a and how far that is below the FT-a altitude (``sink``), the
+largest distance from the FT-a altitude after the hand-over to cruise (``dev``, the
+sequencer's CRUISE onwards: issue 14 asks for <= 0.5 m), and why a case failed.
 
 ``python -m thor_transition.campaign --n 64 --seed 0 --out DIR`` prints the table and the
 success rate, writes ``campaign.json`` and, for the first case, ``fig22_attitude.png``
@@ -92,6 +94,8 @@ class CaseResult:
     altitude_at_ft_m: float | None = None
     altitude_lost_ft_m: float | None = None
     min_altitude_after_ft_m: float | None = None
+    sink_below_ft_m: float | None = None
+    handover_deviation_m: float | None = None
     window_speed_m_s: tuple[float, float] | None = None
     window_altitude_error_m: float | None = None
     window_course_error_rad: float | None = None
@@ -208,16 +212,12 @@ def fly_case(p: VehicleParams, index: int, initial_yaw_rad: float, target_headin
     t = gt.t
     if "FT_A" in times:
         res.t_ft_a_s = times["FT_A"]
-        i_a = int(np.searchsorted(t, times["FT_A"]))
-        res.altitude_at_ft_m = float(gt.position[i_a, 2])
-        res.min_altitude_after_ft_m = float(np.min(gt.position[i_a:, 2]))
         if "FT_B" in times:
             res.ft_a_duration_s = times["FT_B"] - times["FT_A"]
         if "CRUISE" in times:
-            i_c = int(np.searchsorted(t, times["CRUISE"]))
-            res.altitude_lost_ft_m = res.altitude_at_ft_m - float(np.min(gt.position[i_a:i_c + 1, 2]))
             res.ft_b_duration_s = times["CRUISE"] - times["FT_B"]
             res.cruise_held_s = float(summary.duration_s - times["CRUISE"])
+        altitude_figures(res, t, gt.position[:, 2], times)
     res.success, res.reason = _judge(res, gt, summary, c)
     log = None
     if keep_log:
@@ -225,6 +225,21 @@ def fly_case(p: VehicleParams, index: int, initial_yaw_rad: float, target_headin
                "ctl_t": np.array(logged.t), "ctl_phase": list(logged.phase), "rate_sp": np.array(logged.rate_sp),
                "att_sp": np.array(logged.att_sp)}
     return res, log
+
+
+def altitude_figures(res: CaseResult, t: np.ndarray, z: np.ndarray, times: dict[str, float]) -> None:
+    """Fill the altitude figures of ``res`` from the true height ``z`` (m) at ``t`` (s) and the
+    phase start times: the FT-a altitude, the lowest altitude over the whole flight after the
+    start of FT-a and the sink below the FT-a altitude, the altitude lost until CRUISE, and
+    the largest distance from the FT-a altitude after the hand-over (CRUISE onwards)."""
+    i_a = int(np.searchsorted(t, times["FT_A"]))
+    res.altitude_at_ft_m = float(z[i_a])
+    res.min_altitude_after_ft_m = float(np.min(z[i_a:]))
+    res.sink_below_ft_m = res.altitude_at_ft_m - res.min_altitude_after_ft_m
+    if "CRUISE" in times:
+        i_c = int(np.searchsorted(t, times["CRUISE"]))
+        res.altitude_lost_ft_m = res.altitude_at_ft_m - float(np.min(z[i_a:i_c + 1]))
+        res.handover_deviation_m = float(np.max(np.abs(z[i_c:] - res.altitude_at_ft_m)))
 
 
 def _judge(res: CaseResult, gt: Any, summary: Any, c: CampaignConfig) -> tuple[bool, str]:
@@ -299,6 +314,23 @@ def run_campaign(p: VehicleParams, n: int, seed: int, out_dir: str | Path, confi
                                                    "success_rate": success_rate(results),
                                                    "cases": [asdict(r) for r in results]}, indent=1))
     return results
+
+
+def altitude_summary(results: Sequence[CaseResult], bound_m: float = 0.5) -> list[str]:
+    """Lines on the altitude over the whole flight: lowest altitude (after the start of FT-a)
+    and sink below the FT-a altitude, and the largest distance from it after the hand-over."""
+    out = []
+    low = [r.min_altitude_after_ft_m for r in results if r.min_altitude_after_ft_m is not None]
+    sink = [r.sink_below_ft_m for r in results if r.sink_below_ft_m is not None]
+    if low:
+        out.append(f"lowest altitude over the whole flight (after the start of FT-a): {min(low):.2f} m; sink below "
+                   f"the FT-a altitude: mean {np.mean(sink):.2f} m, max {np.max(sink):.2f} m")
+    dev = [r.handover_deviation_m for r in results if r.handover_deviation_m is not None]
+    if dev:
+        within = sum(d <= bound_m for d in dev)
+        out.append(f"after the hand-over to cruise, largest distance from the FT-a altitude: mean {np.mean(dev):.2f} m, "
+                   f"max {np.max(dev):.2f} m; within {bound_m} m: {within}/{len(dev)}")
+    return out
 
 
 def success_rate(results: Sequence[CaseResult]) -> float:
@@ -399,7 +431,7 @@ def plot_fig23(log: dict[str, Any], png: str | Path, res: CaseResult) -> Path:
 # ------------------------------------------------------------------ CLI
 
 _HEADER = (f"{'case':>4} {'yaw0':>6} {'target':>6} {'yaw_init':>8} {'FT-a s':>6} {'FT-b s':>6} {'t_f s':>5} "
-           f"{'lost m':>6} {'min z':>6} {'speed m/s':>11} {'ok':>3}  reason")
+           f"{'lost m':>6} {'min z':>6} {'sink m':>6} {'dev m':>5} {'speed m/s':>11} {'ok':>3}  reason")
 
 
 def _row(r: CaseResult) -> str:
@@ -409,7 +441,8 @@ def _row(r: CaseResult) -> str:
     spd = "-" if r.window_speed_m_s is None else f"{r.window_speed_m_s[0]:.1f}-{r.window_speed_m_s[1]:.1f}"
     return (f"{r.index:>4} {r.initial_yaw_rad:>+6.2f} {r.target_heading_rad:>+6.2f} {f(r.yaw_init_rad, '+8.3f'):>8} "
             f"{f(r.ft_a_duration_s, '6.2f'):>6} {f(r.ft_b_duration_s, '6.2f'):>6} {f(r.t_f_s, '5.2f'):>5} "
-            f"{f(r.altitude_lost_ft_m, '6.2f'):>6} {f(r.min_altitude_after_ft_m, '6.2f'):>6} {spd:>11} "
+            f"{f(r.altitude_lost_ft_m, '6.2f'):>6} {f(r.min_altitude_after_ft_m, '6.2f'):>6} "
+            f"{f(r.sink_below_ft_m, '6.2f'):>6} {f(r.handover_deviation_m, '5.2f'):>5} {spd:>11} "
             f"{'yes' if r.success else 'NO':>3}  {r.reason}")
 
 
@@ -471,6 +504,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if lost:
         print(f"altitude lost in the transition: mean {np.mean(lost):.2f} m, max {np.max(lost):.2f} m; "
               f"FT-a {np.min(fta):.2f}-{np.max(fta):.2f} s; FT-b {np.min(ftb):.2f}-{np.max(ftb):.2f} s")
+    for line in altitude_summary(results):
+        print(line)
     print(f"wrote {out / 'campaign.json'}" + ("" if a.no_figures else f", {out / 'fig22_attitude.png'}, {out / 'fig23_rates.png'}"))
     return 0
 

@@ -54,7 +54,8 @@ import numpy as np
 from thor_dynamics.params import VehicleParams
 
 from .attitude import (angle_between, cruise_attitude, enu_yaw_from_paper_heading, nearest_upright,
-                       paper_heading_of_upright, tilt_of, upright_from_paper_heading, wrap_pi)
+                       paper_heading_of_upright, quat_about_x, quat_conj, quat_mul, tilt_of, upright_from_paper_heading,
+                       wrap_pi)
 from .tables import FtTable, TableError
 
 
@@ -66,6 +67,8 @@ class FtPhase(str, Enum):
     FT_B = "FT_B"
     CRUISE = "CRUISE"
     ABORT = "ABORT"
+    BT_FLARE = "BT_FLARE"
+    BT_SPIN = "BT_SPIN"
 
 
 class AbortReason(str, Enum):
@@ -140,11 +143,33 @@ class SequencerConfig:
     abort_spin_rad_s: float = 3.0
     #: Samples of the FT-b reference prepared at the start of FT-b.
     reference_steps: int = 400
+    #: Nose-up pitch of the attitude FT-b ends on, rad, about body x from the paper's level
+    #: q_f (Eq. 41). 0 (the paper): level. The simulated wing cruises past its stall, nose up
+    #: by the cruise trim (~0.55 rad): a level end state put the wing in attached flow at 6-13
+    #: m/s, the capture then pitched it back through the stall, and the craft climbed 1-3 m and
+    #: fell 2-5 m (issue 14; docs/transition.md, "Hand-over"). The optimised reference is tilted
+    #: by pitch * smoothstep(t / t_f) about body x, its rates by the same rotation's kinematics.
+    handover_pitch_rad: float = 0.0
+    #: Back transition (BT_FLARE, BT_SPIN; module docstring): length of the flare's attitude
+    #: ramp from the cruise attitude to upright, s.
+    bt_flare_s: float = 1.5
+    #: BT aborts: attitude this far from the flare's reference, rad; this far below the altitude
+    #: at the start of the back transition, m; the flare not upright and still by bt_flare_s +
+    #: this, s; the spin not within bt_spin_tolerance of the hover omega_z after this, s.
+    bt_max_attitude_error_rad: float = 0.6
+    bt_max_altitude_loss_m: float = 2.0
+    bt_flare_timeout_margin_s: float = 3.0
+    bt_spin_timeout_s: float = 10.0
+    #: BT_SPIN ends (HOVER) once |omega_z - target| <= this fraction of the target and the tilt is
+    #: below upright_tilt_rad, both held for settle_s.
+    bt_spin_tolerance: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("min_hover_s", "stop_rate_rad_s", "upright_tilt_rad", "settle_s", "ft_a_timeout_s",
                      "ft_a_max_tilt_rad", "ft_b_max_attitude_error_rad", "end_attitude_error_rad",
-                     "ft_b_timeout_margin_s", "max_altitude_loss_m", "sensor_timeout_s", "abort_spin_rad_s"):
+                     "ft_b_timeout_margin_s", "max_altitude_loss_m", "sensor_timeout_s", "abort_spin_rad_s",
+                     "bt_flare_s", "bt_max_attitude_error_rad", "bt_max_altitude_loss_m", "bt_flare_timeout_margin_s",
+                     "bt_spin_timeout_s", "bt_spin_tolerance"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"SequencerConfig.{name} must be a positive number, got {v!r}")
@@ -152,6 +177,8 @@ class SequencerConfig:
             raise ValueError(f"SequencerConfig.min_hover_s must be >= 5 s (Sec. 3.4.2), got {self.min_hover_s}")
         if not math.isfinite(self.target_heading_rad):
             raise ValueError("SequencerConfig.target_heading_rad must be finite")
+        if not (math.isfinite(self.handover_pitch_rad) and 0.0 <= self.handover_pitch_rad < 1.2):
+            raise ValueError(f"SequencerConfig.handover_pitch_rad must be in [0, 1.2) rad, got {self.handover_pitch_rad!r}")
 
 
 @dataclass(frozen=True)
@@ -217,7 +244,13 @@ class SequencerStatus:
     safe_stage: str = ""
     refusal: str = ""
     transition_requested: bool = False
+    back_transition_requested: bool = False
     history: list[tuple[float, str]] = field(default_factory=list)
+    #: Altitude at the start of FT_A and of the back transition, m; the lowest altitude measured
+    #: since the start of FT_A (over every later phase), m.
+    ft_start_altitude_m: float | None = None
+    bt_start_altitude_m: float | None = None
+    lowest_altitude_m: float | None = None
 
 
 class FtSequencer:
@@ -251,6 +284,8 @@ class FtSequencer:
         self._ref_q = np.zeros((0, 4))
         self._ref_w = np.zeros((0, 3))
         self._cruise_sp: tuple[float, FtSetpoint] | None = None
+        self._bt_start_altitude: float | None = None
+        self._bt: tuple[np.ndarray, np.ndarray, float] = (np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), 0.0)
 
     @classmethod
     def from_table_file(cls, p: VehicleParams, path: str | Path, config: SequencerConfig = SequencerConfig()) -> "FtSequencer":
@@ -273,6 +308,16 @@ class FtSequencer:
         self.status.refusal = ""
         return True
 
+    def request_back_transition(self) -> bool:
+        """Ask for the planned back transition cruise -> hover (BT_FLARE, BT_SPIN, HOVER);
+        accepted in CRUISE only (False, with ``status.refusal``, elsewhere)."""
+        if self.status.phase != FtPhase.CRUISE:
+            self.status.refusal = f"back transition refused in phase {self.status.phase.value} (only from CRUISE)"
+            return False
+        self.status.back_transition_requested = True
+        self.status.refusal = ""
+        return True
+
     def reset(self) -> None:
         """Back to HOVER (after an abort, once the craft is in its hover again)."""
         self.status = SequencerStatus()
@@ -291,9 +336,12 @@ class FtSequencer:
         ph = self.status.phase
         if self.status.phase_since_s is None:
             self.status.phase_since_s = m.t_s
+        if fresh and self.status.ft_start_altitude_m is not None:
+            low = self.status.lowest_altitude_m
+            self.status.lowest_altitude_m = float(m.altitude_m) if low is None else min(low, float(m.altitude_m))  # type: ignore[arg-type]
         if ph == FtPhase.HOVER:
             return self._hover(m, fresh)
-        if ph in (FtPhase.FT_A, FtPhase.FT_B) and not fresh:
+        if ph in (FtPhase.FT_A, FtPhase.FT_B, FtPhase.BT_FLARE, FtPhase.BT_SPIN) and not fresh:
             self._abort(m.t_s, AbortReason.STALE_SENSORS, "sensors stale or missing")
             return self._safe(m)
         if ph == FtPhase.FT_A:
@@ -301,7 +349,13 @@ class FtSequencer:
         if ph == FtPhase.FT_B:
             return self._ft_b(m)
         if ph == FtPhase.CRUISE:
+            if self.status.back_transition_requested and fresh:
+                return self._start_bt(m)
             return self._cruise_setpoint()
+        if ph == FtPhase.BT_FLARE:
+            return self._bt_flare(m)
+        if ph == FtPhase.BT_SPIN:
+            return self._bt_spin(m)
         return self._safe(m)
 
     # ------------------------------------------------------------------ phases
@@ -317,6 +371,7 @@ class FtSequencer:
                 and m.t_s - self._hover_since >= c.min_hover_s):
             self.status.transition_requested = False
             self._ft_start_altitude = float(m.altitude_m)  # type: ignore[arg-type]
+            self.status.ft_start_altitude_m = self.status.lowest_altitude_m = self._ft_start_altitude
             self._enter(FtPhase.FT_A, m.t_s)
             return self._ft_a(m)
         return FtSetpoint(FtPhase.HOVER, yaw_rate_rad_s=self.p.control.omega_z_target_rad_s,
@@ -352,9 +407,9 @@ class FtSequencer:
         yaw_init = wrap_pi(heading - self.config.target_heading_rad)
         q_start = upright_from_paper_heading(heading)
         t_ref, q_ref = self.table.replay(yaw_init, self.config.reference_steps, q0=q_start)
+        w_ref = self.table.rates(t_ref, np.full_like(t_ref, yaw_init))
         self._ref_t = t_ref
-        self._ref_q = q_ref
-        self._ref_w = self.table.rates(t_ref, np.full_like(t_ref, yaw_init))
+        self._ref_q, self._ref_w = tilt_reference(t_ref, q_ref, w_ref, self.config.handover_pitch_rad)
         self.status.yaw_init_rad = yaw_init
         self.status.t_f_s = float(t_ref[-1])
         self._enter(FtPhase.FT_B, m.t_s)
@@ -367,7 +422,7 @@ class FtSequencer:
         q = np.asarray(m.quaternion_wxyz, dtype=float)
         if self._altitude_lost(m):
             return self._safe(m)
-        q_f = cruise_attitude(c.target_heading_rad)
+        q_f = handover_attitude(c.target_heading_rad, c.handover_pitch_rad)
         if tau >= t_f:
             if angle_between(q, q_f) <= c.end_attitude_error_rad:
                 self._enter(FtPhase.CRUISE, m.t_s)
@@ -387,12 +442,96 @@ class FtSequencer:
         return FtSetpoint(FtPhase.FT_B, attitude_wxyz=q_target, body_rate_rad_s=w_sp, yaw_rate_rad_s=None,
                           wing_angle_rad=self.p.actuators.cruise_wing_angle_rad, altitude_m=self._ft_start_altitude)
 
+    # ------------------------------------------------------------------ back transition
+    def _start_bt(self, m: FtMeasurement) -> FtSetpoint:
+        """CRUISE -> BT_FLARE: the flare's reference turns the measured attitude to the nearest
+        upright one (the heading kept), about a fixed body axis, by smoothstep(t / bt_flare_s)."""
+        q0 = np.asarray(m.quaternion_wxyz, dtype=float)
+        q0 = q0 / np.linalg.norm(q0)
+        q_up = nearest_upright(q0)
+        rel = quat_mul(quat_conj(q0), q_up)  # body-frame rotation q0 -> q_up
+        if rel[0] < 0:
+            rel = -rel
+        angle = 2.0 * math.atan2(float(np.linalg.norm(rel[1:])), float(rel[0]))
+        axis = rel[1:] / max(float(np.linalg.norm(rel[1:])), 1e-12)
+        self._bt = (q0, axis, angle)
+        self.status.back_transition_requested = False
+        self._bt_start_altitude = float(m.altitude_m)  # type: ignore[arg-type]
+        self.status.bt_start_altitude_m = self._bt_start_altitude
+        self._enter(FtPhase.BT_FLARE, m.t_s)
+        return self._bt_flare(m)
+
+    def _bt_reference(self, tau: float) -> tuple[np.ndarray, np.ndarray]:
+        q0, axis, angle = self._bt
+        T = self.config.bt_flare_s
+        x = min(max(tau / T, 0.0), 1.0)
+        s_ = 3 * x * x - 2 * x ** 3
+        s_dot = (6 * x - 6 * x * x) / T
+        half = 0.5 * angle * s_
+        q = quat_mul(q0, np.array([math.cos(half), *(math.sin(half) * axis)]))
+        return q, axis * angle * s_dot
+
+    def _bt_flare(self, m: FtMeasurement) -> FtSetpoint:
+        c = self.config
+        tau = m.t_s - float(self.status.phase_since_s)  # type: ignore[arg-type]
+        q = np.asarray(m.quaternion_wxyz, dtype=float)
+        w = np.asarray(m.body_rates_rad_s, dtype=float)
+        loss = self._bt_start_altitude - float(m.altitude_m)  # type: ignore[arg-type]
+        if loss > c.bt_max_altitude_loss_m:
+            self._abort(m.t_s, AbortReason.ALTITUDE, f"lost {loss:.2f} m since the start of the back transition")
+            return self._safe(m)
+        q_ref, w_ref = self._bt_reference(tau)
+        err = angle_between(q, q_ref)
+        if err > c.bt_max_attitude_error_rad:
+            self._abort(m.t_s, AbortReason.ATTITUDE, f"attitude {err:.2f} rad off the flare's reference")
+            return self._safe(m)
+        if tau > c.bt_flare_s + c.bt_flare_timeout_margin_s:
+            self._abort(m.t_s, AbortReason.TIMEOUT, f"not upright and still within {c.bt_flare_s + c.bt_flare_timeout_margin_s} s")
+            return self._safe(m)
+        if tau >= c.bt_flare_s:
+            still = float(np.linalg.norm(w)) < c.stop_rate_rad_s and tilt_of(q) < c.upright_tilt_rad
+            if not still:
+                self._still_since = None
+            elif self._still_since is None:
+                self._still_since = m.t_s
+            if self._still_since is not None and m.t_s - self._still_since >= c.settle_s:
+                self._enter(FtPhase.BT_SPIN, m.t_s)
+                return self._bt_spin(m)
+        return FtSetpoint(FtPhase.BT_FLARE, attitude_wxyz=q_ref, body_rate_rad_s=w_ref, yaw_rate_rad_s=None,
+                          wing_angle_rad=self.p.actuators.cruise_wing_angle_rad, altitude_m=self._bt_start_altitude)
+
+    def _bt_spin(self, m: FtMeasurement) -> FtSetpoint:
+        c = self.config
+        tau = m.t_s - float(self.status.phase_since_s)  # type: ignore[arg-type]
+        q = np.asarray(m.quaternion_wxyz, dtype=float)
+        w = np.asarray(m.body_rates_rad_s, dtype=float)
+        target = self.p.control.omega_z_target_rad_s
+        loss = self._bt_start_altitude - float(m.altitude_m)  # type: ignore[arg-type]
+        if loss > c.bt_max_altitude_loss_m:
+            self._abort(m.t_s, AbortReason.ALTITUDE, f"lost {loss:.2f} m since the start of the back transition")
+            return self._safe(m)
+        if tau > c.bt_spin_timeout_s:
+            self._abort(m.t_s, AbortReason.TIMEOUT, f"omega_z {float(w[2]):.1f} rad/s not within "
+                        f"{100 * c.bt_spin_tolerance:.0f} % of {target} rad/s after {c.bt_spin_timeout_s} s")
+            return self._safe(m)
+        spun = abs(float(w[2]) - target) <= c.bt_spin_tolerance * target and tilt_of(q) < c.upright_tilt_rad
+        if not spun:
+            self._still_since = None
+        elif self._still_since is None:
+            self._still_since = m.t_s
+        if self._still_since is not None and m.t_s - self._still_since >= c.settle_s:
+            self._enter(FtPhase.HOVER, m.t_s)
+            self._hover_since = m.t_s
+            return FtSetpoint(FtPhase.HOVER, yaw_rate_rad_s=target, wing_angle_rad=self.p.actuators.hover_wing_angle_rad)
+        return FtSetpoint(FtPhase.BT_SPIN, attitude_wxyz=None, body_rate_rad_s=None, yaw_rate_rad_s=target,
+                          wing_angle_rad=self.p.actuators.hover_wing_angle_rad, altitude_m=self._bt_start_altitude)
+
     def _cruise_setpoint(self) -> FtSetpoint:
         # the same every tick of CRUISE for a target heading: made once (it was 10 % of a cruise tick)
         h = self.config.target_heading_rad
         if self._cruise_sp is None or self._cruise_sp[0] != h:
             cmd = CruiseCommand(heading_rad=wrap_pi(h), heading_enu_rad=enu_yaw_from_paper_heading(h),
-                                attitude_wxyz=cruise_attitude(h))
+                                attitude_wxyz=handover_attitude(h, self.config.handover_pitch_rad))
             self._cruise_sp = (h, FtSetpoint(FtPhase.CRUISE, attitude_wxyz=cmd.attitude_wxyz,
                                              wing_angle_rad=self.p.actuators.cruise_wing_angle_rad, cruise=cmd))
         return self._cruise_sp[1]
@@ -413,15 +552,16 @@ class FtSequencer:
             if self._still_since is not None and last.t_s - self._still_since >= c.settle_s:
                 st.safe_stage = "RESPIN"
                 st.history.append((last.t_s, "ABORT/RESPIN"))
+        hold = self._ft_start_altitude if self._bt_start_altitude is None else self._bt_start_altitude
         if st.safe_stage == "LEVEL":
             return FtSetpoint(FtPhase.ABORT, attitude_wxyz=self._level_target,
                               body_rate_rad_s=np.zeros(3), yaw_rate_rad_s=0.0,
                               wing_angle_rad=self.p.actuators.cruise_wing_angle_rad,
-                              altitude_m=self._ft_start_altitude, detail=f"{reason}; LEVEL")
+                              altitude_m=hold, detail=f"{reason}; LEVEL")
         return FtSetpoint(FtPhase.ABORT, attitude_wxyz=None, body_rate_rad_s=None,
                           yaw_rate_rad_s=self.p.control.omega_z_target_rad_s,
                           wing_angle_rad=self.p.actuators.hover_wing_angle_rad,
-                          altitude_m=self._ft_start_altitude, detail=f"{reason}; RESPIN")
+                          altitude_m=hold, detail=f"{reason}; RESPIN")
 
     # ------------------------------------------------------------------ helpers
     def _reset_state(self) -> None:
@@ -434,6 +574,7 @@ class FtSequencer:
         self._ref_t = np.zeros(0)
         self._ref_q = np.zeros((0, 4))
         self._ref_w = np.zeros((0, 3))
+        self._bt_start_altitude = None
 
     def _enter(self, phase: FtPhase, t_s: float) -> None:
         self.status.phase = phase
@@ -489,6 +630,35 @@ class FtSequencer:
         return q / np.linalg.norm(q)
 
 
+def handover_attitude(heading_rad: float, pitch_rad: float) -> np.ndarray:
+    """The attitude FT-b ends on: q_f of the paper heading, nose up by ``pitch_rad`` about body x."""
+    q_f = cruise_attitude(heading_rad)
+    return q_f if pitch_rad == 0.0 else quat_mul(q_f, quat_about_x(pitch_rad))
+
+
+def tilt_reference(t: np.ndarray, q: np.ndarray, w: np.ndarray, pitch_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """The FT-b reference turned nose up by ``pitch_rad * s(t)`` about body x, s the smoothstep
+    3 x^2 - 2 x^3 of x = t / t_f (0 and 1 with zero slope at both ends).
+
+    q'(t) = q(t) (x) Rx(phi(t)); its body rates are w' = Rx(phi)^T w + phi_dot e_x (from
+    q'_dot = 1/2 q' (x) (0, w')), so the tilted reference is still the integral of its rates.
+
+    Returns
+    -------
+    q' (n, 4), w' (n, 3)
+    """
+    if pitch_rad == 0.0:
+        return q, w
+    x = np.clip(t / t[-1], 0.0, 1.0)
+    phi = pitch_rad * (3 * x ** 2 - 2 * x ** 3)
+    phi_dot = pitch_rad * (6 * x - 6 * x ** 2) / t[-1]
+    r = np.column_stack([np.cos(phi / 2), np.sin(phi / 2), np.zeros_like(phi), np.zeros_like(phi)])
+    q2 = quat_mul(q, r)
+    c, s_ = np.cos(phi), np.sin(phi)
+    w2 = np.column_stack([w[:, 0] + phi_dot, c * w[:, 1] + s_ * w[:, 2], -s_ * w[:, 1] + c * w[:, 2]])
+    return q2, w2
+
+
 class SetpointFollower(Protocol):
     """A controller that turns a setpoint into actuator commands (e.g. from ``thor_control``).
 
@@ -526,6 +696,10 @@ class FtFlightController:
 
     def request_transition(self) -> bool:
         return self.sequencer.request_transition()
+
+    def request_back_transition(self) -> bool:
+        """The planned back transition cruise -> hover (the sequencer's; CRUISE only)."""
+        return self.sequencer.request_back_transition()
 
     def update(self, t: float, sensors: Any, dt_s: float) -> np.ndarray:
         """``sensors``: a ``thor_dynamics.scenarios.SensorSnapshot``."""
