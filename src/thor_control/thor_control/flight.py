@@ -67,6 +67,9 @@ class CruisePlan:
     altitude_m: float | None = None
     orbit_after_s: float | None = None
     orbit_radius_m: float = 25.0
+    #: After this long in cruise, request the planned back transition to the hover (BT_FLARE,
+    #: BT_SPIN, HOVER; None: stay in cruise).
+    back_transition_after_s: float | None = None
     capture_rate_rad_s: float = 0.3
     capture_attitude_rad: float = 0.15
     capture_max_s: float = 1.5
@@ -234,6 +237,12 @@ class TransitionFlight(FtFlightController):
         self._orbiting = False
         self._capture_until: float | None = None
         self._course_sp: float | None = None
+        #: The plan's back transition was requested (and accepted) in cruise.
+        self.back_transition_requested = False
+        #: Cruise altitude when the plan has none and this flight's sequencer does not run (set by
+        #: :class:`SetpointFlight` from the sequencer node's FT_A setpoint), m.
+        self.cruise_altitude_m: float | None = None
+        self._flaring = False
         self._hover = _Hover(hover)
         self._ft_a = _FtA(ft_a, self._hover)
         late = _Late(self)
@@ -261,6 +270,9 @@ class TransitionFlight(FtFlightController):
             target = None if q is None else nearest_upright(q)
             return self.ft_b.update(t, sensors, target, None, dt_s, self.p.actuators.cruise_wing_angle_rad,
                                     sp.altitude_m)
+        if sp.phase == FtPhase.BT_FLARE and not self._flaring:
+            self._flaring = True
+            self.ft_b.reset()  # the flare starts from the cruise law's commands, not the capture's integrator
         return self.ft_b.update(t, sensors, sp.attitude_wxyz, sp.body_rate_rad_s, dt_s, sp.wing_angle_rad,
                                 sp.altitude_m)
 
@@ -324,7 +336,7 @@ class TransitionFlight(FtFlightController):
                                         max_rate_rad_s=plan.capture_max_rate_rad_s)
         if self.cruise is None:
             assert sp.cruise is not None
-            alt = plan.altitude_m
+            alt = plan.altitude_m if plan.altitude_m is not None else self.cruise_altitude_m
             if alt is None:
                 alt = self.sequencer._ft_start_altitude
             if alt is None:
@@ -349,6 +361,9 @@ class TransitionFlight(FtFlightController):
             self._course_sp = math.remainder(self._course_sp + max(-step, min(step, err)), 2.0 * math.pi)
             if self._course_sp != self.cruise.config.course_sp_rad:  # (a replace a tick was 10 % of it)
                 self.cruise.config = replace(self.cruise.config, course_sp_rad=self._course_sp)
+        if (plan.back_transition_after_s is not None and not self.back_transition_requested
+                and self.cruise_since_s is not None and t - self.cruise_since_s >= plan.back_transition_after_s):
+            self.back_transition_requested = self.request_back_transition()
         if (plan.orbit_after_s is not None and not self._orbiting and self.cruise_since_s is not None
                 and t - self.cruise_since_s >= plan.orbit_after_s):
             self._orbiting = True
@@ -361,6 +376,76 @@ class TransitionFlight(FtFlightController):
             self.cruise.config = replace(self.cruise.config, orbit_center_m=(float(centre[0]), float(centre[1])),
                                          orbit_radius_m=plan.orbit_radius_m)
         return self.cruise.update(t, sensors, dt_s)
+
+
+class SetpointFlight:
+    """The whole-flight followers of :class:`TransitionFlight` on the sequencer node's setpoints.
+
+    For the node graph (``thor-launch flight --sequencer``): the controller node hands over each
+    :class:`thor_msgs_py.convert.PhaseSetpoint` (``set_phase_setpoint``); this turns it into the
+    sequencer's :class:`FtSetpoint` and calls the same follower per phase (HOVER, FT_A, FT_B and the
+    cruise capture, CRUISE, BT_FLARE, BT_SPIN, ABORT) as the headless flight, so both fly one law.
+    A ``scenarios.Controller`` (``mode`` = the phase of the newest setpoint).
+    """
+
+    def __init__(self, flight: TransitionFlight) -> None:
+        self.flight = flight
+        self.setpoint: Any = None
+        self._converted: tuple[Any, FtSetpoint] | None = None
+
+    @property
+    def mode(self) -> str:
+        return "HOVER" if self.setpoint is None else str(self.setpoint.phase)
+
+    def set_phase_setpoint(self, sp: Any) -> None:
+        self.setpoint = sp
+
+    def _ft_setpoint(self) -> FtSetpoint:
+        sp = self.setpoint
+        if sp is None:
+            return FtSetpoint(FtPhase.HOVER, yaw_rate_rad_s=self.flight.p.control.omega_z_target_rad_s,
+                              wing_angle_rad=self.flight.p.actuators.hover_wing_angle_rad)
+        if self._converted is not None and self._converted[0] is sp:
+            return self._converted[1]
+        from thor_transition.attitude import enu_yaw_from_paper_heading
+        from thor_transition.sequencer import CruiseCommand, handover_attitude
+
+        def arr(v: Any) -> np.ndarray | None:
+            return None if v is None else np.nan_to_num(np.asarray(v, dtype=float))
+
+        cruise = None
+        if sp.cruise_heading_rad is not None:
+            h = float(sp.cruise_heading_rad)
+            enu = float(sp.cruise_heading_enu_rad) if sp.cruise_heading_enu_rad is not None \
+                else enu_yaw_from_paper_heading(h)
+            cruise = CruiseCommand(h, enu, handover_attitude(h, self.flight.plan.handover_pitch_rad))
+        out = FtSetpoint(FtPhase(sp.phase), attitude_wxyz=arr(sp.attitude_wxyz), body_rate_rad_s=arr(sp.body_rate_rad_s),
+                         yaw_rate_rad_s=sp.yaw_rate_rad_s, wing_angle_rad=float(sp.wing_angle_rad),
+                         altitude_m=sp.altitude_m, cruise=cruise)
+        if out.phase == FtPhase.FT_A and sp.altitude_m is not None and self.flight.cruise_altitude_m is None:
+            self.flight.cruise_altitude_m = float(sp.altitude_m)  # the FT start altitude: the cruise's
+        self._converted = (sp, out)
+        return out
+
+    def update(self, t: float, sensors: Any, dt_s: float) -> np.ndarray:
+        f = self.flight
+        f.ft_b.observe(sensors)
+        if f._spin.hover is not None and f._hover.hover is not f._spin.hover:
+            f._hover.hover = f._spin.hover
+        sp = self._ft_setpoint()
+        f.last_setpoint = sp
+        return np.asarray(f.followers[sp.phase].update(t, sensors, sp, dt_s), dtype=float)
+
+    @property
+    def last_setpoint(self) -> FtSetpoint | None:
+        return self.flight.last_setpoint
+
+
+def build_setpoint_flight(p: VehicleParams, opts: Any, x0: np.ndarray, plan: CruisePlan = CruisePlan()) -> SetpointFlight:
+    """A :class:`SetpointFlight` for ``p`` hovering at ``x0[0:3]`` (the controller node's
+    ``follow_sequencer`` follower; the factory form ``(params, model_options, x0)``)."""
+    flight = build_transition_flight(p, x0, plan=plan, opts=opts)
+    return SetpointFlight(flight)
 
 
 def build_transition_flight(p: VehicleParams, x0: np.ndarray, target_heading_rad: float = math.pi / 2,

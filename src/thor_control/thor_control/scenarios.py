@@ -13,6 +13,9 @@ of the controllers here, so it runs with ``run_scenario(p, CONTROL_SCENARIOS[nam
 * ``full_flight`` — THOR-Mini only: hand-launched hover at 10 m for 5 s, the forward
   transition (FT-a, FT-b from the heading at that moment, :mod:`thor_control.flight`) to
   the east, 5 s of straight cruise at 8 m/s, then a 25 m orbit (40 s in all).
+* ``full_flight_back`` — THOR-Mini only: ``full_flight`` to the east, 8 s of straight cruise,
+  then the planned back transition (BT_FLARE: pitch up to upright; BT_SPIN: wings back to the
+  hover angle, spin-up) to the monocopter hover (35 s in all).
 * ``cruise_orbit`` — THOR-Mini only, transformed: starts in cruise at 8 m/s and 8 m and
   flies a 25 m orbit (Sec. 3.5: 7.9 m/s average at about 8 m).
 
@@ -151,6 +154,19 @@ def _full_flight_controller(p: VehicleParams, opts: ModelOptions, x0: np.ndarray
                                               orbit_radius_m=FULL_FLIGHT_ORBIT_RADIUS_M), opts=opts)
 
 
+#: full_flight_back: straight cruise this long (s) before the planned back transition.
+FULL_FLIGHT_BACK_AFTER_S = 8.0
+
+
+def _full_flight_back_controller(p: VehicleParams, opts: ModelOptions, x0: np.ndarray) -> Any:
+    if not p.actuators.has_collective_servo:
+        raise ValueError(f"scenario full_flight_back: {p.name} has no collective servo, it cannot transform (use THOR-Mini)")
+    from .flight import CruisePlan, build_transition_flight
+
+    return build_transition_flight(p, x0, FULL_FLIGHT_HEADING_RAD,
+                                   CruisePlan(back_transition_after_s=FULL_FLIGHT_BACK_AFTER_S), opts=opts)
+
+
 def _hold(t: float, p: VehicleParams) -> Setpoints:
     return Setpoints(omega_z_rad_s=p.control.omega_z_target_rad_s)
 
@@ -167,6 +183,9 @@ CONTROL_SCENARIOS: dict[str, Scenario] = {
         Scenario("full_flight", "Mini: 5 s hover at 10 m, FT-a + FT-b from the heading at that moment to east, "
                  "cruise 8 m/s, orbit of 25 m radius after 5 s (Secs. 3.2-3.5)", 40.0, _hold,
                  controller=_full_flight_controller, initial_state=_full_flight_start),
+        Scenario("full_flight_back", "Mini: full_flight's hover, FT-a, FT-b and cruise to east, then after 8 s "
+                 "of straight cruise the planned back transition (flare to upright, spin-up) to the hover", 35.0,
+                 _hold, controller=_full_flight_back_controller, initial_state=_full_flight_start),
         Scenario("cruise_hairpin", "Mini in cruise at 8 m/s: north, then a hairpin turn (Fig. 25, manoeuvre 3)", 30.0,
                  _hold, controller=_hairpin_controller, initial_state=_cruise_start),
         Scenario("cruise_orbit", "Mini in cruise: 8 m/s, 8 m, counter-clockwise orbit of 25 m radius (Sec. 3.5)", 40.0,

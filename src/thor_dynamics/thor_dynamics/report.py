@@ -2,8 +2,9 @@
 
 Uses only the topics every recording has (plus ``/thor/mode`` when present); never the
 ground truth. The summary gives the flight phases and their times, the altitude lost in
-the transition, the horizontal extent of the hover, the spin rate held, and the messages
-recorded per topic.
+the transition, the lowest altitude over the whole flight (and from the transition's start
+on), the horizontal extent of the hover, the spin rate held, and the messages recorded per
+topic.
 """
 from __future__ import annotations
 
@@ -57,6 +58,8 @@ def summarize(rec: Recording) -> dict[str, Any]:
         during = pos[(t >= t0) & (t <= t1), 2]
         if len(before) and len(during):
             s["transition"] = {"start_s": t0, "end_s": t1, "altitude_lost_m": float(before[-1] - during.min())}
+    if len(t):
+        s["altitude"] = lowest_altitude(t, pos[:, 2], ph)
     cruise = [p for p in ph if p["mode"] == "CRUISE"]
     if cruise and len(t) > 2:
         c = cruise[0]
@@ -66,6 +69,22 @@ def summarize(rec: Recording) -> dict[str, Any]:
             s["cruise"] = {"duration_s": c["duration_s"], "ground_speed_mean_m_s": float(np.mean(np.linalg.norm(v, axis=1))),
                            "height_mean_m": float(np.mean(pos[sel, 2]))}
     return s
+
+
+def lowest_altitude(t: np.ndarray, z: np.ndarray, ph: list[dict[str, Any]]) -> dict[str, Any]:
+    """The lowest altitude (mocap, m) over the whole flight, when and in which phase, and, once a
+    transition started (FT_A), the lowest from then on and how far below its start altitude."""
+    i = int(np.argmin(z))
+    mode = next((p["mode"] for p in reversed(ph) if p["start_s"] <= t[i]), ph[0]["mode"] if ph else "unknown")
+    out: dict[str, Any] = {"lowest_m": float(z[i]), "lowest_at_s": float(t[i]), "lowest_in_mode": mode}
+    ft = [p for p in ph if p["mode"] == "FT_A"]
+    if ft:
+        after = t >= ft[0]["start_s"]
+        if np.any(after) and np.any(t <= ft[0]["start_s"]):
+            z0 = float(z[t <= ft[0]["start_s"]][-1])
+            out["lowest_after_transition_start_m"] = float(np.min(z[after]))
+            out["below_transition_start_m"] = z0 - out["lowest_after_transition_start_m"]
+    return out
 
 
 def to_markdown(s: dict[str, Any]) -> str:
@@ -80,6 +99,13 @@ def to_markdown(s: dict[str, Any]) -> str:
     if "transition" in s:
         lines += ["", f"Transition {s['transition']['start_s']:.2f}-{s['transition']['end_s']:.2f} s, "
                       f"altitude lost {s['transition']['altitude_lost_m']:.3f} m."]
+    if "altitude" in s:
+        a = s["altitude"]
+        lines += ["", f"Lowest altitude over the whole flight {a['lowest_m']:.3f} m at {a['lowest_at_s']:.2f} s "
+                      f"({a['lowest_in_mode']})"
+                  + (f"; from the start of the transition on {a['lowest_after_transition_start_m']:.3f} m, "
+                     f"{a['below_transition_start_m']:.3f} m below its start altitude."
+                     if "lowest_after_transition_start_m" in a else ".")]
     if "cruise" in s:
         c = s["cruise"]
         lines += ["", f"Cruise {c['duration_s']:.1f} s, mean ground speed {c['ground_speed_mean_m_s']:.2f} m/s, "

@@ -130,6 +130,7 @@ def build_children(args: argparse.Namespace) -> list[Child]:
         ctl_params.update(follow_sequencer=True, sequencer_min_subscribers=0 if args.no_record else 1)
     seq_params = {"vehicle": args.vehicle, "target_heading_rad": float(args.target_heading),
                   "request_transition_at_s": float(args.request_transition_at),
+                  "request_back_transition_at_s": float(args.request_back_transition_at),
                   "sensor_qos": "reliable" if args.mode == "lockstep" else "best_effort",
                   "min_subscribers": 0 if args.no_record else 1,
                   "summary_file": str(logs / "sequencer_summary.json")}
@@ -348,6 +349,9 @@ def parser() -> argparse.ArgumentParser:
                    help="--sequencer: cruise heading, rad, paper convention (0 = north, clockwise)")
     f.add_argument("--request-transition-at", type=_finite, default=-1.0,
                    help="--sequencer: request the transition at this sim time, s (< 0: never)")
+    f.add_argument("--request-back-transition-at", type=_finite, default=-1.0,
+                   help="--sequencer: request the planned back transition (cruise -> hover) at this sim time, s "
+                        "(< 0: never; refused outside CRUISE)")
     f.add_argument("--sched", choices=("auto", "batch", "other"), default="auto",
                    help="the nodes' scheduling policy (THOR_SCHED_POLICY); auto: batch in lockstep, "
                         "other in realtime (docs/nodes.md, Scheduling)")

@@ -48,4 +48,6 @@ TOPIC_TYPES: Final = {
 # Topics a recording must have to be analysed (ground truth is never among them).
 REQUIRED_TOPICS: Final = (TOPIC_IMU, TOPIC_MAG, TOPIC_MOCAP_POSE, TOPIC_ACTUATORS)
 
-FLIGHT_MODES: Final = ("HOVER", "FT_A", "FT_B", "CRUISE", "ABORT")
+# BT_FLARE, BT_SPIN: the planned back transition cruise -> hover (thor_transition.sequencer),
+# appended so that the indices of the others (PhaseSetpoint's wire form) stay.
+FLIGHT_MODES: Final = ("HOVER", "FT_A", "FT_B", "CRUISE", "ABORT", "BT_FLARE", "BT_SPIN")

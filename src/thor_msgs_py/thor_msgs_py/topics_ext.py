@@ -15,6 +15,8 @@ topic                      type                                content
 ``/thor/command/transition`` ``std_msgs/msg/Empty``            request the forward transition
                                                                (``controller.request_transition()``,
                                                                or the sequencer node's)
+``/thor/command/back_transition`` ``std_msgs/msg/Empty``       request the planned back transition
+                                                               cruise -> hover (the sequencer node's)
 ``/thor/sequencer/setpoint`` ``sensor_msgs/msg/JointState``    the FT sequencer's phase and
                                                                setpoint, one per tick, see
                                                                :class:`thor_msgs_py.convert.PhaseSetpoint`
@@ -33,6 +35,7 @@ TOPIC_SIM_TICK: Final = "/thor/sim/tick"
 TOPIC_SETPOINT_BODY_RATE: Final = "/thor/setpoint/body_rate"
 TOPIC_DIAGNOSTICS: Final = "/thor/diagnostics"
 TOPIC_TRANSITION_REQUEST: Final = "/thor/command/transition"
+TOPIC_BACK_TRANSITION_REQUEST: Final = "/thor/command/back_transition"
 TOPIC_SEQUENCER_SETPOINT: Final = "/thor/sequencer/setpoint"
 SERVICE_REQUEST_TRANSITION: Final = "/thor/sequencer/request_transition"
 SERVICE_REQUEST_TRANSITION_TYPE: Final = "std_srvs/srv/Trigger"
@@ -42,6 +45,7 @@ EXT_TOPIC_TYPES: Final = {
     TOPIC_SETPOINT_BODY_RATE: "geometry_msgs/msg/Vector3Stamped",
     TOPIC_DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
     TOPIC_TRANSITION_REQUEST: "std_msgs/msg/Empty",
+    TOPIC_BACK_TRANSITION_REQUEST: "std_msgs/msg/Empty",
     TOPIC_SEQUENCER_SETPOINT: "sensor_msgs/msg/JointState",
 }
 

@@ -55,6 +55,16 @@ from .attitude import angle_between, enu_yaw_from_paper_heading, rotate, wrap_pi
 from .tables import FtTable, TableError, default_table_path
 
 
+#: Issue 14 (the cruise hand-over): the cruise law's hand-over was tuned on campaigns of these
+#: seeds only ...
+TUNING_SEEDS: tuple[int, ...] = (0, 77)
+#: ... and these, frozen before the tuning ended, were flown once afterwards (docs/transition.md,
+#: "Closed loop"); a change of the law is judged on fresh seeds, not on these again.
+HELD_OUT_SEEDS: tuple[int, ...] = (1401, 1402)
+#: The back-transition campaign's seed (flown once; seed 5 was used while writing it).
+BACK_TRANSITION_SEED = 1403
+
+
 @dataclass(frozen=True)
 class CampaignConfig:
     """Flight and success-measure settings (m, s, rad, m/s)."""
@@ -338,6 +348,211 @@ def success_rate(results: Sequence[CaseResult]) -> float:
     return sum(r.success for r in results) / len(results) if results else 0.0
 
 
+# ------------------------------------------------------------------ back transition
+
+
+@dataclass(frozen=True)
+class BackCampaignConfig:
+    """The back-transition campaign (m, s, rad, m/s): hover, FT to a random heading, cruise at a
+    random speed for ``cruise_s``, then the planned back transition (BT_FLARE, BT_SPIN) to the hover.
+
+    **Stable hover**: the sequencer reached HOVER after BT_SPIN and never ABORTed, and from then on,
+    before the flight ends, |omega_z - target| <= ``omega_tol`` x target, tilt < ``tilt_tol`` and
+    |v| < ``speed_tol`` were all held for ``hold_s`` without a break (ground truth, 250 Hz).
+    """
+
+    hover_height_m: float = 10.0
+    speed_range_m_s: tuple[float, float] = (6.5, 10.0)
+    cruise_s: float = 8.0
+    reach_cruise_by_s: float = 14.0
+    after_request_s: float = 12.0
+    omega_tol: float = 0.1
+    tilt_tol_rad: float = 0.1
+    speed_tol_m_s: float = 0.5
+    hold_s: float = 3.0
+
+
+@dataclass
+class BackCaseResult:
+    """One back-transition flight (angles rad, times s, heights m)."""
+
+    index: int
+    initial_yaw_rad: float
+    target_heading_rad: float
+    airspeed_m_s: float
+    noise_seed: int
+    success: bool = False
+    reason: str = ""
+    modes: list[str] = field(default_factory=list)
+    t_request_s: float | None = None
+    flare_s: float | None = None
+    spin_s: float | None = None
+    altitude_at_request_m: float | None = None
+    altitude_lost_m: float | None = None
+    max_climb_m: float | None = None
+    stable_after_s: float | None = None
+    abort: str = ""
+    wall_s: float = 0.0
+
+
+def draw_back_cases(n: int, seed: int, config: BackCampaignConfig = BackCampaignConfig()
+                    ) -> list[tuple[float, float, float, int]]:
+    """``n`` (initial ENU yaw, target paper heading, cruise airspeed, noise seed) from ``default_rng(seed)``."""
+    if n < 1:
+        raise ValueError(f"--n must be >= 1, got {n}")
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        yaw, heading = rng.uniform(-math.pi, math.pi, 2)
+        speed = rng.uniform(*config.speed_range_m_s)
+        out.append((float(yaw), float(heading), float(speed), int(rng.integers(0, 2**31 - 1))))
+    return out
+
+
+def stable_hover_since(t: np.ndarray, ok: np.ndarray, hold_s: float) -> float | None:
+    """The start of the first run of ``ok`` samples lasting ``hold_s`` (s), None without one."""
+    start = None
+    for tt, good in zip(t, ok):
+        if not good:
+            start = None
+        elif start is None:
+            start = float(tt)
+        if start is not None and tt - start >= hold_s:
+            return start
+    return None
+
+
+def fly_back_case(p: VehicleParams, index: int, initial_yaw_rad: float, target_heading_rad: float,
+                  airspeed_m_s: float, noise_seed: int, out: str | Path,
+                  config: BackCampaignConfig = BackCampaignConfig(), parts: _SharedParts | None = None
+                  ) -> BackCaseResult:
+    """Fly one back-transition case, record it to ``out`` and judge it (:class:`BackCampaignConfig`)."""
+    from thor_control.flight import CruisePlan, build_transition_flight
+
+    c = config
+    if parts is None:
+        parts = _SharedParts(p, FtTable.load(default_table_path("mini"), p))
+    res = BackCaseResult(index, initial_yaw_rad, target_heading_rad, airspeed_m_s, noise_seed)
+
+    def start(pp: VehicleParams) -> np.ndarray:
+        return initial_state(pp, position=(0.0, 0.0, c.hover_height_m), yaw_rad=initial_yaw_rad,
+                             omega_z_rad_s=pp.control.omega_z_target_rad_s)
+
+    def controller(pp: VehicleParams, opts: ModelOptions, x0: np.ndarray) -> Any:
+        return build_transition_flight(pp, x0, target_heading_rad,
+                                       CruisePlan(airspeed_m_s=airspeed_m_s, back_transition_after_s=c.cruise_s),
+                                       table=parts.table, opts=opts, ft_a_table=parts.ft_a_table,
+                                       ft_b_allocation=parts.ft_b_allocation, cruise_allocation=parts.cruise_allocation)
+
+    duration = c.reach_cruise_by_s + c.cruise_s + c.after_request_s
+    sc = Scenario("bt_campaign_case", "hover, FT, cruise, back transition to the hover", duration,
+                  lambda t, pp: Setpoints(), controller=controller, initial_state=start)
+    flight = controller(p, ModelOptions(), start(p))
+    wall = time.perf_counter()
+    summary = run_scenario(p, sc, noise_seed, out, duration_s=duration, controller=flight)
+    res.wall_s = time.perf_counter() - wall
+    seq = flight.sequencer
+    hist = seq.status.history
+    res.modes = ["HOVER"] + [m for _, m in hist]
+    res.abort = "" if seq.status.abort_reason is None else f"{seq.status.abort_reason.value}: {seq._abort_detail}"
+    times = {m: t for t, m in hist}
+    gt = read_recording(out).ground_truth
+    assert gt is not None
+    res.success, res.reason = judge_back(res, gt, times, summary, p, c)
+    return res
+
+
+def judge_back(res: BackCaseResult, gt: Any, times: dict[str, float], summary: Any, p: VehicleParams,
+               c: BackCampaignConfig) -> tuple[bool, str]:
+    """Fill the figures of ``res`` and say whether it reached a stable hover (and why not)."""
+    t, z = gt.t, gt.position[:, 2]
+    if "BT_FLARE" in times:
+        res.t_request_s = times["BT_FLARE"]
+        i_r = int(np.searchsorted(t, times["BT_FLARE"]))
+        res.altitude_at_request_m = float(z[i_r])
+        res.altitude_lost_m = res.altitude_at_request_m - float(np.min(z[i_r:]))
+        res.max_climb_m = float(np.max(z[i_r:])) - res.altitude_at_request_m
+        if "BT_SPIN" in times:
+            res.flare_s = times["BT_SPIN"] - times["BT_FLARE"]
+    if summary.error:
+        return False, f"run stopped: {summary.error}"
+    if "ABORT" in res.modes:
+        return False, f"abort ({res.abort})"
+    if "BT_FLARE" not in res.modes:
+        return False, f"no back transition (modes {'>'.join(res.modes)})"
+    if res.modes[-1] != "HOVER" or "BT_SPIN" not in times:
+        return False, f"not back in HOVER (modes {'>'.join(res.modes)})"
+    t_h = [tt for tt, m in zip(times.values(), times.keys()) if m == "HOVER"]
+    t_hover = max(t_h) if t_h else times["BT_SPIN"]
+    res.spin_s = t_hover - times["BT_SPIN"]
+    sel = t >= t_hover
+    q = gt.quaternion[sel]
+    tilt = np.arccos(np.clip(1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1.0, 1.0))
+    target = p.control.omega_z_target_rad_s
+    ok = ((np.abs(gt.angular_velocity_body[sel, 2] - target) <= c.omega_tol * target) & (tilt < c.tilt_tol_rad)
+          & (np.linalg.norm(gt.velocity_world[sel], axis=1) < c.speed_tol_m_s))
+    since = stable_hover_since(t[sel], ok, c.hold_s)
+    if since is None:
+        return False, f"no stable hover for {c.hold_s} s after HOVER at {t_hover:.1f} s"
+    res.stable_after_s = since - float(times["BT_FLARE"])
+    return True, ""
+
+
+def run_back_campaign(p: VehicleParams, n: int, seed: int, out_dir: str | Path,
+                      config: BackCampaignConfig = BackCampaignConfig(), table: FtTable | None = None,
+                      keep_recordings: bool = False, progress: Any = None,
+                      only: Sequence[int] | None = None) -> list[BackCaseResult]:
+    """Fly ``n`` seeded back-transition cases; write ``back_campaign.json`` to ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    parts = _SharedParts(p, FtTable.load(default_table_path("mini"), p) if table is None else table)
+    results: list[BackCaseResult] = []
+    with tempfile.TemporaryDirectory(prefix="thor_bt_campaign_") as tmp:
+        rec_dir = out / "recordings" if keep_recordings else Path(tmp)
+        rec_dir.mkdir(parents=True, exist_ok=True)
+        for i, (yaw, heading, speed, noise) in enumerate(draw_back_cases(n, seed, config)):
+            if only is not None and i not in only:
+                continue
+            res = fly_back_case(p, i, yaw, heading, speed, noise, rec_dir / f"bt_case_{i:03d}.mcap", config, parts)
+            results.append(res)
+            if progress is not None:
+                progress(res)
+    (out / "back_campaign.json").write_text(json.dumps({"vehicle": p.name, "n": n, "seed": seed,
+                                                        "config": asdict(config),
+                                                        "success_rate": success_rate(results),  # type: ignore[arg-type]
+                                                        "cases": [asdict(r) for r in results]}, indent=1))
+    return results
+
+
+_BACK_HEADER = (f"{'case':>4} {'yaw0':>6} {'target':>6} {'V m/s':>5} {'flare s':>7} {'spin s':>6} {'lost m':>6} "
+                f"{'climb m':>7} {'stable s':>8} {'ok':>3}  reason")
+
+
+def _back_row(r: BackCaseResult) -> str:
+    def f(v: float | None, fmt: str) -> str:
+        return format(v, fmt) if v is not None else "-"
+
+    return (f"{r.index:>4} {r.initial_yaw_rad:>+6.2f} {r.target_heading_rad:>+6.2f} {r.airspeed_m_s:>5.1f} "
+            f"{f(r.flare_s, '7.2f'):>7} {f(r.spin_s, '6.2f'):>6} {f(r.altitude_lost_m, '6.2f'):>6} "
+            f"{f(r.max_climb_m, '7.2f'):>7} {f(r.stable_after_s, '8.2f'):>8} {'yes' if r.success else 'NO':>3}  {r.reason}")
+
+
+def back_summary(results: Sequence[BackCaseResult]) -> list[str]:
+    """The back-transition campaign's summary lines."""
+    ok = [r for r in results if r.success]
+    lost = [r.altitude_lost_m for r in results if r.altitude_lost_m is not None]
+    climb = [r.max_climb_m for r in results if r.max_climb_m is not None]
+    lines = [f"stable hover after the back transition: {len(ok)}/{len(results)} = "
+             f"{100.0 * len(ok) / max(len(results), 1):.1f} %"]
+    if lost:
+        lines.append(f"altitude lost from the request on: mean {np.mean(lost):.2f} m, max {np.max(lost):.2f} m; "
+                     f"largest climb {np.max(climb):.2f} m")
+    st = [r.stable_after_s for r in ok if r.stable_after_s is not None]
+    if st:
+        lines.append(f"stable hover reached {np.min(st):.1f}-{np.max(st):.1f} s after the request (median {np.median(st):.1f} s)")
+    return lines
+
+
 # ------------------------------------------------------------------ figures
 
 
@@ -456,6 +671,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--keep-recordings", action="store_true", help="keep each case's MCAP under OUT/recordings")
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--cases", default=None, help="comma-separated case indices (0..n-1) to fly alone, e.g. 9,41")
+    ap.add_argument("--back", action="store_true",
+                    help="the back-transition campaign: random headings and cruise speeds, then cruise -> hover")
     a = ap.parse_args(argv)
     if a.n < 1:
         print(f"error: --n must be >= 1, got {a.n}", file=sys.stderr)
@@ -490,6 +707,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TableError as exc:
         print(f"error: FT table: {exc}", file=sys.stderr)
         return 2
+    if a.back:
+        print(_BACK_HEADER, flush=True)
+        t0 = time.perf_counter()
+        back = run_back_campaign(p, a.n, a.seed, out, table=table, keep_recordings=a.keep_recordings,
+                                 progress=lambda r: print(_back_row(r), flush=True), only=only)
+        for line in back_summary(back):
+            print(line)
+        print(f"seed {a.seed}, {time.perf_counter() - t0:.0f} s wall; wrote {out / 'back_campaign.json'}")
+        return 0
     print(_HEADER, flush=True)
     t0 = time.perf_counter()
     results = run_campaign(p, a.n, a.seed, out, table=table, figures=not a.no_figures,

@@ -76,6 +76,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               0.005, 5.0),
     ParamSpec("request_transition_at_s", -1.0, "request the transition at this sim time, s (< 0: never; "
               "else by /thor/command/transition or the service)", -1.0, 1e6),
+    ParamSpec("request_back_transition_at_s", -1.0, "request the planned back transition cruise -> hover at this "
+              "sim time, s (< 0: never; else by /thor/command/back_transition); refused outside CRUISE", -1.0, 1e6),
     ParamSpec("sensor_qos", "best_effort", "reliability of the sensor subscriptions (reliable in lockstep)",
               choices=("best_effort", "reliable")),
     ParamSpec("sensor_wait_s", 0.5, "lockstep: wall time to wait for a tick's sensor samples, s", 0.0, 60.0),
@@ -103,6 +105,7 @@ class SequencerNodeConfig:
     end_attitude_error_rad: float = _D.end_attitude_error_rad
     sensor_timeout_s: float = _D.sensor_timeout_s
     request_transition_at_s: float = -1.0
+    request_back_transition_at_s: float = -1.0
     sensor_qos: str = "best_effort"
     sensor_wait_s: float = 0.5
     summary_file: str = ""
@@ -167,8 +170,10 @@ class SequencerLoop:
         Request the transition by itself at this sim time, s; < 0: never.
     """
 
-    def __init__(self, sequencer: FtSequencer, request_at_s: float = -1.0, controller_timeout_s: float = 0.1) -> None:
+    def __init__(self, sequencer: FtSequencer, request_at_s: float = -1.0, controller_timeout_s: float = 0.1,
+                 back_request_at_s: float = -1.0) -> None:
         self.sequencer = sequencer
+        self.back_request_at_s = back_request_at_s
         self.controller_timeout_s = controller_timeout_s
         #: Stamp of the newest controller command (/thor/actuators), ns; None before the first.
         self.command_ns: int | None = None
@@ -231,6 +236,14 @@ class SequencerLoop:
         self.requests.append(r)
         return r
 
+    def request_back(self, source: str) -> RequestResult:
+        """Ask the sequencer for the planned back transition (refused outside CRUISE)."""
+        phase = self.mode
+        accepted = self.sequencer.request_back_transition()
+        r = RequestResult(accepted, phase, source, "" if accepted else self.sequencer.status.refusal, self.t_s)
+        self.requests.append(r)
+        return r
+
     def compute(self) -> tuple[PhaseSetpoint, bool, RequestResult | None]:
         """Run the sequencer for the pending tick.
 
@@ -251,6 +264,9 @@ class SequencerLoop:
         if 0.0 <= self.request_at_s <= t:
             self.request_at_s = -1.0
             timed = self.request("request_transition_at_s")
+        if 0.0 <= self.back_request_at_s <= t:
+            self.back_request_at_s = -1.0
+            timed = self.request_back("request_back_transition_at_s")
         mode = self.mode
         if (self.command_ns is not None and self.controller_lost_at_s is None
                 and tick.stamp_ns - self.command_ns > self.controller_timeout_s * 1e9):
@@ -275,7 +291,8 @@ class SequencerLoop:
                 ("table", "ok" if self.sequencer.table is not None else self.sequencer.table_error),
                 ("computed", str(self.computed)), ("late_ticks", str(self.late_ticks)),
                 ("skipped_ticks", str(self.skipped_ticks)), ("requests", str(len(self.requests))),
-                ("controller_lost_at_s", f(self.controller_lost_at_s)))
+                ("controller_lost_at_s", f(self.controller_lost_at_s)),
+                ("lowest_altitude_m", f(st.lowest_altitude_m)))
 
 
 def build_sequencer(cfg: SequencerNodeConfig, p: VehicleParams | None = None) -> FtSequencer:
@@ -313,7 +330,8 @@ class SequencerNode(Node):
             cfg = SequencerNodeConfig(**declare_all(self, PARAMS))
         self.cfg = cfg
         seq = build_sequencer(cfg) if sequencer is None else sequencer
-        self.loop = SequencerLoop(seq, cfg.request_transition_at_s, cfg.controller_timeout_s)
+        self.loop = SequencerLoop(seq, cfg.request_transition_at_s, cfg.controller_timeout_s,
+                                  cfg.request_back_transition_at_s)
         if seq.table is None:
             self.get_logger().error(f"no valid FT table, every transition request will be refused and the craft "
                                     f"stays in HOVER: {seq.table_error}")
@@ -335,6 +353,8 @@ class SequencerNode(Node):
         self._subscribe_tick_when_matched()
         sub(convert.topic_class(topics_ext.TOPIC_TRANSITION_REQUEST), topics_ext.TOPIC_TRANSITION_REQUEST,
             self._on_request_msg, qos.COMMAND)
+        sub(convert.topic_class(topics_ext.TOPIC_BACK_TRANSITION_REQUEST), topics_ext.TOPIC_BACK_TRANSITION_REQUEST,
+            self._on_back_request_msg, qos.COMMAND)
         self.create_service(Trigger, topics_ext.SERVICE_REQUEST_TRANSITION, self._on_trigger)
         self._mode = self.loop.mode
         self.mode_log: list[tuple[int, str]] = []  # (stamp ns, mode) as published on /thor/mode
@@ -388,6 +408,10 @@ class SequencerNode(Node):
     def _on_request_msg(self, _msg: Any) -> None:
         self._request("topic")
 
+    def _on_back_request_msg(self, _msg: Any) -> None:
+        r = self.loop.request_back("topic")
+        self._log_request(r)
+
     def _on_trigger(self, _request: Any, response: Any) -> Any:
         r = self._request("service")
         response.success = r.accepted
@@ -434,6 +458,8 @@ class SequencerNode(Node):
                 "modes": [[t * 1e-9, m] for t, m in self.mode_log], "history": [[t, m] for t, m in st.history], "yaw_init_rad": st.yaw_init_rad, "t_f_s": st.t_f_s,
                 "abort_reason": st.abort_reason.value if st.abort_reason else None,
                 "controller_lost_at_s": self.loop.controller_lost_at_s,
+                "ft_start_altitude_m": st.ft_start_altitude_m, "bt_start_altitude_m": st.bt_start_altitude_m,
+                "lowest_altitude_m": st.lowest_altitude_m,
                 "table_error": self.loop.sequencer.table_error,
                 "requests": [{"accepted": r.accepted, "phase": r.phase, "source": r.source, "reason": r.reason,
                               "t_s": r.t_s} for r in self.loop.requests],
