@@ -13,6 +13,10 @@ Prints, one figure a line:
 * the executor throughput: messages per second from one publisher to one raw subscriber
   in one process, with the EventsExecutor and the SingleThreadedExecutor.
 
+``--full-flight-s S`` also flies the Mini's full_flight (hover, FT-a, FT-b, cruise) for S s of sim
+time beside each lockstep hover flight, alternated, and prints both factors and their medians,
+then one realtime full flight (messages lost, late steps).
+
 ``--repeat N`` flies N lockstep flights and prints their factors and median; ``--sched
 both`` alternates the nodes' scheduling policies (``other``, ``batch``: docs/nodes.md,
 Scheduling) and prints a median for each. Uses ``ROS_DOMAIN_ID`` of the environment
@@ -37,9 +41,17 @@ from thor_msgs_py.env import apply_ros_env
 from thor_msgs_py.samples import ImuSample
 
 
-def _flight(out: Path, mode: str, duration: float, domain: int | None, sched: str = "auto") -> dict[str, Any]:
+#: The whole flight flown beside the hover (``--full-flight-s``): the Mini's full_flight scenario
+#: (hover, FT-a, FT-b, cruise, orbit), its controller in the controller node.
+FULL_FLIGHT = ("mini", "full_flight")
+
+
+def _flight(out: Path, mode: str, duration: float, domain: int | None, sched: str = "auto",
+            vehicle_scenario: tuple[str, str] | None = None) -> dict[str, Any]:
     cmd = [sys.executable, "-m", "thor_msgs_py.launch", "flight", "--out", str(out), "--mode", mode,
            "--duration", str(duration), "--timeout", str(10 * duration + 60), "--sched", sched]
+    if vehicle_scenario is not None:
+        cmd += ["--vehicle", vehicle_scenario[0], "--scenario", vehicle_scenario[1]]
     if domain is not None:
         cmd += ["--domain-id", str(domain)]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=apply_ros_env(dict(os.environ)))
@@ -169,6 +181,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sched", choices=("auto", "batch", "other", "both"), default="auto",
                    help="the launcher's --sched for the flights; both: alternate other and batch "
                         "lockstep flights (--repeat of each) and print the two medians")
+    p.add_argument("--full-flight-s", type=float, default=0.0,
+                   help="also fly the Mini's full_flight (hover, FT, cruise) for this sim time, s, beside each "
+                        "lockstep hover flight (alternated, --repeat of each), print both factors and medians, "
+                        "and one realtime full flight (0: not)")
     p.add_argument("--repeat", type=int, default=1,
                    help="lockstep flights to fly (their factors and the median are printed; the other "
                         "lockstep lines are of the last)")
@@ -185,11 +201,28 @@ def main(argv: list[str] | None = None) -> int:
         policies = ("other", "batch") if args.sched == "both" else (args.sched,)
         factors: dict[str, list[float]] = {s: [] for s in policies}
         chosen: dict[str, list[str]] = {s: [] for s in policies}  # what the launcher chose, per flight
+        full: list[float] = []
+        full_ls: dict[str, Any] | None = None
         for k in range(args.repeat):
             for sched in policies:  # alternated, so that a change of load hits both alike
                 ls = _flight(Path(tmp) / f"lockstep{k}_{sched}", "lockstep", args.lockstep_s, args.domain_id, sched)
                 factors[sched].append(ls["nodes"][topics_ext.NODE_SIM]["sim_time_factor"])
                 chosen[sched].append(ls["sched_policy"])
+            if args.full_flight_s > 0:
+                full_ls = _flight(Path(tmp) / f"full{k}", "lockstep", args.full_flight_s, args.domain_id,
+                                  policies[0], FULL_FLIGHT)
+                full.append(full_ls["nodes"][topics_ext.NODE_SIM]["sim_time_factor"])
+        if full and full_ls is not None:
+            hover = factors[policies[0]]
+            print(f"lockstep sim-time factor, hover (--vehicle spartan --scenario hover, {args.lockstep_s:g} s) "
+                  f"and full flight (--vehicle {FULL_FLIGHT[0]} --scenario {FULL_FLIGHT[1]}, {args.full_flight_s:g} s), "
+                  f"{len(full)} of each alternated: hover " + ", ".join(f"{f:.2f}" for f in hover)
+                  + f" (median {statistics.median(hover):.2f}); full flight " + ", ".join(f"{f:.2f}" for f in full)
+                  + f" (median {statistics.median(full):.2f})")
+            print("full flight lockstep " + per_tick_line(full_ls))
+            pub, got, lost = _lost(full_ls)
+            print(f"full flight lockstep: {pub} messages published, {got} recorded, lost {lost or 0}; command timeouts "
+                  f"{full_ls['nodes'][topics_ext.NODE_SIM]['command_timeouts']}")
         for sched, fs in factors.items():
             if args.repeat > 1 or len(policies) > 1:
                 print(f"lockstep sim-time factor of {args.repeat} flights (--sched {sched}, nodes "
@@ -219,6 +252,16 @@ def main(argv: list[str] | None = None) -> int:
               f"(max lag {sim.get('max_lag_ms', float('nan')):.1f} ms); "
               f"commands {ctl['computed']} for {sim['ticks']} ticks (skipped {ctl['skipped_ticks']})")
         print("realtime " + cpu_line(rt))
+        if args.full_flight_s > 0:
+            rt = _flight(Path(tmp) / "realtime_full", "realtime", args.full_flight_s, args.domain_id,
+                         "auto" if args.sched == "both" else args.sched, FULL_FLIGHT)
+            sim = rt["nodes"][topics_ext.NODE_SIM]
+            ctl = rt["nodes"][topics_ext.NODE_CONTROLLER]
+            pub, got, lost = _lost(rt)
+            print(f"realtime full flight {sim['sim_time_s']:.1f} s (wall {sim['flight_wall_s']:.2f} s): {pub} messages "
+                  f"published, {got} recorded, lost {pub - got} {lost or ''}; late steps {sim['late_steps']} "
+                  f"(max lag {sim.get('max_lag_ms', float('nan')):.1f} ms); "
+                  f"commands {ctl['computed']} for {sim['ticks']} ticks (skipped {ctl['skipped_ticks']})")
     rate, mb = sink_throughput()
     print(f"recorder core alone: {rate:.0f} raw messages/s ({mb:.1f} MB/s of IMU payloads)")
     for name, us in codec_costs().items():
