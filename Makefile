@@ -23,6 +23,8 @@ $(STAMP): requirements.txt requirements.lock $(foreach p,$(PKGS),$(p)/setup.py)
 	touch $(STAMP)
 
 DEMO_VEHICLE ?= mini
+# full_flight: hover, FT-a, FT-b, cruise, orbit. `make demo DEMO_SCENARIO=full_flight_back
+# DEMO_DURATION=35` flies hover -> FT -> cruise -> the planned back transition -> hover.
 DEMO_SCENARIO ?= full_flight
 DEMO_DURATION ?= 40
 DEMO_OUT := bags/demo_flight

@@ -301,3 +301,4 @@ def test_flight_controller_dispatches_to_plugged_in_followers(mini, table):
         cmd = fc.update(k * DT, snap, DT)
     assert fc.mode in ("FT_A", "FT_B")
     assert np.allclose(cmd, 0.2) and other.seen and set(hover.seen) == {FtPhase.HOVER}
+    assert not fc.request_back_transition() and "no follower for BT_FLARE" in seq.status.refusal

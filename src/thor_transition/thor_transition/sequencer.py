@@ -682,7 +682,8 @@ class FtFlightController:
     """
 
     def __init__(self, sequencer: FtSequencer, followers: Mapping[FtPhase, SetpointFollower]) -> None:
-        missing = [ph.value for ph in FtPhase if ph not in followers]
+        # the back transition's phases are optional: without followers for them it is refused
+        missing = [ph.value for ph in FtPhase if ph not in followers and ph not in (FtPhase.BT_FLARE, FtPhase.BT_SPIN)]
         if missing:
             raise ValueError(f"followers: no controller for phase(s) {', '.join(missing)}")
         self.sequencer = sequencer
@@ -698,7 +699,11 @@ class FtFlightController:
         return self.sequencer.request_transition()
 
     def request_back_transition(self) -> bool:
-        """The planned back transition cruise -> hover (the sequencer's; CRUISE only)."""
+        """The planned back transition cruise -> hover (the sequencer's; CRUISE only); refused
+        when no follower flies BT_FLARE and BT_SPIN."""
+        if FtPhase.BT_FLARE not in self.followers or FtPhase.BT_SPIN not in self.followers:
+            self.sequencer.status.refusal = "back transition refused: no follower for BT_FLARE and BT_SPIN"
+            return False
         return self.sequencer.request_back_transition()
 
     def update(self, t: float, sensors: Any, dt_s: float) -> np.ndarray:
