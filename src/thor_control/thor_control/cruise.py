@@ -299,6 +299,7 @@ class CruiseController:
         self._wing = wing
         self._inertia = np.array(p.rigid_body.inertia_kg_m2, float).tolist()
         self._thrust_prev = p.rigid_body.mass_kg * p.environment.gravity_m_s2 * math.sin(self.config.pitch_trim_rad)
+        self._schedule: Any = None
 
     def prime(self, position_m: Any, velocity_world_m_s: Any, pose_stamp_ns: int, quaternion_wxyz: Any) -> None:
         """Start from another controller's estimates (the FT-b -> cruise hand-over).
@@ -362,7 +363,9 @@ class CruiseController:
         trim = c.pitch_trim_rad
         trim_thrust = None
         if c.trim_schedule is not None:
-            sched_v, sched_a, sched_t = c.trim_schedule
+            if self._schedule is None or self._schedule[0] is not c.trim_schedule:
+                self._schedule = (c.trim_schedule, *(np.asarray(v, dtype=float) for v in c.trim_schedule))
+            _, sched_v, sched_a, sched_t = self._schedule
             trim = float(np.interp(speed, sched_v, sched_a))
             trim_thrust = float(np.interp(speed, sched_v, sched_t))
         if c.speed_scaled_trim:

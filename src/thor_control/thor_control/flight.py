@@ -357,8 +357,12 @@ class TransitionFlight(FtFlightController):
             # the course setpoint turns from the track FT-b leaves to the target heading at a
             # bounded rate: a step of 20-30 deg banked the craft hard while it was still sinking
             step = plan.course_rate_rad_s * (dt_s if math.isfinite(dt_s) and dt_s > 0 else 0.004)
-            err = math.remainder(float(sp.cruise.heading_enu_rad) - self._course_sp, 2.0 * math.pi)
-            self._course_sp = math.remainder(self._course_sp + max(-step, min(step, err)), 2.0 * math.pi)
+            target = float(sp.cruise.heading_enu_rad)
+            err = math.remainder(target - self._course_sp, 2.0 * math.pi)
+            # on the target exactly once within a step (course_sp + err may miss it by an ulp,
+            # and the config would then be replaced on every tick)
+            self._course_sp = target if abs(err) <= step else math.remainder(self._course_sp + math.copysign(step, err),
+                                                                               2.0 * math.pi)
             if self._course_sp != self.cruise.config.course_sp_rad:  # (a replace a tick was 10 % of it)
                 self.cruise.config = replace(self.cruise.config, course_sp_rad=self._course_sp)
         if (plan.back_transition_after_s is not None and not self.back_transition_requested

@@ -201,7 +201,9 @@ class SpeedScheduledAllocation:
             k = min(max(bisect_left(speeds, v) - 1, 0), len(speeds) - 2)
             a = (v - speeds[k]) / (speeds[k + 1] - speeds[k])
             pairs = [(k, 1.0 - a), (k + 1, a)]
-        finite = math.isfinite(wing_angle_rad) and math.isfinite(omega_z_rad_s)
+        d = tuple(demand.tolist()) if isinstance(demand, np.ndarray) else tuple(float(x) for x in demand)
+        finite = (len(d) == 4 and all(map(math.isfinite, d)) and math.isfinite(wing_angle_rad)
+                  and math.isfinite(omega_z_rad_s))
         affines = (self._affines([i for i, _ in pairs], wing_angle_rad, omega_z_rad_s) if finite
                    else [None] * len(pairs))
         u = [0.0, 0.0, 0.0, 0.0]
@@ -209,7 +211,11 @@ class SpeedScheduledAllocation:
         sn = [False] * 4
         for (i, wgt), affine in zip(pairs, affines):
             alloc = self.allocators[i]
-            ui = alloc.update(demand, wing_angle_rad, omega_z_rad_s, affine).tolist()
+            if affine is None:  # bad input: the allocator's own checks (its last command, counted)
+                ui = alloc.update(demand, wing_angle_rad, omega_z_rad_s).tolist()
+            else:
+                alloc.status.invalid_input = False
+                ui = alloc._solve(d, *affine).tolist()
             u = [u[j] + wgt * ui[j] for j in range(4)]
             if wgt > 0.0:
                 st = alloc.status
