@@ -404,7 +404,8 @@ class CruiseController:
             # nor a slipstream that re-attaches the flow at the angle of attack flown now
             nose = _qrot(q, (0.0, 0.0, 1.0))
             alpha = math.asin(max(-1.0, min(1.0, nose[2]))) - gamma
-            thrust = min(thrust, max(thrust_at_local(p, SECTION_STALL_RAD + c.stall_floor_margin_rad, speed, alpha),
+            margin = c.stall_floor_margin_rad or 0.0
+            thrust = min(thrust, max(thrust_at_local(p, SECTION_STALL_RAD + margin, speed, alpha),
                                      c.min_thrust_n))
         clamped = thrust < c.min_thrust_n
         thrust = max(thrust, c.min_thrust_n)

@@ -153,7 +153,7 @@ class AttitudeController:
     def reset(self) -> None:
         self.status = AttitudeStatus()
 
-    def update(self, q: np.ndarray, q_sp: np.ndarray, dt_s: float, yaw_rate_ff: float = 0.0) -> np.ndarray:
+    def update(self, q: Any, q_sp: Any, dt_s: float, yaw_rate_ff: float = 0.0) -> np.ndarray:
         st, g = self.status, self.gains
         qa, qb = _floats(q), _floats(q_sp)
         na = math.sqrt(sum(v * v for v in qa)) if len(qa) == 4 else 0.0
@@ -236,7 +236,7 @@ class RateController:
         self._last_rate: tuple[float, ...] | None = None
         self.status = RateStatus()
 
-    def update(self, rate: np.ndarray, rate_sp: np.ndarray, dt_s: float,
+    def update(self, rate: Any, rate_sp: Any, dt_s: float,
                saturated_pos: Any = (False, False, False), saturated_neg: Any = (False, False, False)) -> np.ndarray:
         g, st = self.gains, self.status
         w = _floats(rate)
@@ -331,7 +331,7 @@ class EffectivenessTable:
         |omega_z| there, a roll at -1 rad/s got the damping torque of +1 rad/s, 0.7 N m the
         wrong way (the FT-b asymmetry between yaw_init -3 and +3, docs/control.md).
         """
-        w0, b, _ = self._lookup(wing_angle_rad, omega_z_rad_s, self._stack_w0b, 4)
+        w0, b, _ = self._lookup(wing_angle_rad, omega_z_rad_s, self._stack_w0b, 4)  # type: ignore[attr-defined]
         return w0, b
 
     # The per-tick lookups work on precomputed stacks (one bilinear blend of 20 numbers
@@ -490,7 +490,7 @@ class ControlAllocator:
             ok = self._certified[key] = certified_full_rank(corners(), self._sw)
         return ok
 
-    def update(self, demand: np.ndarray, wing_angle_rad: float, omega_z_rad_s: float,
+    def update(self, demand: Any, wing_angle_rad: float, omega_z_rad_s: float,
                affine: tuple[np.ndarray, np.ndarray, bool] | None = None) -> np.ndarray:
         """Commands (4,) for ``demand``; ``affine`` = (c0, B, certified) instead of the table's
         (a blend of several tables, :class:`~thor_control.ft_b.SpeedScheduledAllocation`)."""

@@ -204,8 +204,9 @@ class SpeedScheduledAllocation:
         d = tuple(demand.tolist()) if isinstance(demand, np.ndarray) else tuple(float(x) for x in demand)
         finite = (len(d) == 4 and all(map(math.isfinite, d)) and math.isfinite(wing_angle_rad)
                   and math.isfinite(omega_z_rad_s))
-        affines = (self._affines([i for i, _ in pairs], wing_angle_rad, omega_z_rad_s) if finite
-                   else [None] * len(pairs))
+        affines: list[Any] = [None] * len(pairs)
+        if finite:
+            affines = list(self._affines([i for i, _ in pairs], wing_angle_rad, omega_z_rad_s))
         u = [0.0, 0.0, 0.0, 0.0]
         sp = [False] * 4
         sn = [False] * 4

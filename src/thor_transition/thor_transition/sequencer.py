@@ -476,7 +476,7 @@ class FtSequencer:
         tau = m.t_s - float(self.status.phase_since_s)  # type: ignore[arg-type]
         q = np.asarray(m.quaternion_wxyz, dtype=float)
         w = np.asarray(m.body_rates_rad_s, dtype=float)
-        loss = self._bt_start_altitude - float(m.altitude_m)  # type: ignore[arg-type]
+        loss = float(self._bt_start_altitude or 0.0) - float(m.altitude_m)  # type: ignore[arg-type]
         if loss > c.bt_max_altitude_loss_m:
             self._abort(m.t_s, AbortReason.ALTITUDE, f"lost {loss:.2f} m since the start of the back transition")
             return self._safe(m)
@@ -506,7 +506,7 @@ class FtSequencer:
         q = np.asarray(m.quaternion_wxyz, dtype=float)
         w = np.asarray(m.body_rates_rad_s, dtype=float)
         target = self.p.control.omega_z_target_rad_s
-        loss = self._bt_start_altitude - float(m.altitude_m)  # type: ignore[arg-type]
+        loss = float(self._bt_start_altitude or 0.0) - float(m.altitude_m)  # type: ignore[arg-type]
         if loss > c.bt_max_altitude_loss_m:
             self._abort(m.t_s, AbortReason.ALTITUDE, f"lost {loss:.2f} m since the start of the back transition")
             return self._safe(m)
