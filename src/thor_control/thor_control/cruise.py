@@ -30,27 +30,55 @@ from thor_dynamics.params import VehicleParams
 
 from .azimuth import wrap_angle
 from .ft_a import (AttitudeController, AttitudeGains, AllocationWeights, ControlAllocator, EffectivenessTable,
-                   RateController, RateGains, quat_integrate, quat_rotate)
+                   RateController, RateGains, _qintegrate, _qrot)
+
+
+def _quat_from_columns(x: Any, y: Any, z: Any) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z), w >= 0, of the rotation whose matrix has the columns x, y, z."""
+    m00, m10, m20 = x
+    m01, m11, m21 = y
+    m02, m12, m22 = z
+    tr = m00 + m11 + m22
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = [0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s]
+    else:
+        m = ((m00, m01, m02), (m10, m11, m12), (m20, m21, m22))
+        d = (m00, m11, m22)
+        i = 0 if d[0] >= d[1] and d[0] >= d[2] else (1 if d[1] >= d[2] else 2)  # np.argmax: first maximum
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(1.0 + m[i][i] - m[j][j] - m[k][k])
+        q = [0.0, 0.0, 0.0, 0.0]
+        q[0] = (m[k][j] - m[j][k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (m[j][i] + m[i][j]) / s
+        q[1 + k] = (m[k][i] + m[i][k]) / s
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    sign = -1.0 if q[0] / n < 0 else 1.0
+    return (sign * q[0] / n, sign * q[1] / n, sign * q[2] / n, sign * q[3] / n)
 
 
 def quat_from_matrix(r: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) with w >= 0 of a rotation matrix (body -> world)."""
     m = np.asarray(r, float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        q = np.array([0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s])
-    else:
-        i = int(np.argmax([m[0, 0], m[1, 1], m[2, 2]]))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
-        q = np.zeros(4)
-        q[0] = (m[k, j] - m[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (m[j, i] + m[i, j]) / s
-        q[1 + k] = (m[k, i] + m[i, k]) / s
-    q /= np.linalg.norm(q)
-    return -q if q[0] < 0 else q
+    return np.array(_quat_from_columns(m[:, 0].tolist(), m[:, 1].tolist(), m[:, 2].tolist()))
+
+
+def _cruise_attitude(course_rad: float, pitch_rad: float, bank_rad: float) -> tuple[float, float, float, float]:
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    f = (cp * math.cos(course_rad), cp * math.sin(course_rad), sp)
+    up = (-sp * f[0], -sp * f[1], 1.0 - sp * f[2])
+    n = math.sqrt(up[0] * up[0] + up[1] * up[1] + up[2] * up[2])
+    up = (up[0] / n, up[1] / n, up[2] / n)
+    right = _cross(f, up)
+    cb, sb = math.cos(bank_rad), math.sin(bank_rad)
+    y_b = (-(cb * up[0] + sb * right[0]), -(cb * up[1] + sb * right[1]), -(cb * up[2] + sb * right[2]))
+    x_b = _cross(y_b, f)
+    return _quat_from_columns(x_b, y_b, f)
+
+
+def _cross(a: Any, b: Any) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 def cruise_attitude(course_rad: float, pitch_rad: float, bank_rad: float) -> np.ndarray:
@@ -58,15 +86,7 @@ def cruise_attitude(course_rad: float, pitch_rad: float, bank_rad: float) -> np.
 
     course: ENU direction of the forward axis' ground track (0 = east, CCW).
     """
-    f = np.array([math.cos(pitch_rad) * math.cos(course_rad), math.cos(pitch_rad) * math.sin(course_rad),
-                  math.sin(pitch_rad)])
-    up = np.array([0.0, 0.0, 1.0]) - math.sin(pitch_rad) * f
-    up /= np.linalg.norm(up)
-    right = np.cross(f, up)
-    up_b = math.cos(bank_rad) * up + math.sin(bank_rad) * right
-    y_b = -up_b
-    x_b = np.cross(y_b, f)
-    return quat_from_matrix(np.column_stack([x_b, y_b, f]))
+    return np.array(_cruise_attitude(course_rad, pitch_rad, bank_rad))
 
 
 @dataclass(frozen=True)
@@ -122,6 +142,113 @@ class CruiseConfig:
     #: Ramp of the airspeed setpoint, m/s^2, down from the speed at the first update (if above)
     #: to ``airspeed_sp_m_s``; None: the setpoint at once (the orbit's law).
     airspeed_ramp_m_s2: float | None = None
+    #: Level-flight trim past the stall, (airspeeds m/s, body angle of attack rad, thrust N),
+    #: from the model (:func:`post_stall_trim`): the pitch trim and the thrust feed-forward are
+    #: then looked up at the measured speed instead of ``pitch_trim_rad`` and m g sin(pitch).
+    #: None: the fixed trim (the orbit's law).
+    trim_schedule: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None = None
+    #: Keep the wing past its stall: the pitch is held at or above the flight-path angle plus
+    #: the body angle of attack at which the wing's local angle (Eqs. 30-31, the slipstream of
+    #: the thrust demanded) is the section's stall angle plus this margin (a local angle, rad),
+    #: and the thrust below the one whose slipstream would bring the local angle of the angle
+    #: of attack flown under that (a slipstream re-attaches the flow), at speeds of
+    #: the trim schedule (below its first speed there is no level flight past the stall, and
+    #: the slipstream keeps the flow attached). None: no floor.
+    stall_floor_margin_rad: float | None = None
+    #: Thrust per metre below the altitude setpoint, N/m, and per m/s of climb rate, N s/m (the
+    #: total-energy share of the thrust: past the stall the craft flies on the back of its
+    #: power curve, where pitch alone cannot hold the height; at the stall floor it has none).
+    #: 0, 0: the orbit's law (thrust for the speed alone).
+    k_height_thrust_n_per_m: float = 0.0
+    k_climb_thrust_n_s_per_m: float = 0.0
+
+
+#: Local angle of attack (rad) at which the NACA 0012 section of the wing model stalls (its
+#: lift peaks at 9 deg and drops to a sixth by 10 deg: thor_dynamics.section, the table data).
+SECTION_STALL_RAD = math.radians(9.5)
+
+
+def body_alpha_at_local(p: VehicleParams, local_alpha_rad: float, airspeed_m_s: float, thrust_n: float) -> float:
+    """Body angle of attack (rad, air along body z) at which the wings' local angle is ``local_alpha``.
+
+    Eqs. (30)-(31): v_sum^2 = (V cos a)^2 + 2 F_prop / (rho A_prop) with F_prop = thrust / 2
+    per motor, tan(local) = V sin a / v_sum, so sin^2 a = k^2 (V^2 + c) / (V^2 (1 + k^2)),
+    k = tan(local), c = thrust / (rho A_prop). The slipstream makes it grow with the thrust.
+    """
+    a_prop = math.pi * (0.5 * p.geometry.propeller_diameter_m) ** 2
+    c = max(thrust_n, 0.0) / (p.environment.air_density_kg_m3 * a_prop)
+    v2 = max(airspeed_m_s, 0.5) ** 2
+    k = math.tan(local_alpha_rad)
+    return math.asin(min(1.0, math.sqrt(k * k * (v2 + c) / (v2 * (1.0 + k * k)))))
+
+
+def thrust_at_local(p: VehicleParams, local_alpha_rad: float, airspeed_m_s: float, body_alpha_rad: float) -> float:
+    """Total thrust (N) whose slipstream puts the wings' local angle at ``local_alpha`` for the
+    body angle ``body_alpha`` (the inverse of :func:`body_alpha_at_local`): more thrust than
+    this at that angle re-attaches the flow. 0 when the angle is below it even without thrust."""
+    a_prop = math.pi * (0.5 * p.geometry.propeller_diameter_m) ** 2
+    v2 = max(airspeed_m_s, 0.5) ** 2
+    k = math.tan(local_alpha_rad)
+    s2 = math.sin(max(body_alpha_rad, 0.0)) ** 2
+    c = v2 * (1.0 + k * k) * s2 / (k * k) - v2
+    return max(c, 0.0) * p.environment.air_density_kg_m3 * a_prop
+
+
+def post_stall_trim(p: VehicleParams, airspeeds_m_s: Any = (6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0)
+                    ) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """Level, straight flight past the stall at each airspeed, from the model's own wrench
+    (:func:`thor_dynamics.model.wrench`): (airspeeds m/s, body angle of attack rad, total thrust N)
+    at which the forces along and across the flight path balance (flaps at 0, both throttles equal).
+
+    The wing model has two level-flight branches at 8 m/s: attached flow (angle ~0.12 rad), where
+    the thrust floor the flaps need exceeds the drag (the craft accelerates to ~12 m/s), and past
+    the stall (~0.57 rad, thrust about the weight), where the cruise law flies (docs/control.md).
+    """
+    key = (p.digest(), tuple(float(v) for v in airspeeds_m_s))
+    if key in _TRIM_CACHE:
+        return _TRIM_CACHE[key]
+    from scipy.optimize import fsolve
+
+    from thor_dynamics.model import motor_thrust, rotation_matrix, wrench
+
+    m, g = p.rigid_body.mass_kg, p.environment.gravity_m_s2
+    wing = p.actuators.cruise_wing_angle_rad
+
+    def residual(v: float, a: float, u: float) -> np.ndarray:
+        x = initial_state(p, position=(0.0, 0.0, 8.0))
+        x[3:6] = [v, 0.0, 0.0]
+        x[6:10] = cruise_attitude(0.0, a, 0.0)
+        x[10:13] = 0.0
+        x[13:15] = wing
+        w = wrench(list(x), [u, u, 0.0, 0.0, wing, wing], p)
+        f = np.array(rotation_matrix(x[6:10]), float) @ np.array([float(c) for c in w.force_body])
+        return np.array([f[0], f[2] - m * g])
+
+    speeds, alphas, thrusts = [], [], []
+    guess = np.array([0.75, 0.4])
+    for v in airspeeds_m_s:
+        sol, _, ier, _ = fsolve(lambda z: residual(float(v), z[0], z[1]), guess, full_output=True)
+        stall = body_alpha_at_local(p, SECTION_STALL_RAD, float(v), 2.0 * float(motor_thrust(sol[1], v, p, True)))
+        if ier != 1 or not (0.0 < sol[1] <= 1.0) or sol[0] <= stall:
+            raise ValueError(f"post_stall_trim: no level flight past the stall at {v} m/s (got angle {sol[0]:.3f} "
+                             f"rad, throttle {sol[1]:.3f}, stall at {stall:.3f} rad)")
+        speeds.append(float(v))
+        alphas.append(float(sol[0]))
+        thrusts.append(2.0 * float(motor_thrust(float(sol[1]), float(v) * math.cos(float(sol[0])), p, True)))
+        guess = sol
+    _TRIM_CACHE[key] = (tuple(speeds), tuple(alphas), tuple(thrusts))
+    return _TRIM_CACHE[key]
+
+
+_TRIM_CACHE: dict[Any, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = {}
+
+
+def cruise_effectiveness_table(p: VehicleParams, airspeed_m_s: float) -> EffectivenessTable:
+    """The cruise law's one-speed effectiveness table: the cruise wing angle +- 0.05 rad, roll
+    rates -3, 0, 3 rad/s, the air along body z at ``airspeed_m_s``."""
+    wing = p.actuators.cruise_wing_angle_rad
+    return EffectivenessTable.build(p, wing_angles_rad=[wing - 0.05, wing + 0.05], omegas_rad_s=[-3.0, 0.0, 3.0],
+                                    airspeed_m_s=airspeed_m_s)
 
 
 @dataclass
@@ -132,6 +259,7 @@ class CruiseStatus:
     bank_sp_rad: float = 0.0
     pitch_sp_rad: float = 0.0
     thrust_n: float = 0.0
+    stall_floor_rad: float = 0.0
 
 
 class CruiseController:
@@ -150,8 +278,7 @@ class CruiseController:
         self.config = CruiseConfig() if config is None else config
         c = self.config
         wing = p.actuators.cruise_wing_angle_rad
-        self.table = EffectivenessTable.build(p, wing_angles_rad=[wing - 0.05, wing + 0.05], omegas_rad_s=[-3.0, 0.0, 3.0],
-                                              airspeed_m_s=c.airspeed_sp_m_s) if table is None else table
+        self.table = cruise_effectiveness_table(p, c.airspeed_sp_m_s) if table is None else table
         self.attitude = AttitudeController(c.attitude)
         self.rates = RateController(c.rate)
         self.allocator = ControlAllocator(self.table, p.actuators.flap_limit_rad, c.allocation)
@@ -170,6 +297,9 @@ class CruiseController:
         self._i_speed = 0.0
         self._v_sp: float | None = None
         self._wing = wing
+        self._inertia = np.array(p.rigid_body.inertia_kg_m2, float).tolist()
+        self._thrust_prev = p.rigid_body.mass_kg * p.environment.gravity_m_s2 * math.sin(self.config.pitch_trim_rad)
+        self._schedule: Any = None
 
     def prime(self, position_m: Any, velocity_world_m_s: Any, pose_stamp_ns: int, quaternion_wxyz: Any) -> None:
         """Start from another controller's estimates (the FT-b -> cruise hand-over).
@@ -191,7 +321,7 @@ class CruiseController:
         c, st, p = self.config, self.status, self.p
         dt = min(max(dt_s, 1e-4), 0.05) if math.isfinite(dt_s) else 0.004
         imu, pose = sensors.imu, sensors.pose
-        gyro = np.zeros(3) if imu is None else np.asarray(imu.gyro_rad_s, float)
+        gyro = (0.0, 0.0, 0.0) if imu is None else tuple(float(v) for v in imu.gyro_rad_s)
         if pose is not None and pose.stamp_ns != self._pose_ns:
             pos = np.asarray(pose.position_m, float)
             if self._pos is not None and self._pose_ns is not None:
@@ -203,16 +333,18 @@ class CruiseController:
             self._q = np.asarray(pose.quaternion_wxyz, float)
         if self._q is None or self._pos is None or self._pose_ns is None:
             return np.array([0.5, 0.5, 0.0, 0.0, self._wing, self._wing])
-        q = quat_integrate(self._q, gyro, max(0.0, t - self._pose_ns * 1e-9))
-        v = self._vel
-        speed = float(np.linalg.norm(v))
-        course = math.atan2(v[1], v[0]) if math.hypot(v[0], v[1]) > 1.0 else c.course_sp_rad
+        q0 = tuple(self._q.tolist())
+        qi = _qintegrate(q0, gyro[0], gyro[1], gyro[2], max(0.0, t - self._pose_ns * 1e-9))
+        q = q0 if qi is None else qi
+        vx, vy, vz = self._vel.tolist()
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+        course = math.atan2(vy, vx) if math.hypot(vx, vy) > 1.0 else c.course_sp_rad
         # course / orbit -> bank
         ff = 0.0
         chi_sp = c.course_sp_rad
         if c.orbit_center_m is not None:
-            r = self._pos[:2] - np.array(c.orbit_center_m)
-            chi_sp = math.atan2(r[1], r[0]) + math.pi / 2 + math.atan(c.orbit_gain_per_m * (float(np.hypot(*r)) - c.orbit_radius_m))
+            rx, ry = float(self._pos[0]) - c.orbit_center_m[0], float(self._pos[1]) - c.orbit_center_m[1]
+            chi_sp = math.atan2(ry, rx) + math.pi / 2 + math.atan(c.orbit_gain_per_m * (math.hypot(rx, ry) - c.orbit_radius_m))
             ff = -math.atan(speed * speed / (p.environment.gravity_m_s2 * c.orbit_radius_m))  # counter-clockwise: bank left
         g = p.environment.gravity_m_s2
         bank = -c.k_course * max(speed, 1.0) / g * wrap_angle(chi_sp - course) + ff
@@ -229,32 +361,63 @@ class CruiseController:
             v_sp = self._v_sp
         # in a bank the wings' lift tilts away from the vertical: more pitch by 1/cos(bank) - 1
         trim = c.pitch_trim_rad
+        trim_thrust = None
+        if c.trim_schedule is not None:
+            if self._schedule is None or self._schedule[0] is not c.trim_schedule:
+                self._schedule = (c.trim_schedule, *(np.asarray(v, dtype=float) for v in c.trim_schedule))
+            _, sched_v, sched_a, sched_t = self._schedule
+            trim = float(np.interp(speed, sched_v, sched_a))
+            trim_thrust = float(np.interp(speed, sched_v, sched_t))
         if c.speed_scaled_trim:
             trim *= min(max((c.airspeed_sp_m_s / max(speed, 1e-3)) ** 2, 0.5), 2.0)
         bank_comp = trim * (1.0 / math.cos(bank) - 1.0)
-        pitch_raw = trim + bank_comp + c.k_overspeed_pitch_rad_s_per_m * max(0.0, speed - v_sp) + c.k_alt_rad_per_m * e_h + c.ki_alt_rad_per_m_s * self._i_alt - c.k_climb_rad_s_per_m * v[2]
-        pitch = min(max(pitch_raw, c.min_pitch_rad), c.max_pitch_rad)
+        pitch_raw = trim + bank_comp + c.k_overspeed_pitch_rad_s_per_m * max(0.0, speed - v_sp) + c.k_alt_rad_per_m * e_h + c.ki_alt_rad_per_m_s * self._i_alt - c.k_climb_rad_s_per_m * vz
+        lo_pitch = c.min_pitch_rad
+        floor_active = (c.stall_floor_margin_rad is not None and c.trim_schedule is not None
+                        and speed >= c.trim_schedule[0][0])
+        gamma = 0.0
+        if floor_active:
+            assert c.stall_floor_margin_rad is not None
+            # past the stall, always: the flight-path angle plus the stall angle of the
+            # slipstreamed wing (Eqs. 30-31) at the thrust demanded last, plus a margin
+            gamma = math.atan2(vz, max(math.hypot(vx, vy), 1e-3))
+            stall = body_alpha_at_local(p, SECTION_STALL_RAD + c.stall_floor_margin_rad, speed, self._thrust_prev)
+            lo_pitch = max(lo_pitch, gamma + stall)
+            st.stall_floor_rad = lo_pitch
+        pitch = min(max(pitch_raw, lo_pitch), c.max_pitch_rad)
         if pitch == pitch_raw:
             self._i_alt += e_h * dt
             if c.ki_alt_rad_per_m_s > 0:
                 lim = c.alt_integral_limit_rad / c.ki_alt_rad_per_m_s
                 self._i_alt = min(max(self._i_alt, -lim), lim)
-        q_sp = cruise_attitude(course, pitch, bank)  # forward axis on the ground track; the bank turns it
+        q_sp = _cruise_attitude(course, pitch, bank)  # forward axis on the ground track; the bank turns it
         rate_sp = self.attitude.update(q, q_sp, dt)
         al = self.allocator.status if self.scheduled is None else self.scheduled
-        acc = self.rates.update(gyro, rate_sp, dt, al.saturated_pos[1:], al.saturated_neg[1:])
-        torque = np.array(p.rigid_body.inertia_kg_m2, float) @ acc
+        acc = self.rates.update(gyro, rate_sp, dt, al.saturated_pos[1:], al.saturated_neg[1:]).tolist()
+        ii = self._inertia
+        torque = [ii[r][0] * acc[0] + ii[r][1] * acc[1] + ii[r][2] * acc[2] for r in range(3)]
         e_v = v_sp - speed
-        thrust = p.rigid_body.mass_kg * g * math.sin(pitch) + c.k_speed_n_s_per_m * e_v + c.ki_speed_n_per_m * self._i_speed
+        ff = p.rigid_body.mass_kg * g * math.sin(pitch) if trim_thrust is None else trim_thrust
+        thrust = (ff + c.k_speed_n_s_per_m * e_v + c.ki_speed_n_per_m * self._i_speed
+                  + c.k_height_thrust_n_per_m * e_h - c.k_climb_thrust_n_s_per_m * vz)
+        if floor_active:
+            # nor a slipstream that re-attaches the flow at the angle of attack flown now
+            nose = _qrot(q, (0.0, 0.0, 1.0))
+            alpha = math.asin(max(-1.0, min(1.0, nose[2]))) - gamma
+            margin = c.stall_floor_margin_rad or 0.0
+            thrust = min(thrust, max(thrust_at_local(p, SECTION_STALL_RAD + margin, speed, alpha),
+                                     c.min_thrust_n))
         clamped = thrust < c.min_thrust_n
         thrust = max(thrust, c.min_thrust_n)
+        self._thrust_prev = thrust
         if not (al.saturated_pos[0] and e_v > 0) and not ((al.saturated_neg[0] or clamped) and e_v < 0):
             self._i_speed += e_v * dt
         if self.scheduled is None:
-            u4 = self.allocator.update(np.array([thrust, *torque]), self._wing, float(gyro[2]))
+            u4 = self.allocator.update((thrust, *torque), self._wing, gyro[2])
         else:
-            along = float(v @ quat_rotate(q, np.array([0.0, 0.0, 1.0])))
-            u4 = self.scheduled.update(np.array([thrust, *torque]), self._wing, float(gyro[2]), along)
+            nose = _qrot(q, (0.0, 0.0, 1.0))
+            along = vx * nose[0] + vy * nose[1] + vz * nose[2]
+            u4 = self.scheduled.update((thrust, *torque), self._wing, gyro[2], along)
         st.airspeed_m_s, st.course_rad, st.course_sp_rad = speed, course, chi_sp
         st.bank_sp_rad, st.pitch_sp_rad, st.thrust_n = bank, pitch, thrust
         return np.array([u4[0], u4[1], u4[2], u4[3], self._wing, self._wing])

@@ -35,6 +35,7 @@ samples; position; velocity from differenced positions) and the gyro.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -43,8 +44,8 @@ import numpy as np
 from thor_dynamics.model import motor_rate_rad_s
 from thor_dynamics.params import VehicleParams
 
-from .ft_a import (AllocationWeights, ControlAllocator, EffectivenessTable, RateController, RateGains,
-                   quat_canonical, quat_conj, quat_integrate, quat_mul, quat_rotate)
+from .ft_a import (AllocationWeights, ControlAllocator, EffectivenessTable, RateController, RateGains, _qintegrate,
+                   _qmul, _qrot, blend_cell, quat_canonical, quat_conj, quat_integrate, quat_mul, quat_rotate)
 
 
 @dataclass(frozen=True)
@@ -127,23 +128,61 @@ class SpeedScheduledAllocation:
         self.saturated_pos = (False, False, False, False)
         self.saturated_neg = (False, False, False, False)
         self.last_throttle = 0.5
+        self._speed_list = [float(v) for v in speeds]
+        self._thr_list = [float(v) for v in thr]
+        # (speed, throttle, theta, omega, 20): every table's c0 | B, for one blend of a speed pair
+        self._stack = np.array([[t._stack_c0b for t in row] for row in self.tables])  # type: ignore[attr-defined]
+        # the throttle-blended cells too, at construction (the tables' own cells are done)
+        for alloc, row in zip(self.allocators, self.tables):
+            t0 = row[0]
+            for k in range(len(row) - 1):
+                for ti in range(len(t0.wing_angles_rad) - 1):
+                    for oi in range(len(t0.omegas_rad_s) - 1):
+                        alloc.is_certified((k, ti, oi), lambda: row[k].corner_matrices((ti, oi))
+                                           + row[k + 1].corner_matrices((ti, oi)))
 
     def _at_throttle(self, i: int, throttle: float) -> EffectivenessTable:
         """Speed ``i``'s effectiveness at ``throttle``: the two neighbouring tables' predictions
-        w0_k + B_k (u - u_ref_k) blended linearly, written as one table about u = 0."""
+        w0_k + B_k (u - u_ref_k) blended linearly, written as one table about u = 0.
+
+        (The allocation itself blends the two tables' affine forms at the looked-up cell,
+        :meth:`_affine`, which is the same linear combination taken in the other order.)"""
         row = self.tables[i]
         if len(row) == 1:
             return row[0]
-        thr = self.throttles
-        v = min(max(throttle, float(thr[0])), float(thr[-1]))
-        k = int(np.clip(np.searchsorted(thr, v) - 1, 0, len(thr) - 2))
-        a = (v - thr[k]) / (thr[k + 1] - thr[k])
+        k, a = self._throttle_bracket(throttle)
         w0 = np.zeros_like(row[k].w0)
         b = np.zeros_like(row[k].b)
         for t, wgt in ((row[k], 1.0 - a), (row[k + 1], a)):
             w0 += wgt * (t.w0 - np.einsum("...ij,j->...i", t.b, t.u_ref))
             b += wgt * t.b
         return EffectivenessTable(row[k].wing_angles_rad, row[k].omegas_rad_s, w0, b, np.zeros(4))
+
+    def _throttle_bracket(self, throttle: float) -> tuple[int, float]:
+        thr = self._thr_list
+        v = min(max(throttle, thr[0]), thr[-1])
+        k = min(max(bisect_left(thr, v) - 1, 0), len(thr) - 2)
+        return k, (v - thr[k]) / (thr[k + 1] - thr[k])
+
+    def _affines(self, idx: list[int], wing_angle_rad: float, omega_z_rad_s: float
+                 ) -> list[tuple[np.ndarray, np.ndarray, bool]]:
+        """(c0, B, certified) of the speeds ``idx`` at the last throttle: the wrench c0 + B u,
+        blended over the throttle and bilinearly at the (wing angle, roll rate) cell, all the
+        speeds at once (the tables share their grids)."""
+        t0 = self.tables[0][0]
+        ti, tf, oi, of = t0.cell(wing_angle_rad, omega_z_rad_s)
+        sub = self._stack[idx[0]:idx[-1] + 1, :, ti:ti + 2, oi:oi + 2]  # (n, n_throttle, 2, 2, 20)
+        if len(self._thr_list) == 1:
+            key: tuple[int, ...] = (ti, oi)
+            sub = sub[:, 0]
+        else:
+            k, a = self._throttle_bracket(self.last_throttle)
+            key = (k, ti, oi)
+            sub = (1.0 - a) * sub[:, k] + a * sub[:, k + 1]
+        lo = sub[:, 0, 0] * (1 - of) + sub[:, 0, 1] * of
+        hi = sub[:, 1, 0] * (1 - of) + sub[:, 1, 1] * of
+        v = lo * (1 - tf) + hi * tf
+        return [(v[j, :4], v[j, 4:].reshape(4, 4), self.allocators[i]._certified[key]) for j, i in enumerate(idx)]
 
     def update(self, demand: np.ndarray, wing_angle_rad: float, omega_z_rad_s: float, airspeed_m_s: float,
                throttle: float | None = None) -> np.ndarray:
@@ -154,30 +193,40 @@ class SpeedScheduledAllocation:
         """
         if throttle is not None and math.isfinite(throttle):
             self.last_throttle = float(throttle)
-        v = min(max(airspeed_m_s, float(self.speeds[0])), float(self.speeds[-1])) if math.isfinite(airspeed_m_s) \
-            else float(self.speeds[0])
-        k = int(np.clip(np.searchsorted(self.speeds, v) - 1, 0, max(len(self.speeds) - 2, 0)))
-        if len(self.speeds) == 1:
+        speeds = self._speed_list
+        v = min(max(airspeed_m_s, speeds[0]), speeds[-1]) if math.isfinite(airspeed_m_s) else speeds[0]
+        if len(speeds) == 1:
             pairs = [(0, 1.0)]
         else:
-            a = (v - self.speeds[k]) / (self.speeds[k + 1] - self.speeds[k])
+            k = min(max(bisect_left(speeds, v) - 1, 0), len(speeds) - 2)
+            a = (v - speeds[k]) / (speeds[k + 1] - speeds[k])
             pairs = [(k, 1.0 - a), (k + 1, a)]
-        u = np.zeros(4)
+        d = tuple(demand.tolist()) if isinstance(demand, np.ndarray) else tuple(float(x) for x in demand)
+        finite = (len(d) == 4 and all(map(math.isfinite, d)) and math.isfinite(wing_angle_rad)
+                  and math.isfinite(omega_z_rad_s))
+        affines: list[Any] = [None] * len(pairs)
+        if finite:
+            affines = list(self._affines([i for i, _ in pairs], wing_angle_rad, omega_z_rad_s))
+        u = [0.0, 0.0, 0.0, 0.0]
         sp = [False] * 4
         sn = [False] * 4
-        for i, wgt in pairs:
+        for (i, wgt), affine in zip(pairs, affines):
             alloc = self.allocators[i]
-            if len(self.throttles) > 1:
-                alloc.table = self._at_throttle(i, self.last_throttle)
-            u += wgt * alloc.update(demand, wing_angle_rad, omega_z_rad_s)
+            if affine is None:  # bad input: the allocator's own checks (its last command, counted)
+                ui = alloc.update(demand, wing_angle_rad, omega_z_rad_s).tolist()
+            else:
+                alloc.status.invalid_input = False
+                ui = alloc._solve(d, *affine).tolist()
+            u = [u[j] + wgt * ui[j] for j in range(4)]
             if wgt > 0.0:
-                sp = [s or b for s, b in zip(sp, alloc.status.saturated_pos)]
-                sn = [s or b for s, b in zip(sn, alloc.status.saturated_neg)]
+                st = alloc.status
+                sp = [s or b for s, b in zip(sp, st.saturated_pos)]
+                sn = [s or b for s, b in zip(sn, st.saturated_neg)]
         self.saturated_pos = tuple(sp)  # type: ignore[assignment]
         self.saturated_neg = tuple(sn)  # type: ignore[assignment]
-        if np.all(np.isfinite(u[:2])):
-            self.last_throttle = float(0.5 * (u[0] + u[1]))
-        return u
+        if math.isfinite(u[0]) and math.isfinite(u[1]):
+            self.last_throttle = 0.5 * (u[0] + u[1])
+        return np.array(u)
 
 
 class FtBRateFollower:
@@ -274,10 +323,12 @@ class FtBRateFollower:
 
     def update(self, t: float, sensors: Any, q_ref: Any, rate_ff: Any, dt_s: float,
                wing_angle_rad: float, altitude_sp_m: float | None = None,
-               thrust_n: float | None = None) -> np.ndarray:
+               thrust_n: float | None = None, k_attitude_per_s: tuple[float, float, float] | None = None,
+               max_rate_rad_s: tuple[float, float, float] | None = None) -> np.ndarray:
         """Command (6,) in ACTUATOR_NAMES order for [t, t + dt_s).
 
-        ``thrust_n``: thrust demand along body z (N) instead of the altitude law.
+        ``thrust_n``: thrust demand along body z (N) instead of the altitude law;
+        ``k_attitude_per_s``, ``max_rate_rad_s``: instead of the config's (the cruise capture).
         """
         c, st, p = self.config, self.status, self.p
         dt = min(max(dt_s, 1e-4), 0.05) if math.isfinite(dt_s) else 0.004
@@ -294,8 +345,9 @@ class FtBRateFollower:
         if q_ref is not None:
             qe = quat_canonical(quat_mul(quat_conj(q), np.asarray(q_ref, dtype=float)))
             err = 2.0 * qe[1:]
-        lim = np.array(c.max_rate_rad_s)
-        rate_sp = np.clip(ff + np.array(c.k_attitude_per_s) * err, -lim, lim)
+        lim = np.array(c.max_rate_rad_s if max_rate_rad_s is None else max_rate_rad_s)
+        kat = c.k_attitude_per_s if k_attitude_per_s is None else k_attitude_per_s
+        rate_sp = np.clip(ff + np.array(kat) * err, -lim, lim)
         al = self.allocation
         acc = self.rates.update(gyro, rate_sp, dt, al.saturated_pos[1:], al.saturated_neg[1:])
         # Eq. (3) solved for the torque, with the propellers' precession torque -omega x h of
