@@ -63,11 +63,12 @@ def pid(_: int = 0) -> int:
 def warm(vehicle: str) -> dict[str, Any]:
     """What a worker pays once: imports, and the compiled model (built or loaded)."""
     t0 = time.perf_counter()
-    import thor_control.scenarios  # noqa: F401
     from thor_dynamics import compiled
     from thor_dynamics.model import ModelOptions
     from thor_dynamics.params import load_vehicle
-    from thor_dynamics.scenarios import run_scenario  # noqa: F401
+    from thor_dynamics.scenarios import all_scenarios, run_scenario  # noqa: F401
+
+    all_scenarios()  # the registry loads the control scenarios (thor_control) through its entry point
     t1 = time.perf_counter()
     builds = compiled.BUILD_COUNT
     compiled.compiled_model(load_vehicle(vehicle), ModelOptions())
