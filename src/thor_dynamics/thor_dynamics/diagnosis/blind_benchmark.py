@@ -437,6 +437,17 @@ def summarise(results: list[dict]) -> dict:
     lib_above = [r for r in use if FAMILIES[r["family"]].in_library and r["dl_units"] >= 3.0]
     out["above_3x_named"] = (sum(r["named"] for r in lib_above), len(lib_above))
     out["above_3x_outright"] = (sum(r["outright"] for r in lib_above), len(lib_above))
+    sep = [r for r in lib_above if r["family"] not in SHARED]
+    out["above_3x_outright_separable"] = (sum(r["outright"] for r in sep), len(sep))
+    # every flight that looks normal (tilt and box), concealed by the imprint rule or not
+    normal = [r for r in eff if r["imprint"]["max_tilt"] < MAX_TILT_RAD and r["imprint"]["box"] < BOX_M]
+    nab = [r for r in normal if FAMILIES[r["family"]].in_library and r["dl_units"] >= 3.0]
+    out["normal_flights"] = len(normal)
+    out["normal_above_3x_named"] = (sum(r["named"] for r in nab), len(nab))
+    out["normal_above_3x_outright"] = (sum(r["outright"] for r in nab), len(nab))
+    out["normal_by_family"] = {n: (sum(r["named"] for r in nab if r["family"] == n),
+                                   sum(r["outright"] for r in nab if r["family"] == n),
+                                   sum(1 for r in nab if r["family"] == n)) for n in FAMILIES}
     pe = [r["param_error"] for r in use if r.get("param_error") is not None]
     out["median_param_error"] = float(np.median(pe)) if pe else None
     cal = [r["calibrated"] for r in use if r.get("calibrated") is not None]
@@ -570,6 +581,15 @@ def main(argv: list[str] | None = None) -> int:
     nn, na = s["above_3x_named"]
     no, _ = s["above_3x_outright"]
     print(f"in-library families above 3x DL: named {nn}/{na} = {nn / max(na, 1):.1%}, outright {no}/{na} = {no / max(na, 1):.1%}")
+    so, sn = s["above_3x_outright_separable"]
+    print(f"  outright without the body-fixed torques (CoM offset, rotor-speed mismatch: one column at constant spin): "
+          f"{so}/{sn} = {so / max(sn, 1):.1%}")
+    gn, gt = s["normal_above_3x_named"]
+    go, _ = s["normal_above_3x_outright"]
+    print(f"all {s['normal_flights']} effect flights that look normal (tilt < {MAX_TILT_RAD} rad, inside the box), "
+          f"concealed by the imprint rule or not, above 3x DL: named {gn}/{gt} = {gn / max(gt, 1):.1%}, "
+          f"outright {go}/{gt} = {go / max(gt, 1):.1%}; by family (named, outright, n): "
+          + ", ".join(f"{k} {v[0]}/{v[1]}/{v[2]}" for k, v in s["normal_by_family"].items() if v[2]))
     print(f"false naming on null flights: {s['false_naming_nulls']}/{s['null_cases']} {s['false_null_cases']}")
     print(f"effect cases with a wrong extra name: {s['wrong_extra_names']}/{s['effect_cases']}")
     mpe = s["median_param_error"]

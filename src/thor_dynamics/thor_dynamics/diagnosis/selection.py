@@ -205,10 +205,52 @@ class Selector:
             # which calibration parameters the flight identifies, judged under the noise model
             self._base_fixed = identifiable(w, pr.names, bounds, fixed0, order, pr.prior)
         self.recal = solve(w, pr.names, fixed=self._base_fixed, prior=pr.prior)
+        self.bias_beyond_spec = False
+        gb = [(i, j) for i, (j, _m, _sd) in enumerate(pr.prior) if pr.names[j] in GYRO_BIAS]
+        if gb:
+            # a faulty gyro is not held to its spec: when the data reject the spec prior on the
+            # bias (chi^2 with it 10x wider lower by more than the naming bar of 3 parameters),
+            # the bias is fitted under the wide prior and named (a 10x-spec bias held to its
+            # spec otherwise leaked into body-fixed torques: two wrong names on the tuning seeds)
+            wide = list(pr.prior)
+            for i, j in gb:
+                wide[i] = (j, wide[i][1], 10.0 * wide[i][2])
+            f_wide = solve(w, pr.names, fixed=self._base_fixed, prior=wide)
+            if self.recal.chi2 - f_wide.chi2 > float(chi2_dist.isf(self.s.alpha_name, len(gb))):
+                self.base.prior = wide
+                pr = self.base
+                self.recal = f_wide
+                self.bias_beyond_spec = True
+                self.notes.append(f"the gyro bias lies beyond its spec (chi^2 {self.recal.chi2:.0f} with the spec prior "
+                                  "10x wider): fitted under the wide prior")
         self.recal_white = w
         not_ident = [st.calib[j].name for j in order if self._base_fixed[j]]
         if not_ident:
             self.notes.append("not identifiable from this flight, kept at the vehicle's value: " + ", ".join(not_ident))
+
+    def jackknife(self, fit: FitResult, w: Whitened, pr: Problem, fixed: np.ndarray) -> FitResult:
+        """The fit with each standard error raised to its block jackknife where that is larger.
+
+        The Cramer-Rao bound holds for the noise model; a slow systematic error the AR model
+        does not carry (an unmodelled torque of a few hundredths of a mN m, the mocap's
+        alignment) moves a DC-like parameter (the gyro bias, a CoM offset) by more than it
+        says. Leaving out each 2 s block in turn and refitting, se_jk^2 = (B-1)/B sum (theta_b
+        - mean)^2 measures that spread from the data (tuning seeds: the truth of a named effect
+        within 2 sigma 23 of 34 with the bound alone)."""
+        blk = block_rows(w, self.block, {c: self.noise[c].order for c in pr.channels}, clean=False)
+        blocks = [b for b in np.unique(blk) if b >= 0]
+        if len(blocks) < 4:
+            return fit
+        est = []
+        for b in blocks:
+            rows = blk != b
+            est.append(solve(w, pr.names, rows=rows, fixed=fixed, prior=pr.prior).params)
+        e = np.array(est)
+        nb = len(blocks)
+        jk = np.sqrt((nb - 1) / nb * np.sum((e - e.mean(axis=0)) ** 2, axis=0))
+        bse = np.where(np.isfinite(fit.bse), np.maximum(fit.bse, jk), fit.bse)
+        return FitResult(fit.names, fit.params, bse, fit.cov, fit.chi2, fit.n_rows, fit.fixed, fit.residual_rows,
+                         fit.chi2_channel)
 
     def refresh_noise(self, terms: list[Term]) -> None:
         pr, fixed = self.problem(terms)
@@ -498,6 +540,12 @@ class Selector:
             terms = new_terms
         self.terms = terms
         final, final_w, final_pr, final_fx = self.fit(terms)
+        final = self.jackknife(final, final_w, final_pr, final_fx)
+        for e in named:
+            for key in list(e["se"]):
+                if key in final.names:
+                    e["se"][key] = float(final.bse[final.names.index(key)])
+                    e["values"][key] = float(final.params[final.names.index(key)])
         self.final = final
         unexplained = self.unexplained(final, final_w, final_pr)
         return {"regime": st.regime, "model": st.pred.label, "channels_assessed": [CHANNELS[c] for c in st.channels],
@@ -564,6 +612,8 @@ class Selector:
         se = f.bse[idx]
         spec = st.vehicle.sensors.gyro_bias_sigma_rad_s
         flag = (np.abs(est) > self.s.imu_bias_sigmas * spec) & (np.abs(est) > 4 * se)
+        if not self.bias_beyond_spec:
+            flag &= False
         return {"gyro_bias_rad_s": {"estimate": est.tolist(), "se": se.tolist(), "spec_sigma": spec,
                                     "axes_named": flag.tolist()}, "named": ["gyro_bias"] if np.any(flag) else []}
 
