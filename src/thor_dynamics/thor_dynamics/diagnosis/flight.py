@@ -489,8 +489,10 @@ def from_streams(s: _Streams, vehicle: MonocopterDescription, st: FlightSettings
     w = smoother.half_width
     if n < 6 * w + 10:
         raise DiagnosisInputError(f"not identifiable: only {n * dt:.2f} s of position data")
-    velocity = np.column_stack([np.convolve(position[:, j], smoother.vel, mode="same") for j in range(3)])
-    acceleration = np.column_stack([np.convolve(position[:, j], smoother.acc, mode="same") for j in range(3)])
+    # edges padded with the nearest sample (the samples within the kernel of an end are invalid
+    # anyway, but the model's smoothed inputs reach further: a zero-padded end spiked to 670 m/s)
+    velocity = smooth(position, smoother.vel[::-1])
+    acceleration = smooth(position, smoother.acc[::-1])
     if rates_source == "none" and quat is not None:
         rates = _rates_from_attitude(quat, dt)
         rates_source = "mocap attitude"
@@ -498,7 +500,7 @@ def from_streams(s: _Streams, vehicle: MonocopterDescription, st: FlightSettings
         ra = _rates_from_attitude(quat, dt)
         rates = np.where(np.isfinite(rates), rates, ra)
         rates_source += " + mocap attitude"
-    rates_dot = np.column_stack([np.convolve(np.nan_to_num(rates[:, j]), smoother.rate_dot, mode="same")
+    rates_dot = np.column_stack([smooth(rates[:, j:j + 1], smoother.rate_dot[::-1])[:, 0]
                                  if np.isfinite(rates[:, j]).all() else np.full(n, np.nan) for j in range(3)])
     # every derivative and every smoothed prediction at a sample uses the samples within the
     # kernel's half width w of it: those of an invalid sample, and the ends, are invalid

@@ -64,6 +64,8 @@ class Settings:
     block_s: float = 2.0
     max_terms: int = 4
     plausible_factor: float = 1.5
+    #: An actuator candidate's free scale must lie within this of 1 (or 3 standard errors).
+    actuator_scale_tolerance: float = 0.5
     ar_order_max: int = 60
     alpha_unexplained: float = 1e-4
     unexplained_period_s: float = 2.0
@@ -461,13 +463,21 @@ class Selector:
         # a fixed one)
         bar = float(chi2_dist.isf(self.s.alpha_name / PROFILE_POINTS, k))
         gain, tstat, better, consistent = self.heldout(rs, ow, fixed_one=True)
+        # the physical form predicts a free scale of 1 at the right time constant; the closed
+        # loop's noise feedback puts a term like the command's derivative into the residual that
+        # a short lag fits with s ~ 4-5 on every steady hover (and a short lead with s ~ -6): a
+        # scale that far from 1 falsifies the actuator hypothesis (not identifiable there)
+        plausible = abs(s_val - 1.0) <= max(self.s.actuator_scale_tolerance, 3.0 * s_se)
         why = []
         if not lr > bar:
             why.append(f"LR {lr:.1f} below the naming bar {bar:.1f}")
         if not consistent:
             why.append(f"held out not consistent (gain {gain:+.4f}, t {tstat:.2f}, blocks better {better})")
+        if not plausible:
+            why.append(f"its free scale is {s_val:.2f} +- {s_se:.2f}, not the 1 of a lagged or shifted command (in a "
+                       "steady hover the closed loop's response to sensor noise fakes such a term)")
         ev = Evidence(cand.name, cand.family, [cand.nonlinear[0]], lr, k, bar, float(chi2_dist.sf(max(lr, 0), k)),
-                      gain, tstat, better, consistent, True, {}, {}, {f"{cand.name}.{cand.nonlinear[0]}": nl}, why)
+                      gain, tstat, better, consistent, plausible, {}, {}, {f"{cand.name}.{cand.nonlinear[0]}": nl}, why)
         ev.free_scale = {"s": s_val, "se": s_se}  # type: ignore[attr-defined]
         ev._term = Term(cand, nl, [], [])  # type: ignore[attr-defined]
         return ev
@@ -565,6 +575,8 @@ class Selector:
     def _suspects(self, evs: list[Evidence]) -> list[dict]:
         out = []
         for e in sorted(evs, key=lambda e: -e.lr):
+            if not e.plausible and e.nonlinear:
+                continue  # an actuator form whose free scale falsifies it is no suspect
             bar_s = float(chi2_dist.isf(self.s.alpha_suspect, e.k))
             if (e.consistent and e.lr > bar_s) or (e.lr > e.bar and not e.passes):
                 d = self._entry(e)

@@ -267,7 +267,50 @@ def model_inputs(flight: Flight) -> Flight:
     pos = smooth(flight.position, flight.smoother.force)
     k = max(int(round(0.5 / flight.dt)) | 1, 7)
     vel = smooth(flight.velocity, savgol_coeffs(k, 3, use="conv"))
-    return dataclasses.replace(flight, position=pos, velocity=vel)
+    q = flight.quaternion
+    if q is not None and flight.imu_gyro.size and np.isfinite(flight.imu_gyro).all():
+        q = gyro_aided_attitude(flight, window=2 * flight.smoother.half_width + 1)
+    return dataclasses.replace(flight, position=pos, velocity=vel, quaternion=q)
+
+
+def gyro_attitude(flight: Flight, bias: np.ndarray | None = None) -> np.ndarray:
+    """Attitude (N, 4) on the grid from the (bias-corrected) gyro alone, arbitrary start."""
+    ti = flight.imu_t
+    w = flight.imu_gyro - (np.zeros(3) if bias is None else bias)
+    inc = exp_quat(0.5 * (w[1:] + w[:-1]) * np.diff(ti)[:, None])
+    q = np.empty((ti.size, 4))
+    q[0] = (1.0, 0.0, 0.0, 0.0)
+    for k in range(inc.shape[0]):
+        a, b = q[k], inc[k]
+        q[k + 1] = (a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+                    a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+                    a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+                    a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0])
+        if k % 256 == 255:
+            q[k + 1] /= np.linalg.norm(q[k + 1])
+    k1 = np.clip(np.searchsorted(ti, flight.t, side="right"), 1, ti.size - 1)
+    s = np.clip((flight.t - ti[k1 - 1]) / (ti[k1] - ti[k1 - 1]), 0.0, 1.0)
+    return slerp(q[k1 - 1], q[k1], s)
+
+
+def gyro_aided_attitude(flight: Flight, window: int, bias: np.ndarray | None = None) -> np.ndarray:
+    """The mocap attitude averaged over ``window`` samples after the gyro has carried each
+    neighbour to the sample (N, 4): o(t) = q_mocap(t) q_gyro(t)^-1 is constant but for the mocap
+    noise (a residual gyro bias makes it drift linearly, which the centred mean cancels), and
+    q(t) = mean(o) q_gyro(t). One mocap attitude has ~2 mrad of noise; the gyro's rotation over
+    a fraction of a second is far better. In cruise, where the lift turns with the angle of
+    attack (past the stall steeply), the mocap noise through the model's lift was the largest
+    term of the residual (measured on the full flight: an innovation sd of 0.36-0.47 N in the
+    world force channels against 0.02 N in hover)."""
+    assert flight.quaternion is not None
+    qg = gyro_attitude(flight, bias)
+    o = quat_mul(flight.quaternion, quat_conj(qg))
+    o = np.where(np.sum(o * o[len(o) // 2], axis=1, keepdims=True) < 0, -o, o)
+    om = smooth(o, np.ones(window) / window)
+    om /= np.linalg.norm(om, axis=1, keepdims=True)
+    q = quat_mul(om, qg)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return np.where(np.sum(q * flight.quaternion, axis=1, keepdims=True) < 0, -q, q)
 
 
 def heading(flight: Flight) -> np.ndarray:
