@@ -4,7 +4,8 @@ What "concealed" means here, measurably:
 
 * each effect flies the closed loop that would hide it: the position-hold hover
   (``hover_box``: flaps as the electronic swashplate) for horizontal and tilt effects, the
-  omega_z steps near the ground (``lift_test``) for vertical and actuator effects;
+  omega_z steps near the ground (``lift_test``) for vertical and actuator effects, THOR-Mini's
+  cruise orbit (``cruise_orbit``) for a wind in cruise;
 * its flight never tilts past 0.1 rad nor leaves the 1.5 x 1.5 m box, and its visible
   imprint (mean position offset, attitude trim, throttle trim, omega_z error: the largest
   shift against the null flights, in units of their spread) is at most 5; cases beyond that
@@ -141,6 +142,12 @@ def _mk_flap_sat(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
     return {"plugin": te.FlapSaturation(p, m), "truth": {}}
 
 
+def _mk_cruise_wind(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    d = _unit(rng) * m
+    return {"plugin": te.ModelWind(p, ModelOptions(), (d[0], d[1], 0.0)),
+            "truth": {"cruise_wind.w_x [m/s]": d[0], "cruise_wind.w_y [m/s]": d[1]}}
+
+
 def _mk_rev_torque(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
     d = _unit(rng) * m
     return {"plugin": te.WorldFixedTorque((d[0], d[1])), "truth": {}}
@@ -158,6 +165,7 @@ FAMILIES: dict[str, Family] = {f.name: f for f in (
     Family("thrust_drift", "lift_test", frozenset({"thrust_drift"}), 1, _mk_fade),
     Family("climb_inflow", "lift_test", frozenset({"climb_inflow"}), 1, _mk_inflow,
            model=replace(ModelOptions(), blade_inflow=False)),
+    Family("cruise_wind", "cruise_orbit", frozenset({"cruise_wind"}), 2, _mk_cruise_wind),
     Family("flap_saturation", "hover_box", frozenset(), 1, _mk_flap_sat, in_library=False),
     Family("once_per_rev_torque", "hover_box", frozenset(), 2, _mk_rev_torque, in_library=False),
 )}
@@ -239,7 +247,9 @@ def _detection_limit(sel: Selector, fam: Family, p: VehicleParams, ref: float, s
 #: Reference magnitude of each family for the signature (the signature is linear in it to first order).
 REFERENCE = {"constant_wind": 0.005, "com_offset": 5e-4, "thrust_asymmetry": 0.005, "precession_mismatch": 2.0,
              "gyro_bias": 0.01, "motor_lag": 0.02, "time_offset": 0.02, "thrust_drift": 0.002, "climb_inflow": 0.3,
-             "flap_saturation": 5.0, "once_per_rev_torque": 0.002}
+             "flap_saturation": 5.0, "once_per_rev_torque": 0.002, "cruise_wind": 0.3}
+#: The vehicle each scenario flies (THOR-Mini alone transforms).
+VEHICLE_OF = {"hover_box": "spartan", "lift_test": "spartan", "cruise_orbit": "mini"}
 
 
 # ----------------------------------------------------------------------------- one flight
@@ -286,7 +296,7 @@ def score(res: Any, fam: Family, truth: dict) -> dict:
         return {"named": False, "outright": False, "error": "not analysed"}
     named_groups = [(e["candidate"], set([e["candidate"]] + e.get("ambiguous_with", []))) for e in seg["named"]]
     all_named = set().union(*[g for _c, g in named_groups]) if named_groups else set()
-    if seg["imu"]["named"]:
+    if seg["imu"]["named"] and "gyro_bias" not in all_named:
         all_named.add("gyro_bias")
         named_groups.append(("gyro_bias", {"gyro_bias"}))
     hit = bool(fam.accept & all_named)
@@ -322,7 +332,7 @@ def run_seed(seed: int, scenario: str, families: tuple[str, ...], workdir: str, 
              settings: Settings = Settings()) -> list[dict]:
     """One seed of one scenario: its null twin (a null case, and the detection limits), then
     one case per family at a magnitude drawn in detection-limit units. Picklable, for engines."""
-    p0 = load_vehicle("spartan")
+    p0 = load_vehicle(VEHICLE_OF[scenario])
     rng = np.random.default_rng(seed)
     truth_p, base_plugs, imperf = imperfections(p0, rng)
     wd = Path(workdir)
@@ -372,6 +382,7 @@ def run_seed(seed: int, scenario: str, families: tuple[str, ...], workdir: str, 
             truth["own_bias"] = SensorSuite(truth_p, np.random.default_rng(seed)).gyro_bias
         case.update(score(r, fam, truth))
         case["imprint"] = imprint_metrics(rec, truth_p)
+        case["null_height"] = out[0]["imprint"]["height"]
         case["time_s"] = round(time.perf_counter() - t1, 2)
         out.append(case)
         shutil.rmtree(rec, ignore_errors=True)
@@ -380,6 +391,14 @@ def run_seed(seed: int, scenario: str, families: tuple[str, ...], workdir: str, 
 
 
 # ----------------------------------------------------------------------------- summary
+
+def looks_normal(r: dict) -> bool:
+    """A hover that never tilts past 0.1 rad nor leaves the 1.5 m box; a cruise whose mean
+    height stays within 1 m of its null twin's (it flies a 25 m orbit, tilted by design)."""
+    if r["scenario"] == "cruise_orbit":
+        return abs(r["imprint"]["height"] - r.get("null_height", r["imprint"]["height"])) < 1.0
+    return bool(r["imprint"]["max_tilt"] < MAX_TILT_RAD and r["imprint"]["box"] < BOX_M)
+
 
 def concealment(results: list[dict]) -> None:
     """Imprint of every effect case against the null flights of its scenario (in place)."""
@@ -395,8 +414,7 @@ def concealment(results: list[dict]) -> None:
             ratios = {k: abs(r["imprint"][k] - mu[k]) / sd[k] for k in IMPRINT_KEYS}
             r["imprint_ratio"] = round(max(ratios.values()), 2)
             r["imprint_worst"] = max(ratios, key=ratios.get)  # type: ignore[arg-type]
-            r["concealed"] = bool(r["imprint_ratio"] <= MAX_IMPRINT and r["imprint"]["max_tilt"] < MAX_TILT_RAD
-                                  and r["imprint"]["box"] < BOX_M)
+            r["concealed"] = bool(r["imprint_ratio"] <= MAX_IMPRINT and looks_normal(r))
 
 
 BINS = ((1.0, 2.0), (2.0, 3.0), (3.0, 5.0), (5.0, 10.0))
@@ -440,7 +458,7 @@ def summarise(results: list[dict]) -> dict:
     sep = [r for r in lib_above if r["family"] not in SHARED]
     out["above_3x_outright_separable"] = (sum(r["outright"] for r in sep), len(sep))
     # every flight that looks normal (tilt and box), concealed by the imprint rule or not
-    normal = [r for r in eff if r["imprint"]["max_tilt"] < MAX_TILT_RAD and r["imprint"]["box"] < BOX_M]
+    normal = [r for r in eff if looks_normal(r)]
     nab = [r for r in normal if FAMILIES[r["family"]].in_library and r["dl_units"] >= 3.0]
     out["normal_flights"] = len(normal)
     out["normal_above_3x_named"] = (sum(r["named"] for r in nab), len(nab))

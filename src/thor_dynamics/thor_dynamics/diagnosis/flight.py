@@ -503,11 +503,14 @@ def from_streams(s: _Streams, vehicle: MonocopterDescription, st: FlightSettings
     rates_dot = np.column_stack([smooth(rates[:, j:j + 1], smoother.rate_dot[::-1])[:, 0]
                                  if np.isfinite(rates[:, j]).all() else np.full(n, np.nan) for j in range(3)])
     # every derivative and every smoothed prediction at a sample uses the samples within the
-    # kernel's half width w of it: those of an invalid sample, and the ends, are invalid
+    # kernel's half width w of it, and the model's smoothed velocity (setup.model_inputs, a
+    # 0.5 s window) a further 0.25 s: the samples that near an invalid one, or an end, are
+    # invalid (with w alone, the first 0.1 s of a cruise that starts in a transient named a wind)
+    reach = w + int(round(0.25 / dt))
     bad = ~valid
-    bad[:w] = True
-    bad[-w:] = True
-    spread = np.convolve(bad.astype(float), np.ones(2 * w + 1), mode="same") > 0
+    bad[:reach] = True
+    bad[-reach:] = True
+    spread = np.convolve(bad.astype(float), np.ones(2 * reach + 1), mode="same") > 0
     valid = ~spread
     contact = position[:, 2] < vehicle.rest_height_m + st.contact_margin_m
     contact_s = np.convolve(contact.astype(float), np.ones(2 * w + 1), mode="same") > 0

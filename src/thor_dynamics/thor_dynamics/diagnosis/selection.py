@@ -14,7 +14,7 @@ For one segment (:class:`.setup.Setup`):
      ratio, chi^2_k under the null); the **naming bar** is the chi^2_k quantile at
      ``Settings.alpha_name``;
    * **held out**: two-fold on alternating blocks (fit on one half, score the other): the
-     held-out chi^2 must fall in total (the per-block t and the count of blocks better are
+     held-out chi^2 must fall in total and in at least half of the blocks (the per-block t is
      reported as the strength of that evidence);
    * **plausible**: every fitted parameter within 1.5x its physical bound.
 4. **Named** = all three; the strongest (largest LR) enters the model and the next round
@@ -58,7 +58,7 @@ class Settings:
     """The decision rules (docs/diagnosis.md; chosen on the tuning seeds of the benchmark)."""
 
     alpha_name: float = 1e-4
-    alpha_suspect: float = 1e-2
+    alpha_suspect: float = 1e-3
     #: Two candidates whose LR differ by less than this are not told apart (likelihood ratio 100).
     ambiguity_lr: float = 9.2
     block_s: float = 2.0
@@ -208,23 +208,6 @@ class Selector:
             self._base_fixed = identifiable(w, pr.names, bounds, fixed0, order, pr.prior)
         self.recal = solve(w, pr.names, fixed=self._base_fixed, prior=pr.prior)
         self.bias_beyond_spec = False
-        gb = [(i, j) for i, (j, _m, _sd) in enumerate(pr.prior) if pr.names[j] in GYRO_BIAS]
-        if gb:
-            # a faulty gyro is not held to its spec: when the data reject the spec prior on the
-            # bias (chi^2 with it 10x wider lower by more than the naming bar of 3 parameters),
-            # the bias is fitted under the wide prior and named (a 10x-spec bias held to its
-            # spec otherwise leaked into body-fixed torques: two wrong names on the tuning seeds)
-            wide = list(pr.prior)
-            for i, j in gb:
-                wide[i] = (j, wide[i][1], 10.0 * wide[i][2])
-            f_wide = solve(w, pr.names, fixed=self._base_fixed, prior=wide)
-            if self.recal.chi2 - f_wide.chi2 > float(chi2_dist.isf(self.s.alpha_name, len(gb))):
-                self.base.prior = wide
-                pr = self.base
-                self.recal = f_wide
-                self.bias_beyond_spec = True
-                self.notes.append(f"the gyro bias lies beyond its spec (chi^2 {self.recal.chi2:.0f} with the spec prior "
-                                  "10x wider): fitted under the wide prior")
         self.recal_white = w
         not_ident = [st.calib[j].name for j in order if self._base_fixed[j]]
         if not_ident:
@@ -347,11 +330,12 @@ class Selector:
         nb = int(np.sum(d > 0))
         # the held-out check guards against a term that fits the training half only (a
         # misspecified model, an artefact); the likelihood ratio is the test of significance, so
-        # here the term must not make the held-out prediction worse in total. (Requiring the
-        # per-block improvements to be consistent as well halved the power for terms that
-        # share columns with the gyro bias: a CoM offset of 3.7x its detection limit passed
-        # the LR at 6 of 10 blocks better.) The blocks' t and count are reported.
-        consistent = bool(np.sum(d) > 0)
+        # here the term must not make the held-out prediction worse, in total and in most blocks
+        # (at least half of them better). (Requiring the per-block improvements to be
+        # consistent beyond their spread halved the power for terms that share columns with the
+        # gyro bias: a CoM offset of 3.7x its detection limit passed the LR at 6 of 10 blocks
+        # better, t 0.6.) The blocks' t and count are reported.
+        consistent = bool(np.sum(d) > 0 and 2 * nb >= d.size)
         return float(gain), tstat, f"{nb} of {d.size}", consistent
 
     def evaluate(self, rs: "RoundState", cand: Candidate) -> Evidence | None:
@@ -520,6 +504,11 @@ class Selector:
                 evs.append(ev)
                 if round_ == 0:
                     tested.append({"status": "passes" if ev.passes else "rejected", **ev.as_dict()})
+            gev = self.evaluate_gyro_bias(rs) if "imu_bias" not in used else None
+            if gev is not None:
+                evs.append(gev)
+                if round_ == 0:
+                    tested.append({"status": "passes" if gev.passes else "rejected", **gev.as_dict()})
             passing = sorted([e for e in evs if e.passes], key=lambda e: -e.lr)
             if not passing:
                 suspected = self._suspects(evs)
@@ -529,6 +518,14 @@ class Selector:
             rivals = [e for e in passing[1:] if e.family != best.family and e.lr >= best.lr - self.s.ambiguity_lr]
             same = [e for e in evs if e is not best and e.family == best.family and e.lr > e.bar
                     and e.lr >= best.lr - self.s.ambiguity_lr]
+            if best.candidate == "gyro_bias":
+                # not a term: the bias is in the model already; its spec prior is relaxed
+                self.base.prior = self._wide_prior()
+                self.bias_beyond_spec = True
+                entry = self._entry(best)
+                named.append(entry)
+                used.add("imu_bias")
+                continue
             new_terms = terms + [best._term]  # type: ignore[attr-defined]
             amb = []
             if rivals:
@@ -567,7 +564,43 @@ class Selector:
                 "fit": self.fit_improvement(final_w), "plausibility": self.plausibility(self.recal),
                 "notes": list(self.notes)}
 
+    def _wide_prior(self) -> list[tuple[int, float, float]]:
+        pr = self.base
+        return [(j, m, (10.0 * sd if pr.names[j] in GYRO_BIAS else sd)) for j, m, sd in pr.prior]
+
+    def evaluate_gyro_bias(self, rs: "RoundState") -> Evidence | None:
+        """A gyro bias beyond its spec, as a candidate of its own: the model with the bias's spec
+        prior 10x wider against the model with it. A faulty gyro is not held to its spec; a
+        body-fixed torque that the relaxed bias could also absorb competes with it in the same
+        round (relaxing the prior before the selection named a gyro bias for every CoM offset
+        and rotor-speed mismatch of seed 106)."""
+        pr = rs.pr
+        idx = [j for j, _m, _sd in pr.prior if pr.names[j] in GYRO_BIAS]
+        if not idx or self.bias_beyond_spec:
+            return None
+        wide = [(j, m, (10.0 * sd if pr.names[j] in GYRO_BIAS else sd)) for j, m, sd in pr.prior]
+        f0 = solve(rs.w, pr.names, fixed=rs.fixed, prior=pr.prior)
+        f1 = solve(rs.w, pr.names, fixed=rs.fixed, prior=wide)
+        lr = f0.chi2 - f1.chi2
+        k = len(idx)
+        bar = float(chi2_dist.isf(self.s.alpha_name, k))
+        est = {pr.names[j]: float(f1.params[j]) for j in idx}
+        ses = {pr.names[j]: float(f1.bse[j]) for j in idx}
+        spec = self.setup.vehicle.sensors.gyro_bias_sigma_rad_s
+        beyond = any(abs(v) > self.s.imu_bias_sigmas * spec for v in est.values())
+        why = [] if lr > bar else [f"LR {lr:.1f} below the naming bar {bar:.1f}"]
+        if not beyond:
+            why.append(f"the relaxed bias stays within {self.s.imu_bias_sigmas:.0f}x its spec")
+        ev = Evidence("gyro_bias", "imu_bias", ["b_x", "b_y", "b_z"], lr, k, bar, float(chi2_dist.sf(max(lr, 0), k)),
+                      0.0, 0.0, "-", True, beyond, est, ses, {}, why)
+        return ev
+
     def _entry(self, e: Evidence) -> dict:
+        if e.candidate == "gyro_bias":
+            return {"candidate": "gyro_bias", "family": "imu_bias", "label": "gyro bias beyond its spec",
+                    "formula": "gyro = omega + b, |b| above 4x the sensor's turn-on spec",
+                    "signature": "a body-fixed torque through omega x I omega and the rate damping, a drift of the "
+                                 "integrated gyro against the mocap", "level": "named", **e.as_dict()}
         c = next(x for x in self.candidates() if x.name == e.candidate)
         return {"candidate": c.name, "family": c.family, "label": c.label, "formula": c.formula,
                 "signature": c.signature, "level": "named", **e.as_dict()}
@@ -690,7 +723,10 @@ class Selector:
         kdct = max(1, int(span / self.s.unexplained_period_s))
         basis = [np.cos(np.pi * (j + 1) * (t - tm.min()) / max(span, 1e-6)) for j in range(kdct)]
         psi = heading(st.flight)
-        harm = [np.cos(psi), np.sin(psi), np.cos(2 * psi), np.sin(2 * psi)] if st.flight.has_attitude else []
+        # once- and twice-per-revolution structure: of a spinning craft (in cruise the heading
+        # turns with the course, and an orbit's own period is not a revolution of the rotor)
+        harm = [np.cos(psi), np.sin(psi), np.cos(2 * psi), np.sin(2 * psi)] if (
+            st.flight.has_attitude and st.regime == "HOVER") else []
         res = pr.target - np.einsum("nck,k->nc", pr.columns, final.params)
         variables = self.variables()
         k1 = max(3, int(round(1.0 / st.flight.dt)))

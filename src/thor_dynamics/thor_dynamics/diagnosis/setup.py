@@ -64,7 +64,11 @@ class Setup:
         # within an 8 ms interval, the measured motion integrates it, and a point sample
         # aliases the fast part into a residual that a lag or a delay then "explains"
         self.u = self.grid_average(self.fine_command()[1])
+        # the model's wrench at the measured states (velocity as measured: exact in transients),
+        # its Jacobians (the columns) at the states with the velocity smoothed further (their
+        # noise would otherwise correlate with the residual's: errors in the variables)
         self.x = predictor.states(model_inputs(flight), self.u)
+        self.x_measured = predictor.states(model_inputs(flight, smooth_velocity=False), self.u)
         self.rot = body_to_world(flight)
         self.rates = np.nan_to_num(flight.rates)
         self.rates_dot = np.nan_to_num(flight.rates_dot)
@@ -73,6 +77,8 @@ class Setup:
         self.theta0 = np.array([c.nominal for c in self.calib])
         self.lin: Linearisation = predictor.linearise(flight, self.u, self.calib_names, self.theta0,
                                                       command_jacobians=True, x=self.x)
+        self.lin.wrench = predictor.linearise(flight, self.u, self.calib_names, self.theta0,
+                                              command_jacobians=False, x=self.x_measured).wrench
         why = assessable_channels(flight)
         self.not_assessable = {c: w for c, w in why.items() if w is not None}
         self.channels = [i for i, c in enumerate(CHANNELS) if why[c] is None]
@@ -163,12 +169,18 @@ class Setup:
                 nuis -= self.lin.d_rates
             # the mocap attitude R_m = R R_delta rotates the model's body force into the world
             # with the misalignment: the true world force is R_m (F - delta x F)
+            # and the model sees the airspeed in the misaligned body axes: v_b,true = v_b + delta x
+            # v_b, through the wrench's airspeed Jacobian J_vb = -d_wind R (in cruise the angle
+            # of attack moves with it: a 2 mrad misalignment is ~0.1 N of lift at 8 m/s)
             align = np.zeros((self.n, 6, 2))
             f_b = self.lin.wrench[:, 0:3]
+            v_b = np.einsum("nji,nj->ni", self.rot, self.x[:, 3:6])
+            j_vb = -np.einsum("nik,nkj->nij", self.lin.d_wind, self.rot)
             for j in range(2):
                 e = np.zeros(3)
                 e[j] = 1.0
                 align[:, 0:3, j] = -np.cross(e, f_b)
+                align[:, :, j] += np.einsum("nij,nj->ni", j_vb, np.cross(e, v_b))
             cols = np.concatenate([cols, self.observe(nuis), self.observe(align)], axis=2)
             k0 = len(names)
             names += list(GYRO_BIAS) + list(MOCAP_ALIGN)
@@ -246,7 +258,7 @@ class Setup:
         return self._kin
 
 
-def model_inputs(flight: Flight) -> Flight:
+def model_inputs(flight: Flight, smooth_velocity: bool = True) -> Flight:
     """The flight with the states the model is evaluated at denoised where that does no harm.
 
     Errors in the variables: the model's wrench at a *measured* state carries that state's
@@ -259,14 +271,16 @@ def model_inputs(flight: Flight) -> Flight:
     velocity through a further cubic Savitzky-Golay of 0.5 s (flat to ~1.5 Hz) 0.1-4 / 2-3;
     omega_z also smoothed (0.25 s) 0.1-4 / 16-26 (the smoothing lags the spin-rate steps).
     So: the position smoothed by the force kernel (a slow signal), the velocity as above,
-    the body rates raw."""
+    the body rates raw. The smoothed velocity distorts fast transients (25 mm/s rms in the
+    first 2 s of a cruise that starts in one, enough to name a wind), so it serves the columns
+    (Jacobians) only; the model's wrench itself is evaluated at the measured velocity."""
     import dataclasses
 
     from scipy.signal import savgol_coeffs
 
     pos = smooth(flight.position, flight.smoother.force)
     k = max(int(round(0.5 / flight.dt)) | 1, 7)
-    vel = smooth(flight.velocity, savgol_coeffs(k, 3, use="conv"))
+    vel = smooth(flight.velocity, savgol_coeffs(k, 3, use="conv")) if smooth_velocity else flight.velocity
     q = flight.quaternion
     if q is not None and flight.imu_gyro.size and np.isfinite(flight.imu_gyro).all():
         q = gyro_aided_attitude(flight, window=2 * flight.smoother.half_width + 1)

@@ -285,3 +285,31 @@ class Sum:
             f += a
             tq += b
         return f, tq
+
+
+class ModelWind:
+    """A steady wind through the model's own aerodynamics: W(v - w) - W(v) (every aerodynamic
+    term sees the airspeed; in cruise, Eqs. 30-40), the difference as an extra wrench."""
+
+    def __init__(self, p: VehicleParams, opts: Any, wind_world_m_s: tuple[float, float, float]) -> None:
+        import casadi as ca
+
+        from ..model import NU, NX, wrench
+        from ..symbolic import CASADI
+
+        x = ca.SX.sym("x", NX)
+        u = ca.SX.sym("u", NU)
+        wv = ca.SX.sym("w", 3)
+        xs, us = [x[i] for i in range(NX)], [u[i] for i in range(NU)]
+        on = wrench(xs, us, p, opts, CASADI, [wv[i] for i in range(3)])
+        off = wrench(xs, us, p, opts, CASADI)
+        d = ca.vertcat(*on.force_body, *on.torque_body) - ca.vertcat(*off.force_body, *off.torque_body)
+        self.f = ca.Function("model_wind", [x, u, wv], [d])
+        self.w = np.array(wind_world_m_s, dtype=float)
+        self.names = names.ACTUATOR_NAMES
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        x = np.concatenate([state.position, state.velocity, state.quaternion, state.angular_velocity, state.wing_angles])
+        u = np.array([float(command[k]) for k in self.names])
+        d = np.array(self.f(x, u, self.w)).ravel()
+        return d[:3], d[3:]
