@@ -14,8 +14,10 @@ What "concealed" means here, measurably:
   over 1-10x: the magnitude at which the likelihood ratio of the effect's true signature,
   evaluated on the null twin of the flight (same seed, same imperfections, no effect) and
   whitened by the diagnosis's own noise model, projected off the recalibration and nuisance
-  columns, equals the naming bar (``alpha_name``) of its candidate. An efficient estimator
-  names an effect at 1x about half the time and at 3x almost always;
+  columns, equals the naming bar (``alpha_name``) of its candidate, widened by the ratio of the
+  candidate's block-jackknife to Cramer-Rao standard error on the null twin where that is above
+  1 (the error the estimator itself reports). An efficient estimator names an effect at 1x
+  about half the time and at 3x almost always;
 * nulls are realistic: every flight, null twin included, has small imperfections within a
   manufacturing spec (CoM offset, thrust asymmetry, rotor-speed mismatch, k_wl and k_wd off
   by a few percent) and the simulated sensors' turn-on biases within spec.
@@ -233,15 +235,35 @@ def _detection_limit(sel: Selector, fam: Family, p: VehicleParams, ref: float, s
     if fam.name == "time_offset":
         # lags and delays shorter than one grid interval are not resolved (selection.Selector._profile)
         op = rs.basis.perp(sel._actuator_column(rs, by_name("time_offset"), ref))[:, 0]
-        return max(ref * math.sqrt(bar / max(float(op @ op), 1e-300)), dt)
+        return max(ref * math.sqrt(bar / max(float(op @ op), 1e-300)) * _inflation(sel, rs, fam), dt)
     made = fam.make(p, ref, np.random.default_rng(seed))
     plug = made["plugin"]
     sig = signature(sel.setup, plug, ACTUATOR_NAMES)
     cw = sel.whitened_columns(rs, sel.setup.observe(sig)[:, :, None])
     cp = rs.basis.perp(cw)[:, 0]
     lr1 = float(cp @ cp)
-    dl = ref * math.sqrt(bar / max(lr1, 1e-300))
+    dl = ref * math.sqrt(bar / max(lr1, 1e-300)) * _inflation(sel, rs, fam)
     return max(dl, dt) if fam.name == "motor_lag" else dl
+
+
+def _inflation(sel: Selector, rs: Any, fam: Family) -> float:
+    """How much the block jackknife widens the matching candidate's standard errors on the null
+    twin (>= 1): the detection limit is the magnitude at the naming bar under the error the
+    estimator itself reports, not under the noise model alone."""
+    if not fam.accept or fam.name in ("gyro_bias",):
+        return 1.0
+    cand = by_name(next(iter(fam.accept)))
+    if cand.kind == "actuator":
+        assert cand.nonlinear is not None
+        cw = sel._actuator_column(rs, cand, REFERENCE[fam.name])
+    else:
+        _off, cols = sel.candidate_columns(cand, None)
+        k = min(cols.shape[2], fam.k)
+        cw = sel.whitened_columns(rs, cols[:, :, :k])
+    _lr, beta, cov = rs.basis.test(cw)
+    _w, cj = sel.robust(rs, cw, beta, cov)
+    d0, d1 = np.diag(cov), np.diag(cj)
+    return float(math.sqrt(max(1.0, float(np.max(d1 / np.maximum(d0, 1e-300))))))
 
 
 #: Reference magnitude of each family for the signature (the signature is linear in it to first order).

@@ -126,6 +126,8 @@ class RoundState:
     basis: Basis
     blk: np.ndarray
     folds: list
+    #: (rows without one block, its basis) for the block jackknife
+    jk: list = field(default_factory=list)
 
 
 class Selector:
@@ -288,7 +290,34 @@ class Selector:
             test = (blk >= 0) & (blk % 2 != fold)
             if np.any(train) and np.any(test):
                 folds.append((train, test, Basis(w, fixed, pr.prior, rows=train)))
-        return RoundState(terms, pr, fixed, w, Basis(w, fixed, pr.prior), blk, folds)
+        jblk = block_rows(w, self.block, {c: self.noise[c].order for c in pr.channels}, clean=False)
+        jk = [(jblk != b, Basis(w, fixed, pr.prior, rows=jblk != b)) for b in np.unique(jblk) if b >= 0]
+        return RoundState(terms, pr, fixed, w, Basis(w, fixed, pr.prior), blk, folds, jk if len(jk) >= 4 else [])
+
+    def robust(self, rs: "RoundState", cw: np.ndarray, beta: np.ndarray, cov: np.ndarray) -> tuple[float, np.ndarray]:
+        """The Wald statistic of ``beta`` under its block-jackknife covariance, and that covariance
+        (or the Cramer-Rao one where it is larger).
+
+        The likelihood ratio trusts the AR noise model; slow systematic errors (the model's own,
+        a state estimate's) make it overconfident, most for DC-like terms: in cruise, winds of a
+        few mm/s passed at LR > 100 on null flights. Leaving out each 2 s block, refitting and
+        taking the spread of the estimates measures the error the data actually show; the
+        evidence used is the smaller of the LR and this Wald statistic."""
+        if not rs.jk:
+            return float("inf"), cov
+        est = []
+        for rows, basis in rs.jk:
+            _lr, b, _c = basis.test(cw[rows])
+            est.append(b)
+        e = np.array(est)
+        nb = e.shape[0]
+        cj = (nb - 1) / nb * (e - e.mean(axis=0)).T @ (e - e.mean(axis=0))
+        c = np.where(np.diag(cj)[:, None] * np.diag(cj)[None, :] > np.diag(cov)[:, None] * np.diag(cov)[None, :], cj, cov)
+        try:
+            wald = float(beta @ np.linalg.solve(c, beta))
+        except np.linalg.LinAlgError:
+            wald = float("inf")
+        return wald, c
 
     def whitened_columns(self, rs: "RoundState", cols: np.ndarray) -> np.ndarray:
         """Observation-space columns (N, 6, k) whitened onto the rows of ``rs.w`` (M, k)."""
@@ -372,7 +401,9 @@ class Selector:
                 best = (bic, lr, beta, cov, sub)
         if best is None:
             return None
-        _bic, lr, beta, cov, sub = best
+        _bic, lr_crlb, beta, cov, sub = best
+        wald, cov = self.robust(rs, cw[:, sub], beta, cov)
+        lr = min(lr_crlb, wald)
         k = len(sub)
         bar = float(chi2_dist.isf(self.s.alpha_name, k))
         gain, tstat, better, consistent = self.heldout(rs, cw[:, sub])
@@ -440,7 +471,12 @@ class Selector:
         nl, lr = self._profile(lr_of, lo, hi)
         ow = self._actuator_column(rs, cand, nl)
         _lr_free, beta, cov = rs.basis.test(ow)
+        _wald, cov = self.robust(rs, ow, beta, cov)
         s_val, s_se = float(beta[0]), float(math.sqrt(max(cov[0, 0], 0.0)))
+        # the fixed-form evidence under the robust scale: 2 s - 1 of |o|^2 at s, the same
+        # shrunk by the ratio of the two variances of s
+        ratio = float(np.diag(rs.basis.test(ow)[2])[0]) / max(s_se * s_se, 1e-300)
+        lr = lr * min(1.0, ratio)
         k = 1
         # the time constant was searched over PROFILE_POINTS values: the bar of the best of them
         # (Bonferroni over the search, so that a profiled parameter has the false-alarm rate of
@@ -531,8 +567,11 @@ class Selector:
             if rivals:
                 rs2 = self.round_state(new_terms)
                 for r in rivals:
-                    cand = next(c for c in self.candidates() if c.name == r.candidate)
-                    ev2 = self.evaluate(rs2, cand)
+                    if r.candidate == "gyro_bias":
+                        ev2 = self.evaluate_gyro_bias(rs2)
+                    else:
+                        cand = next(c for c in self.candidates() if c.name == r.candidate)
+                        ev2 = self.evaluate(rs2, cand)
                     if ev2 is None or not ev2.passes:
                         amb.append(r)
             if amb or same:
