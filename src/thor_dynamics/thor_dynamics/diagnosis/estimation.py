@@ -281,13 +281,16 @@ def marginal_se(w: Whitened, fixed: np.ndarray, prior: Sequence[tuple[int, float
 
 
 def identifiable(w: Whitened, names: Sequence[str], bounds: np.ndarray, base_fixed: np.ndarray,
-                 order: Sequence[int], prior: Sequence[tuple[int, float, float]] = (), z: float = 3.9) -> np.ndarray:
+                 order: Sequence[int], prior: Sequence[tuple[int, float, float]] = (), z: float = 7.8) -> np.ndarray:
     """Which parameters the flight carries information about, adding them in ``order``:
     a parameter is kept free when, with the ones kept before it, its Cramér-Rao bound is
     below its physical bound (``bounds``: the largest plausible size of the parameter or of
-    its change) divided by ``z``: at its largest plausible size it would stand ``z`` standard
-    errors out, as far as a term must to be named (z^2 = 15.1, the naming bar of one
-    parameter at alpha = 1e-4). Otherwise it is fixed (at 0, its linearisation value).
+    its change) divided by ``z``: at half its largest plausible size it would stand 3.9
+    standard errors out, as far as a term must to be named (3.9^2 = 15.1, the naming bar of one
+    parameter at alpha = 1e-4). Otherwise it is fixed (at 0, its linearisation value). (At the
+    full bound, z = 3.9, a vertical force at constant spin, nearly the k_wl column, stayed
+    "identifiable" at a standard error of a quarter of its bound and a few tenths of a mN m of
+    systematic error named it on three null hovers of the tuning seeds.)
     Returns ``fixed``."""
     # start from the base with every parameter of ``order`` fixed, then free them one by one
     fixed_now = base_fixed.copy()

@@ -138,15 +138,29 @@ def _products_of_inertia(ctx: Any, _nl: float) -> Columns:
     return None, cols
 
 
+def _motor_gain_column(ctx: Any, k: int) -> np.ndarray:
+    """Body wrench (N, 6) of motor k's command-proportional thrust and reaction torque: its
+    command Jacobian times its command, without the precession part (Eqs. 16-17 follow the
+    rotor speed, which a gain change at the same command does not move)."""
+    v = ctx.vehicle
+    m = v.motors[k]
+    j = v.actuator_names.index(m.actuator)
+    d = ctx.lin.d_u[:, :, j].copy()
+    if v.thor is not None and ctx.opts_precession and k < 2:
+        p = v.thor
+        th = ctx.x[:, 13 + k]
+        side = -1.0 if k == 0 else 1.0
+        chord = np.column_stack([np.zeros(ctx.n), side * p.geometry.spin_direction * np.cos(th), np.sin(th)])
+        spin = p.motor.spin_port if k == 0 else p.motor.spin_starboard
+        dh = p.motor.rotor_inertia_kg_m2 * 2.0 * np.pi * p.motor.rps_gain * spin * chord
+        d[:, 3:6] -= -np.cross(ctx.rates, dh)
+    return d * ctx.u[:, j:j + 1]
+
+
 def _thrust_columns(ctx: Any) -> np.ndarray:
-    """Body wrench (N, 6) of the command-proportional part of the motors' thrust and reaction
-    torque, through the command Jacobian: d_u u for each motor (the gain K of thrust K u + c
-    scaled: what a weaker battery or a worn propeller changes)."""
-    out = np.zeros((ctx.n, 6))
-    for m in ctx.vehicle.motors:
-        j = ctx.vehicle.actuator_names.index(m.actuator)
-        out += ctx.lin.d_u[:, :, j] * ctx.u[:, j:j + 1]
-    return out
+    """Body wrench (N, 6) of all motors' command-proportional thrust and reaction torque (the
+    gain K of thrust K u + c scaled: what a weaker battery or a worn propeller changes)."""
+    return sum((_motor_gain_column(ctx, k) for k in range(len(ctx.vehicle.motors))), np.zeros((ctx.n, 6)))
 
 
 def _thrust_drift(ctx: Any, _nl: float) -> Columns:
@@ -166,24 +180,8 @@ def _thrust_drift(ctx: Any, _nl: float) -> Columns:
 
 
 def _thrust_asymmetry(ctx: Any, _nl: float) -> Columns:
-    # motor gains (thrust and torque per unit command, Eqs. 12-15) x (1 - eps) on the first motor
-    # (port) and (1 + eps) on the second, same speed: the command Jacobian times the command,
-    # without its precession part (Eqs. 16-17 depend on the rotor speed, not on the thrust)
-    v = ctx.vehicle
-    col = np.zeros((ctx.n, 6))
-    for k, sign in ((0, -1.0), (1, 1.0)):
-        m = v.motors[k]
-        j = v.actuator_names.index(m.actuator)
-        d = ctx.lin.d_u[:, :, j].copy()
-        if v.thor is not None and ctx.opts_precession:
-            p = v.thor
-            th = ctx.x[:, 13 + k]
-            side = -1.0 if k == 0 else 1.0
-            chord = np.column_stack([np.zeros(ctx.n), side * p.geometry.spin_direction * np.cos(th), np.sin(th)])
-            spin = p.motor.spin_port if k == 0 else p.motor.spin_starboard
-            dh = p.motor.rotor_inertia_kg_m2 * 2.0 * np.pi * p.motor.rps_gain * spin * chord
-            d[:, 3:6] -= -np.cross(ctx.rates, dh)
-        col += sign * ctx.u[:, j:j + 1] * d
+    # motor gains x (1 - eps) on the first motor (port) and (1 + eps) on the second, same speed
+    col = _motor_gain_column(ctx, 1) - _motor_gain_column(ctx, 0)
     return None, col[:, :, None]
 
 

@@ -139,6 +139,7 @@ class Selector:
         self.library = library
         self.base = setup.base_problem()
         self.block = np.floor(setup.flight.t / settings.block_s).astype(int)
+        self.bias_beyond_spec = False
         self._cols: dict[Any, tuple[np.ndarray | None, np.ndarray]] = {}
         self.notes: list[str] = []
 
@@ -209,7 +210,6 @@ class Selector:
             # which calibration parameters the flight identifies, judged under the noise model
             self._base_fixed = identifiable(w, pr.names, bounds, fixed0, order, pr.prior)
         self.recal = solve(w, pr.names, fixed=self._base_fixed, prior=pr.prior)
-        self.bias_beyond_spec = False
         self.recal_white = w
         not_ident = [st.calib[j].name for j in order if self._base_fixed[j]]
         if not_ident:
@@ -379,7 +379,7 @@ class Selector:
         cw = self.whitened_columns(rs, cols)
         cp = rs.basis.perp(cw)
         g = cp.T @ cp
-        z = math.sqrt(float(chi2_dist.isf(self.s.alpha_name, 1)))
+        z = 2.0 * math.sqrt(float(chi2_dist.isf(self.s.alpha_name, 1)))  # see estimation.identifiable
         ident: list[int] = []
         for j in range(k_all):
             sub = ident + [j]

@@ -206,8 +206,35 @@ class Setup:
         f = self.flight
         if f.quaternion is None or f.imu_t.size < 10:
             return None
+        # linear in b only while the drift within a window is small: the spin-axis bias drifts
+        # the heading linearly (0.1 rad/s: 0.2 rad in a 2 s window), so one beyond its spec is
+        # taken out first and the rows refitted. (The roll/pitch components of a spinning craft
+        # only draw a circle of radius |b| / omega_z, small even for a faulty gyro; and from the
+        # kinematics alone they are confounded with the mocap's misalignment at constant spin,
+        # so they are not pre-estimated here.)
+        rows0 = self._kinematic_rows(np.zeros(3))
+        if rows0 is None:
+            return None
+        b0 = np.zeros(3)
+        b0[2] = np.linalg.lstsq(rows0[0][:, :5], rows0[0][:, 5], rcond=None)[0][2]
+        if abs(float(b0[2])) > 5.0 * max(self.vehicle.sensors.gyro_bias_sigma_rad_s, 1e-3):
+            r, samples = self._kinematic_rows(b0)  # type: ignore[misc]
+            r[:, 5] = r[:, 5] + r[:, :3] @ b0  # e' = -A (b - b0): the rows stay in b itself
+        else:
+            r, samples = rows0
+        # noise level: the attitude-noise spec, or the scatter of the rows (whichever is larger)
+        b_ls = np.linalg.lstsq(r[:, :5], r[:, 5], rcond=None)[0]
+        res = r[:, 5] - r[:, :5] @ b_ls
+        sig = max(float(1.4826 * np.median(np.abs(res - np.median(res)))), self.vehicle.sensors.attitude_noise_rad * 0.5,
+                  1e-6)
+        self._kin = r / sig
+        self._kin_sample = samples
+        return self._kin
+
+    def _kinematic_rows(self, bias: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        f = self.flight
         ti = f.imu_t
-        g = f.imu_gyro
+        g = f.imu_gyro - bias
         ok = np.all(np.isfinite(g), axis=1)
         ti, g = ti[ok], g[ok]
         inc = exp_quat(0.5 * (g[1:] + g[:-1]) * np.diff(ti)[:, None])
@@ -247,15 +274,7 @@ class Setup:
                 samples.append(np.repeat(np.arange(w0, w1), 3))
         if not rows:
             return None
-        r = np.concatenate(rows, axis=0)
-        # noise level: the attitude-noise spec, or the scatter of the rows (whichever is larger)
-        b_ls = np.linalg.lstsq(r[:, :5], r[:, 5], rcond=None)[0]
-        res = r[:, 5] - r[:, :5] @ b_ls
-        sig = max(float(1.4826 * np.median(np.abs(res - np.median(res)))), self.vehicle.sensors.attitude_noise_rad * 0.5,
-                  1e-6)
-        self._kin = r / sig
-        self._kin_sample = np.concatenate(samples)
-        return self._kin
+        return np.concatenate(rows, axis=0), np.concatenate(samples)
 
 
 def model_inputs(flight: Flight, smooth_velocity: bool = True) -> Flight:

@@ -124,6 +124,8 @@ def diagnose(recording: str | Path | Flight, vehicle: str | Path | VehicleParams
         setup = Setup(flight, v, pred, regime, segment=mask)
         sel = Selector(setup, library, settings)
         f = sel.run()
+        if sel.bias_beyond_spec:
+            f, sel = _again_without_bias(flight, v, pred, regime, mask, library, settings, f, sel)
         results.append(SegmentResult(regime, mask, spans, usable, {**base, "analysed": True, **f}, sel))
     other = sorted({r for r, _a, _b in segs} - set(regimes))
     findings: dict[str, Any] = {
@@ -147,6 +149,46 @@ def diagnose(recording: str | Path | Flight, vehicle: str | Path | VehicleParams
 
         write_report(res, Path(out))
     return res
+
+
+def _again_without_bias(flight: Flight, v: MonocopterDescription, pred: Any, regime: str, mask: np.ndarray,
+                        library: tuple[Candidate, ...], settings: Settings, f: dict, sel: Selector) -> tuple[dict, Selector]:
+    """A gyro bias beyond its spec, taken out of the gyro and the analysis run again.
+
+    The model is linearised at the measured rates; with a faulty gyro (0.1 rad/s) they are
+    far from the true ones and the fitted bias came out 1-3 % off, several of its standard
+    errors (2 of 11 within 2 sigma on the tuning seeds). The second pass sees the corrected
+    gyro; the bias reported is the sum of both passes."""
+    import dataclasses
+
+    from .setup import GYRO_BIAS
+
+    fit = sel.final
+    b = np.array([float(fit.params[fit.names.index(n)]) if n in fit.names else 0.0 for n in GYRO_BIAS])
+    f2_flight = dataclasses.replace(flight, rates=flight.rates - b, imu_gyro=flight.imu_gyro - b)
+    setup2 = Setup(f2_flight, v, pred, regime, segment=mask)
+    sel2 = Selector(setup2, library, settings)
+    sel2.bias_beyond_spec = True
+    f2 = sel2.run()
+    entry = next((e for e in f["named"] if e["candidate"] == "gyro_bias"), None)
+    g2 = f2["imu"].get("gyro_bias_rad_s")
+    if g2 is not None:
+        total = np.array(g2["estimate"]) + b
+        g2["estimate"] = total.tolist()
+        spec = setup2.vehicle.sensors.gyro_bias_sigma_rad_s
+        g2["axes_named"] = (np.abs(total) > settings.imu_bias_sigmas * spec).tolist()
+        f2["imu"]["named"] = ["gyro_bias"] if any(g2["axes_named"]) else []
+    for r in f2["final_parameters"]:
+        if r["name"] in GYRO_BIAS:
+            r["value"] += float(b[GYRO_BIAS.index(r["name"])])
+    if entry is not None and not any(e["candidate"] == "gyro_bias" for e in f2["named"]):
+        entry = dict(entry)
+        entry["values"] = {n: float(g2["estimate"][i]) for i, n in enumerate(GYRO_BIAS)} if g2 else entry["values"]
+        entry["se"] = {n: float(g2["se"][i]) for i, n in enumerate(GYRO_BIAS)} if g2 else entry["se"]
+        f2["named"] = [entry] + f2["named"]
+    f2["notes"] = list(f2["notes"]) + [f"the gyro was corrected by the first pass's bias "
+                                       f"{[round(x * 1e3, 2) for x in b]} mrad/s and the analysis run again"]
+    return f2, sel2
 
 
 def _provenance(p: dict | None) -> dict | None:
