@@ -469,9 +469,12 @@ def summarise(results: list[dict]) -> dict:
                            "outright": sum(r["outright"] for r in above),
                            "wrong_names": sum(1 for r in above if r["wrong_names"]),
                            "located_or_suspected": sum(bool(r["located"]) or bool(r["suspected"]) for r in above)}
-        pe = [r["param_error"] for r in rs if r.get("param_error") is not None]
+        # the value of an effect named within an ambiguity is one of several explanations the
+        # flight allows (a roll gyro bias of 68 mrad/s taken by a product of inertia): only
+        # outright names are scored for their value
+        pe = [r["param_error"] for r in rs if r.get("param_error") is not None and r["outright"]]
         row["median_param_error"] = float(np.median(pe)) if pe else None
-        cal = [r["calibrated"] for r in rs if r.get("calibrated") is not None]
+        cal = [r["calibrated"] for r in rs if r.get("calibrated") is not None and r["outright"]]
         row["calibrated"] = f"{sum(cal)} of {len(cal)}" if cal else None
         out["families"][name] = row
     lib_above = [r for r in use if FAMILIES[r["family"]].in_library and r["dl_units"] >= 3.0]
@@ -488,9 +491,9 @@ def summarise(results: list[dict]) -> dict:
     out["normal_by_family"] = {n: (sum(r["named"] for r in nab if r["family"] == n),
                                    sum(r["outright"] for r in nab if r["family"] == n),
                                    sum(1 for r in nab if r["family"] == n)) for n in FAMILIES}
-    pe = [r["param_error"] for r in use if r.get("param_error") is not None]
+    pe = [r["param_error"] for r in use if r.get("param_error") is not None and r["outright"]]
     out["median_param_error"] = float(np.median(pe)) if pe else None
-    cal = [r["calibrated"] for r in use if r.get("calibrated") is not None]
+    cal = [r["calibrated"] for r in use if r.get("calibrated") is not None and r["outright"]]
     out["calibrated"] = (sum(cal), len(cal))
     return out
 
@@ -633,7 +636,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"false naming on null flights: {s['false_naming_nulls']}/{s['null_cases']} {s['false_null_cases']}")
     print(f"effect cases with a wrong extra name: {s['wrong_extra_names']}/{s['effect_cases']}")
     mpe = s["median_param_error"]
-    print(f"median parameter error of named effects: {'-' if mpe is None else f'{100 * mpe:.1f}%'}; "
+    print(f"median parameter error of effects named outright: {'-' if mpe is None else f'{100 * mpe:.1f}%'}; "
           f"truth within 2 sigma: {s['calibrated'][0]}/{s['calibrated'][1]}")
     if s["errors"]:
         print(f"errors: {s['errors']}")

@@ -62,6 +62,15 @@ def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
 
 
+def _detrend(x: np.ndarray) -> np.ndarray:
+    """``x`` minus its least-squares line."""
+    if x.size < 3:
+        return x - x.mean()
+    s = np.arange(x.size, dtype=float)
+    s -= s.mean()
+    return x - x.mean() - s * float(s @ x) / float(s @ s)
+
+
 @dataclass(frozen=True)
 class ArNoise:
     """Whitening filter of one channel: e_t = x_t - sum_k a_k x_{t-k}, innovation sd ``sigma``."""
@@ -75,10 +84,16 @@ class ArNoise:
 
     @classmethod
     def fit(cls, residual: np.ndarray, mask: np.ndarray, pmax: int = 60) -> "ArNoise":
-        """AR(p) of ``residual`` (N,) on its valid runs, p <= ``pmax`` by AIC."""
-        rr = [residual[a:b] - residual[a:b].mean() for a, b in runs(mask) if b - a > 3 * pmax]
+        """AR(p) of ``residual`` (N,) on its valid runs, p <= ``pmax`` by AIC.
+
+        Each run's mean and linear trend are removed first: a drift is not noise. A lag window
+        of 60 samples cannot resolve frequencies below ~1/(60 dt) anyway, and a trend left in
+        adds a near-constant to every lag of the autocovariance, which the AR fit turns into
+        a low-frequency level: a thrust fade of 0.2 % over a lift test raised the spin
+        channel's level 10x and its own standard error with it (tuning seed 101)."""
+        rr = [_detrend(residual[a:b]) for a, b in runs(mask) if b - a > 3 * pmax]
         if not rr:
-            rr = [residual[mask] - residual[mask].mean()]
+            rr = [_detrend(residual[mask])]
         n = sum(r.size for r in rr)
         pmax = max(1, min(pmax, n // 10))
         acf = np.zeros(pmax + 1)

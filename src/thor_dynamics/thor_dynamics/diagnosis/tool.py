@@ -187,7 +187,7 @@ def _again_without_bias(flight: Flight, v: MonocopterDescription, pred: Any, reg
         entry["se"] = {n: float(g2["se"][i]) for i, n in enumerate(GYRO_BIAS)} if g2 else entry["se"]
         f2["named"] = [entry] + f2["named"]
     f2["notes"] = list(f2["notes"]) + [f"the gyro was corrected by the first pass's bias "
-                                       f"{[round(x * 1e3, 2) for x in b]} mrad/s and the analysis run again"]
+                                       f"{[round(float(x) * 1e3, 2) for x in b]} mrad/s and the analysis run again"]
     return f2, sel2
 
 
@@ -220,7 +220,7 @@ def verdict(f: dict) -> str:
         parts = []
         for e in s["named"]:
             parts.append(e.get("ambiguity", e["label"]))
-        if s["imu"]["named"]:
+        if s["imu"]["named"] and not any(e["candidate"] == "gyro_bias" for e in s["named"]):
             parts.append("IMU gyro bias beyond its spec")
         text = ("missing: " + "; ".join(parts)) if parts else ""
         sus = [f"{e['label']} ({e['why_not_named']})" for e in s["suspected"]]
