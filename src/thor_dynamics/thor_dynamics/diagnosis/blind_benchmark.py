@@ -198,7 +198,16 @@ def imperfections(p: VehicleParams, rng: np.random.Generator) -> tuple[VehiclePa
 # ----------------------------------------------------------------------------- detection limits
 
 class _State:
+    """The state a plug-in sees (thor_dynamics.extra_physics), filled per sample."""
+
     __slots__ = ("position", "velocity", "quaternion", "angular_velocity", "height", "wing_angles")
+
+    position: np.ndarray
+    velocity: np.ndarray
+    quaternion: np.ndarray
+    angular_velocity: np.ndarray
+    height: float
+    wing_angles: np.ndarray
 
 
 def signature(setup: Setup, plugin: Any, names: tuple[str, ...]) -> np.ndarray:

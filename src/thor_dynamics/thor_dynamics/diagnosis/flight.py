@@ -470,10 +470,10 @@ def from_streams(s: _Streams, vehicle: MonocopterDescription, st: FlightSettings
     # ---- battery and mode
     battery = None
     if s.battery:
-        b = np.array(s.battery, dtype=float)
-        b = b[np.isfinite(b[:, 1]) & (b[:, 1] > 0)]
-        if b.shape[0] >= 2:
-            battery = np.interp(t, (b[:, 0] - t0_ns) * 1e-9, b[:, 1])
+        bat = np.array(s.battery, dtype=float)
+        bat = bat[np.isfinite(bat[:, 1]) & (bat[:, 1] > 0)]
+        if bat.shape[0] >= 2:
+            battery = np.interp(t, (bat[:, 0] - t0_ns) * 1e-9, bat[:, 1])
     mode = None
     mode_source = ""
     if s.mode:
@@ -520,7 +520,7 @@ def from_streams(s: _Streams, vehicle: MonocopterDescription, st: FlightSettings
     usable = np.count_nonzero(valid) * dt
     if usable < st.min_duration_s:
         reasons: dict[str, int] = {}
-        for _a, _b, r in dropped:
+        for _s0, _s1, r in dropped:
             reasons[r] = reasons.get(r, 0) + 1
         why = ", ".join(f"{v} {k}" for k, v in reasons.items()) or "the filter's reach at the ends"
         jit = stamp_info["jitter_intervals"]

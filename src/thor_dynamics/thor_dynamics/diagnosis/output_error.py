@@ -145,7 +145,7 @@ def short_horizon(setup: Setup, model: ModelView, mask: np.ndarray, horizon_s: f
         if seg.shape[0] < steps:
             seg = np.vstack([seg, np.repeat(seg[-1:], steps - seg.shape[0], axis=0)])
         u[b] = seg
-        if ex is not None:
+        if ex is not None and model.extra is not None:
             k = np.clip(np.floor((f.t[i] + DT * np.arange(steps) - f.t[0]) / f.dt).astype(int), 0, f.n - 1)
             ex[b] = model.extra[k]
     cm = compiled_model(p, model.opts, free=model.names)

@@ -256,13 +256,15 @@ class Setup:
         samples = []
         win = max(int(round(self.options.kinematic_window_s / f.dt)), 10)
         rot = self.rot
+        quat = f.quaternion
+        assert quat is not None
         for a, b in runs(self.mask):
             for w0 in range(a, b, win):
                 w1 = min(w0 + win, b)
                 if w1 - w0 < win // 2:
                     continue
                 # align the gyro attitude with the mocap at the window start
-                o = quat_mul(f.quaternion[w0:w1], quat_conj(qg[w0:w1]))
+                o = quat_mul(quat[w0:w1], quat_conj(qg[w0:w1]))
                 o = np.where(np.sum(o * o[:1], axis=1, keepdims=True) < 0, -o, o)
                 e = rotation_vector(quat_mul(o, quat_conj(np.repeat(o[:1], o.shape[0], axis=0))))
                 am = np.concatenate([np.zeros((1, 3, 3)), np.cumsum(0.5 * (rot[w0 + 1:w1] + rot[w0:w1 - 1]) * f.dt,
