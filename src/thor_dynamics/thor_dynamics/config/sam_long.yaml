@@ -13,13 +13,13 @@ hover_spin_rad_s: {value: 40.0, source: "README: spin rate about 39-42 rad/s (lo
 wings:
   - radius_m: {value: 0.16, source: "assumed: centre of lift at 0.7 of the 0.23 m radius (OCP_MPC/SAM.py)"}
     pitch_rad: {value: 0.8727, source: "OCP_MPC/SAM.py: 'AoA' 50 deg (a tuning value of the MPC model)"}
-    k_wl: {value: 0.000355, source: "assumed: lift = weight at the 40 rad/s hover (0.058 kg x 9.781 / 40^2); recalibrated by the diagnosis (lumped.lift_scale)"}
-    k_wd: {value: 1.0e-5, source: "assumed: lift/drag of 3 at a 30 deg pitch, drag at the centre of lift; recalibrated by the diagnosis (lumped.drag_scale)"}
+    k_wl: {value: 2.596e-4, source: "calibrated: the median lumped.lift_scale (0.731, 5 logs) of the G4 development logs (python -m thor_dynamics.diagnosis.real_logs ../shared/data/monocopter-ocp), the assumed 3.55e-4 (lift = weight at 40 rad/s) x 0.731; every flight recalibrates it again"}
+    k_wd: {value: 1.116e-5, source: "calibrated: the median lumped.drag_scale (1.116, 3 logs) of the G4 development logs (python -m thor_dynamics.diagnosis.real_logs ../shared/data/monocopter-ocp), the assumed 1.0e-5 x 1.116; every flight recalibrates it again"}
 motors:
   - actuator: {value: motor, source: "import maps sam_g*: the single motor command motor_actual_cmd / 65535"}
     radius_m: {value: 0.20, source: "assumed: motor near the wing tip (0.23 m)"}
     axis_body: {value: [0.0, 1.0, 0.0], source: "assumed: the motor pushes the wing tangentially, along the wing's motion for a spin about +z"}
-    thrust_gain_n: {value: 0.25, source: "assumed: the drag torque of the hover (k_wd x 57^2 = 0.032 N m) at 0.20 m needs 0.16 N at the logs' mean in-flight command 0.61 (README); recalibrated (lumped.thrust_scale, thrust_offset_n)"}
+    thrust_gain_n: {value: 0.158, source: "calibrated: the median lumped.thrust_scale (0.632, 4 logs) of the G4 development logs (python -m thor_dynamics.diagnosis.real_logs ../shared/data/monocopter-ocp), the assumed 0.25 x 0.632; every flight recalibrates it again"}
     thrust_offset_n: {value: 0.0, source: "assumed: recalibrated by the diagnosis"}
     torque_gain_nm: {value: 0.0, source: "assumed: reaction torque of a small propeller, about the motor axis in the wing plane: no spin torque"}
     torque_offset_nm: {value: 0.0, source: "assumed: see torque_gain_nm"}

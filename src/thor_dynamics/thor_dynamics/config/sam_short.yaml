@@ -13,13 +13,13 @@ hover_spin_rad_s: {value: 57.0, source: "README: spin rate about 56-60 rad/s (sh
 wings:
   - radius_m: {value: 0.16, source: "assumed: centre of lift at 0.7 of the 0.23 m radius (OCP_MPC/SAM.py)"}
     pitch_rad: {value: 0.5236, source: "OCP_MPC/SAM.py: 'AoA' 30 deg (a tuning value of the MPC model)"}
-    k_wl: {value: 1.93e-4, source: "assumed: lift = weight at the 57 rad/s hover (0.064 kg x 9.781 / 57^2); recalibrated by the diagnosis (lumped.lift_scale)"}
-    k_wd: {value: 1.0e-5, source: "assumed: lift/drag of 3 at a 30 deg pitch, drag at the centre of lift; recalibrated by the diagnosis (lumped.drag_scale)"}
+    k_wl: {value: 1.232e-4, source: "calibrated: the median lumped.lift_scale (0.638, 2 logs with a lift scale) of the G4 development logs (python -m thor_dynamics.diagnosis.real_logs ../shared/data/monocopter-ocp), the assumed 1.93e-4 (lift = weight at the README's 57 rad/s) x 0.638; every flight recalibrates it again"}
+    k_wd: {value: 9.6e-6, source: "calibrated: the median lumped.drag_scale (0.965, 3 logs) of the G4 development logs (python -m thor_dynamics.diagnosis.real_logs ../shared/data/monocopter-ocp), the assumed 1.0e-5 (lift/drag of 3 at a 30 deg pitch) x 0.965; every flight recalibrates it again"}
 motors:
   - actuator: {value: motor, source: "import maps sam_g*: the single motor command motor_actual_cmd / 65535"}
     radius_m: {value: 0.20, source: "assumed: motor near the wing tip (0.23 m)"}
     axis_body: {value: [0.0, 1.0, 0.0], source: "assumed: the motor pushes the wing tangentially, along the wing's motion for a spin about +z"}
-    thrust_gain_n: {value: 0.25, source: "assumed: the drag torque of the hover (k_wd x 57^2 = 0.032 N m) at 0.20 m needs 0.16 N at the logs' mean hover command 0.65; recalibrated (lumped.thrust_scale, thrust_offset_n)"}
+    thrust_gain_n: {value: 0.205, source: "calibrated: the lumped.thrust_scale (0.822) of the one G4 development log that identifies it (python -m thor_dynamics.diagnosis.real_logs ../shared/data/monocopter-ocp), the assumed 0.25 x 0.822; every flight recalibrates it again"}
     thrust_offset_n: {value: 0.0, source: "assumed: recalibrated by the diagnosis"}
     torque_gain_nm: {value: 0.0, source: "assumed: reaction torque of a small propeller, about the motor axis in the wing plane: no spin torque"}
     torque_offset_nm: {value: 0.0, source: "assumed: see torque_gain_nm"}

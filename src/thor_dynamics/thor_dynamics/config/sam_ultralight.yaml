@@ -13,14 +13,14 @@ hover_spin_rad_s: {value: 28.0, source: "README: spin rate about 28 rad/s (ultra
 wings:
   - radius_m: {value: 0.16, source: "assumed: centre of lift at 0.7 of the 0.23 m radius (OCP_MPC/SAM.py)"}
     pitch_rad: {value: 0.6458, source: "OCP_MPC/SAM.py: 'AoA' 37 deg (a tuning value of the MPC model)"}
-    k_wl: {value: 0.000399, source: "assumed: lift = weight at the 28 rad/s hover (0.032 kg x 9.781 / 28^2); recalibrated by the diagnosis (lumped.lift_scale)"}
+    k_wl: {value: 3.253e-4, source: "calibrated: the lumped.lift_scale (0.815) of its one G4 development log (python -m thor_dynamics.diagnosis.real_logs ../shared/data/monocopter-ocp), the assumed 3.99e-4 (lift = weight at 28 rad/s) x 0.815; every flight recalibrates it again"}
     k_wd: {value: 1.0e-5, source: "assumed: lift/drag of 3 at a 30 deg pitch, drag at the centre of lift; recalibrated by the diagnosis (lumped.drag_scale)"}
 motors:
   - actuator: {value: motor, source: "import maps sam_g*: the single motor command motor_actual_cmd / 65535"}
     radius_m: {value: 0.20, source: "assumed: motor near the wing tip (0.23 m)"}
     axis_body: {value: [0.0, 1.0, 0.0], source: "assumed: the motor pushes the wing tangentially, along the wing's motion for a spin about +z"}
     thrust_gain_n: {value: 0.25, source: "assumed: the drag torque of the hover (k_wd x 57^2 = 0.032 N m) at 0.20 m needs 0.16 N at the logs' mean in-flight command 0.51 (README); recalibrated (lumped.thrust_scale, thrust_offset_n)"}
-    thrust_offset_n: {value: 0.0, source: "assumed: recalibrated by the diagnosis"}
+    thrust_offset_n: {value: -0.087, source: "calibrated: the lumped.thrust_offset_n (-0.087 N) of its one G4 development log (python -m thor_dynamics.diagnosis.real_logs ../shared/data/monocopter-ocp); every flight recalibrates it again"}
     torque_gain_nm: {value: 0.0, source: "assumed: reaction torque of a small propeller, about the motor axis in the wing plane: no spin torque"}
     torque_offset_nm: {value: 0.0, source: "assumed: see torque_gain_nm"}
     spin: {value: 1, source: "assumed: propeller sense, only enters the reaction torque (zero here)"}
