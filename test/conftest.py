@@ -23,3 +23,15 @@ def spartan():
 @pytest.fixture(scope="session")
 def mini():
     return load_vehicle("mini")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _fast_dds_files_of_this_run():
+    """At the end of the run, remove the Fast DDS shared-memory and port files this run's
+    processes left behind (no process maps them any more); files that were there before
+    the run, or that a live process still maps, are left alone."""
+    from graph_helpers import cleanup_shm, shm_files
+
+    before = shm_files()
+    yield
+    cleanup_shm(before)
