@@ -24,48 +24,18 @@ from typing import Any
 
 import numpy as np
 
-from .flight import exp_quat, quat_conj, quat_mul, rotations, slerp, smooth
-from .setup import GYRO_BIAS, Setup
+from .flight import rotations
+from .setup import GYRO_BIAS, Setup, gyro_aided_attitude
 
 CHANNELS = ("omega_z", "vel_z", "pos_z", "horizontal_position", "attitude")
 UNITS = {"omega_z": "rad/s", "vel_z": "m/s", "pos_z": "m", "horizontal_position": "m", "attitude": "rad"}
 DT = 1e-3
 
 
-def gyro_attitude(setup: Setup, bias: np.ndarray) -> np.ndarray:
-    """Attitude (N, 4) on the grid from the bias-corrected gyro alone, arbitrary start."""
-    f = setup.flight
-    ti = f.imu_t
-    w = f.imu_gyro - bias
-    inc = exp_quat(0.5 * (w[1:] + w[:-1]) * np.diff(ti)[:, None])
-    q = np.empty((ti.size, 4))
-    q[0] = (1.0, 0.0, 0.0, 0.0)
-    for k in range(inc.shape[0]):
-        a, b = q[k], inc[k]
-        q[k + 1] = (a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
-                    a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
-                    a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
-                    a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0])
-        if k % 256 == 255:
-            q[k + 1] /= np.linalg.norm(q[k + 1])
-    k1 = np.clip(np.searchsorted(ti, f.t, side="right"), 1, ti.size - 1)
-    s = np.clip((f.t - ti[k1 - 1]) / (ti[k1] - ti[k1 - 1]), 0.0, 1.0)
-    return slerp(q[k1 - 1], q[k1], s)
-
-
 def initial_attitude(setup: Setup, bias: np.ndarray, window: int | None = None) -> np.ndarray:
     """The mocap attitude averaged through the gyro (N, 4) (see the module docstring)."""
     f = setup.flight
-    assert f.quaternion is not None
-    w = (4 * f.smoother.half_width + 1) if window is None else window
-    qg = gyro_attitude(setup, bias)
-    o = quat_mul(f.quaternion, quat_conj(qg))
-    o = np.where(np.sum(o * o[len(o) // 2], axis=1, keepdims=True) < 0, -o, o)
-    om = smooth(o, np.ones(w) / w)
-    om /= np.linalg.norm(om, axis=1, keepdims=True)
-    q = quat_mul(om, qg)
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return np.where(np.sum(q * f.quaternion, axis=1, keepdims=True) < 0, -q, q)
+    return gyro_aided_attitude(f, (4 * f.smoother.half_width + 1) if window is None else window, bias)
 
 
 def initial_velocity(setup: Setup, starts: np.ndarray, acceleration: np.ndarray) -> np.ndarray:

@@ -17,7 +17,6 @@ the weight the data give it and a body-fixed torque keeps what the kinematics de
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -236,22 +235,7 @@ class Setup:
         ti = f.imu_t
         g = f.imu_gyro - bias
         ok = np.all(np.isfinite(g), axis=1)
-        ti, g = ti[ok], g[ok]
-        inc = exp_quat(0.5 * (g[1:] + g[:-1]) * np.diff(ti)[:, None])
-        q = np.empty((ti.size, 4))
-        q[0] = (1.0, 0.0, 0.0, 0.0)
-        for k in range(inc.shape[0]):
-            a, b = q[k], inc[k]
-            q[k + 1] = (a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
-                        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
-                        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
-                        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0])
-            if k % 256 == 255:
-                q[k + 1] /= np.linalg.norm(q[k + 1])
-        t = f.t
-        k1 = np.clip(np.searchsorted(ti, t, side="right"), 1, ti.size - 1)
-        s = np.clip((t - ti[k1 - 1]) / (ti[k1] - ti[k1 - 1]), 0.0, 1.0)
-        qg = slerp(q[k1 - 1], q[k1], s)
+        qg = integrate_gyro(ti[ok], g[ok], f.t)
         rows = []
         samples = []
         win = max(int(round(self.options.kinematic_window_s / f.dt)), 10)
@@ -312,6 +296,12 @@ def gyro_attitude(flight: Flight, bias: np.ndarray | None = None) -> np.ndarray:
     """Attitude (N, 4) on the grid from the (bias-corrected) gyro alone, arbitrary start."""
     ti = flight.imu_t
     w = flight.imu_gyro - (np.zeros(3) if bias is None else bias)
+    return integrate_gyro(ti, w, flight.t)
+
+
+def integrate_gyro(ti: np.ndarray, w: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Attitude (len(t), 4) from body rates ``w`` (M, 3) at stamps ``ti`` (M,), integrated
+    from the identity (trapezoidal rate per interval), interpolated onto ``t``."""
     inc = exp_quat(0.5 * (w[1:] + w[:-1]) * np.diff(ti)[:, None])
     q = np.empty((ti.size, 4))
     q[0] = (1.0, 0.0, 0.0, 0.0)
@@ -323,8 +313,8 @@ def gyro_attitude(flight: Flight, bias: np.ndarray | None = None) -> np.ndarray:
                     a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0])
         if k % 256 == 255:
             q[k + 1] /= np.linalg.norm(q[k + 1])
-    k1 = np.clip(np.searchsorted(ti, flight.t, side="right"), 1, ti.size - 1)
-    s = np.clip((flight.t - ti[k1 - 1]) / (ti[k1] - ti[k1 - 1]), 0.0, 1.0)
+    k1 = np.clip(np.searchsorted(ti, t, side="right"), 1, ti.size - 1)
+    s = np.clip((t - ti[k1 - 1]) / (ti[k1] - ti[k1 - 1]), 0.0, 1.0)
     return slerp(q[k1 - 1], q[k1], s)
 
 
@@ -356,5 +346,3 @@ def heading(flight: Flight) -> np.ndarray:
     bx = np.column_stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z)])
     return np.unwrap(np.arctan2(bx[:, 1], bx[:, 0]))
 
-
-_ = math
