@@ -47,7 +47,7 @@ from ..model import ModelOptions
 from ..monocopter import from_thor
 from ..params import VehicleParams, load_vehicle
 from . import truth_effects as te
-from .flight import CHANNELS, load, rotations
+from .flight import load, rotations
 from .library import by_name
 from .selection import Selector, Settings
 from .setup import Setup

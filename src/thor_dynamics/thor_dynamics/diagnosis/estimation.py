@@ -213,9 +213,6 @@ class FitResult:
     def se(self, name: str) -> float:
         return float(self.bse[self.names.index(name)])
 
-    def conf_int(self, z: float = 1.96) -> np.ndarray:
-        return np.column_stack([self.params - z * self.bse, self.params + z * self.bse])
-
     def summary(self) -> str:
         lines = [f"{'parameter':<40} {'estimate':>12} {'std err':>12}", "-" * 66]
         for n, v, s, f in zip(self.names, self.params, self.bse, self.fixed):
@@ -345,11 +342,6 @@ def block_rows(w: Whitened, block: np.ndarray, noise_order: dict[int, int], clea
             first = block[np.maximum(s - p, 0)]
             out[rows[first != block[s]]] = -2
     return out
-
-
-def chance_at_least(k: int, n: int) -> float:
-    """P(at least k of n fair coin flips come up heads)."""
-    return sum(math.comb(n, i) for i in range(k, n + 1)) / 2.0 ** n
 
 
 # ----------------------------------------------------------------------------- fast tests

@@ -22,7 +22,7 @@ Kinds:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
@@ -401,18 +401,3 @@ def by_name(name: str) -> Candidate:
     if name in SWITCHES:
         return switch_candidate(name)
     raise KeyError(name)
-
-
-def windowed(cand: Candidate, mask: np.ndarray, t0: float, t1: float) -> Candidate:
-    """``cand`` with its columns active only where ``mask`` (N,) is 1 (from t0 to t1, s)."""
-    inner = cand.columns
-    assert inner is not None
-
-    def cols(ctx: Any, nl: float) -> Columns:
-        off, c = inner(ctx, nl)
-        return (None if off is None else off * mask[:, None]), c * mask[:, None, None]
-
-    return replace(cand, label=f"{cand.label}, active only {t0:.1f}-{t1:.1f} s", columns=cols)
-
-
-_ = field

@@ -19,7 +19,7 @@ another monocopter plugs in through :func:`predictor_for`:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any, Protocol, Sequence
 
 import numpy as np
@@ -409,6 +409,3 @@ def body_to_world(flight: Flight) -> np.ndarray:
     """Rotation matrices (N, 3, 3); identity tilt at the measured heading without attitude."""
     q = flight.quaternion if flight.quaternion is not None else heading_attitude(flight)
     return rotations(q)
-
-
-_ = field  # dataclass helpers kept importable for subclasses

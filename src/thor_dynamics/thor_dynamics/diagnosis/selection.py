@@ -42,8 +42,8 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.stats import chi2 as chi2_dist
 
-from .estimation import ArNoise, Basis, FitResult, Problem, Whitened, block_rows, chi2_of, identifiable, \
-    marginal_se, solve, whiten_problem
+from .estimation import ArNoise, Basis, FitResult, Problem, Whitened, block_rows, chi2_of, identifiable, solve, \
+    whiten_problem
 from .flight import CHANNELS
 from .library import Candidate, switch_candidate
 from .setup import GYRO_BIAS, Setup, heading
@@ -238,13 +238,6 @@ class Selector:
         bse = np.where(np.isfinite(fit.bse), np.maximum(fit.bse, jk), fit.bse)
         return FitResult(fit.names, fit.params, bse, fit.cov, fit.chi2, fit.n_rows, fit.fixed, fit.residual_rows,
                          fit.chi2_channel)
-
-    def refresh_noise(self, terms: list[Term]) -> None:
-        pr, fixed = self.problem(terms)
-        w = whiten_problem(pr, self.noise)
-        fit = solve(w, pr.names, fixed=fixed, prior=pr.prior)
-        res = pr.target - np.einsum("nck,k->nc", pr.columns, fit.params)
-        self.noise = {c: ArNoise.fit(res[:, c], pr.mask, self.s.ar_order_max) for c in pr.channels}
 
     def fit(self, terms: list[Term]) -> tuple[FitResult, Whitened, Problem, np.ndarray]:
         pr, fixed = self.problem(terms)
@@ -831,6 +824,3 @@ def eta2(x: np.ndarray, y: np.ndarray, bins: int = 10) -> float:
     idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, edges.size - 2)
     means = np.bincount(idx, weights=y) / np.maximum(np.bincount(idx), 1)
     return float(np.var(means[idx]) / np.var(y))
-
-
-_ = marginal_se

@@ -345,4 +345,3 @@ def heading(flight: Flight) -> np.ndarray:
     w, x, y, z = flight.quaternion.T
     bx = np.column_stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z)])
     return np.unwrap(np.arctan2(bx[:, 1], bx[:, 0]))
-
