@@ -90,6 +90,20 @@ def test_gls_standard_error_reaches_the_closed_form_cramer_rao_bound():
     assert abs(np.mean(est) - theta) < 3 * crlb / math.sqrt(300)
 
 
+def test_a_trend_in_the_residual_is_not_taken_for_low_frequency_noise():
+    """White noise plus a linear drift: the AR fit sees the white noise (sigma and a DC gain
+    near 1), not a low-frequency level that would hide the drift under its own error."""
+    rng = np.random.default_rng(5)
+    n = 4000
+    e = rng.normal(0.0, 1.0, n)
+    mask = np.ones(n, dtype=bool)
+    drift = np.linspace(-3.0, 3.0, n)
+    plain, drifted = ArNoise.fit(e, mask), ArNoise.fit(e + drift, mask)
+    for m in (plain, drifted):
+        assert abs(m.sigma - 1.0) < 0.05
+        assert abs(1.0 / abs(1.0 - float(np.sum(m.a))) - 1.0) < 0.3, m.a
+
+
 def test_a_candidate_tested_on_the_basis_equals_a_refit():
     """Frisch-Waugh-Lovell: the projection gives the likelihood ratio and the estimate of
     refitting the whole model with the candidate's column."""
@@ -203,6 +217,64 @@ def test_missing_climb_inflow_is_named_with_its_strength(tmp_path, spartan):
     assert [e["candidate"] for e in seg["named"]] == ["climb_inflow"]
     s = _value(res, "climb_inflow.s [-]")
     assert abs(s["value"] - 0.3) < 3 * s["sigma"] + 0.02
+
+
+def test_the_climb_velocity_noise_does_not_make_a_vertical_force(tmp_path, spartan):
+    """Errors in the variables: on a null lift test the climb velocity is of the size of its own
+    noise, which is the derivative of the measured acceleration's position noise; through the
+    disc drag and the climb inflow of a wrench evaluated at that velocity it made a vertical
+    force of -0.036 N at LR 7.8 (16 under the alternative's noise model) on this flight."""
+    res = diagnose(_fly(tmp_path, spartan, "lift_test", 102, duration=20.0), spartan, "full", rollouts=False)
+    t = {x["candidate"]: x for x in _seg(res)["tested"]}["vertical_force"]
+    assert t["lr"] < 6.63, t  # the chi^2_1 quantile at alpha = 0.01
+    assert _seg(res)["named"] == []
+
+
+def test_a_thrust_fade_is_named_with_its_rate(tmp_path, spartan):
+    """Both motors lose 0.015 %/s of thrust (0.2 % over the flight; the closed loop adds throttle
+    and nothing looks different): named as thrust drift with the lost fraction, not hidden by
+    its own trend in the noise model."""
+    rate = 1.5e-4
+    res = diagnose(_fly(tmp_path, spartan, "lift_test", 17, [te.ThrustFade(spartan, rate)]), spartan, "full",
+                   rollouts=False)
+    assert "thrust_drift" in _named(res)
+    a = _value(res, "thrust_drift.a [-]")["value"]
+    span = _seg(res)["usable_s"] if "usable_s" in _seg(res) else DUR
+    assert -1.4 * rate * DUR < a < -0.6 * rate * span, (a, rate, span)
+
+
+def test_an_actuator_topic_delay_is_named_with_its_value(tmp_path, spartan):
+    """The command topic recorded 25 ms early (a logger's clock): named as a time offset of
+    -25 ms, within one grid interval."""
+    rec = _fly(tmp_path, spartan, "lift_test", 18)
+    te.rewrite_recording(rec, tmp_path / "late", actuator_delay_s=0.025)
+    res = diagnose(tmp_path / "late", spartan, "full", rollouts=False)
+    assert "time_offset" in _named(res)
+    d = _value(res, "time_offset.delta [s]")["value"]
+    assert abs(d + 0.025) < 0.005, d
+
+
+def test_a_thrust_asymmetry_is_named_outright(tmp_path, spartan):
+    res = diagnose(_fly(tmp_path, spartan, "hover_box", 19, [te.MotorMismatch(spartan, 0.02)]), spartan, "full",
+                   rollouts=False)
+    seg = _seg(res)
+    assert [e["candidate"] for e in seg["named"]] == ["thrust_asymmetry"]
+    e = _value(res, "thrust_asymmetry.eps [-]")
+    assert abs(e["value"] - 0.02) < 3 * e["sigma"] + 0.002, e
+
+
+def test_a_wind_in_cruise_is_named(tmp_path, mini):
+    """THOR-Mini's cruise orbit in a 0.4 m/s wind the model leaves out: named in CRUISE, its value
+    within half its size (measured: 0.26, 0.12 for 0.32, 0.24; docs/diagnosis.md, known limits)."""
+    plug = te.ModelWind(mini, ModelOptions(), (0.32, 0.24, 0.0))
+    res = diagnose(_fly(tmp_path, mini, "cruise_orbit", 20, [plug], duration=20.0), mini, "full", rollouts=False)
+    seg = _seg(res, "CRUISE")
+    assert seg.get("analysed"), seg
+    named = {e["candidate"] for e in seg["named"]}
+    assert "cruise_wind" in named, res.verdict
+    e = next(e for e in seg["named"] if e["candidate"] == "cruise_wind")
+    w = np.array([e["values"]["cruise_wind.w_x [m/s]"], e["values"]["cruise_wind.w_y [m/s]"]])
+    assert np.linalg.norm(w - [0.32, 0.24]) < 0.2, w
 
 
 def test_physics_outside_the_library_is_located_not_named(tmp_path, spartan):
@@ -430,3 +502,4 @@ def test_the_benchmark_runs_a_seed_and_scores_it(tmp_path):
     assert case["family"] == "constant_wind" and case["dl"] > 0 and 1.0 <= case["dl_units"] <= 10.0
     assert case["named"] is True and case["param_error"] is not None and case["param_error"] < 0.5
     assert bb.TUNING_SEEDS and bb.HELDOUT_SEEDS and not set(bb.TUNING_SEEDS) & set(bb.HELDOUT_SEEDS)
+    assert not set(bb.SPENT_HELDOUT_SEEDS) & (set(bb.HELDOUT_SEEDS) | set(bb.TUNING_SEEDS))
