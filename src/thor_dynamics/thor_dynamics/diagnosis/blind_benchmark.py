@@ -56,8 +56,11 @@ from ..distributed import RunError, add_engine_arguments, engine_options, run_ta
 
 #: Seeds on which the decision rules were chosen.
 TUNING_SEEDS = tuple(range(101, 113))
-#: Frozen held-out seeds: run once at the end, reported beside the tuning figure.
-HELDOUT_SEEDS = tuple(range(9001, 9013))
+#: Frozen held-out seeds: run once at the end, reported beside the tuning figure. A set is
+#: spent once it has been run: 9001-9012 were run on the estimator before the alternative's
+#: noise model (figures in the commit that replaced them); 9101-9112 are fresh.
+SPENT_HELDOUT_SEEDS = tuple(range(9001, 9013))
+HELDOUT_SEEDS = tuple(range(9101, 9113))
 DURATION_S = 20.0
 #: Magnitudes in detection-limit units, log-uniform over this range.
 MAGNITUDE_RANGE = (1.0, 10.0)
