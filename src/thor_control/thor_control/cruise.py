@@ -139,9 +139,13 @@ class CruiseConfig:
     #: one table at ``airspeed_sp_m_s``. The flaps' authority grows as V^2: after FT-b the
     #: craft may fly at 13 m/s, where the one 8 m/s table nearly triples the loop gain.
     scheduled_airspeeds_m_s: tuple[float, ...] | None = None
-    #: Ramp of the airspeed setpoint, m/s^2, down from the speed at the first update (if above)
+    #: Ramp of the airspeed setpoint, m/s^2, from the speed at the first update (if above, or
+    #: always with ``airspeed_ramp_from_below``)
     #: to ``airspeed_sp_m_s``; None: the setpoint at once (the orbit's law).
     airspeed_ramp_m_s2: float | None = None
+    #: With the ramp, start the setpoint at the speed flown also when that is below
+    #: ``airspeed_sp_m_s`` (and ramp it up). False: from below the setpoint is at once.
+    airspeed_ramp_from_below: bool = False
     #: Level-flight trim past the stall, (airspeeds m/s, body angle of attack rad, thrust N),
     #: from the model (:func:`post_stall_trim`): the pitch trim and the thrust feed-forward are
     #: then looked up at the measured speed instead of ``pitch_trim_rad`` and m g sin(pitch).
@@ -353,9 +357,10 @@ class CruiseController:
         e_h = c.altitude_sp_m - float(self._pos[2])
         v_sp = c.airspeed_sp_m_s
         if c.airspeed_ramp_m_s2 is not None:
-            # the setpoint starts at the speed flown, if faster, and ramps down to airspeed_sp_m_s
+            # the setpoint starts at the speed flown (if faster, or always with the ramp from below)
+            # and ramps to airspeed_sp_m_s
             if self._v_sp is None:
-                self._v_sp = max(speed, c.airspeed_sp_m_s)
+                self._v_sp = speed if c.airspeed_ramp_from_below else max(speed, c.airspeed_sp_m_s)
             step = c.airspeed_ramp_m_s2 * dt
             self._v_sp += min(max(c.airspeed_sp_m_s - self._v_sp, -step), step)
             v_sp = self._v_sp

@@ -92,20 +92,28 @@ class CruisePlan:
     #: The cruise law's total-energy thrust gains (``CruiseConfig.k_height_thrust_n_per_m``,
     #: ``k_climb_thrust_n_s_per_m``), N/m and N s/m.
     height_thrust_gains: tuple[float, float] = (2.0, 2.0)
+    #: Add that share (``height_thrust_gains`` on the height error to the cruise altitude and the
+    #: climb rate) to the capture's trim thrust too, before its slipstream cap (docs/control.md,
+    #: "Cruise hand-over").
+    capture_energy_thrust: bool = True
     #: Tuned on the FT-b hand-over (docs/control.md): 2.5x the climb damping and 2.5x the speed
     #: gain of the orbit's defaults (with the defaults the craft, leaving FT-b nose-level at
     #: 7-12 m/s, swung 5-10 m in height: a phugoid); the speed setpoint ramped down at 1 m/s^2
-    #: from the 11-13 m/s the near-pi turns leave (the step braked the craft to 5 m/s).
+    #: from the 11-13 m/s the near-pi turns leave (the step braked the craft to 5 m/s), and up
+    #: from the 4.5-6 m/s the capture of the short FT-b leaves (the step's 3-5 N of thrust threw
+    #: the craft up by 1 m, and its integral held it 0.5 m high for seconds).
     gains: CruiseConfig = CruiseConfig(k_climb_rad_s_per_m=0.2, k_speed_n_s_per_m=1.5, min_thrust_n=1.0,
                                        k_overspeed_pitch_rad_s_per_m=0.1, alt_integral_limit_rad=0.25,
-                                       scheduled_airspeeds_m_s=CRUISE_AIRSPEEDS_M_S, airspeed_ramp_m_s2=1.0)
+                                       scheduled_airspeeds_m_s=CRUISE_AIRSPEEDS_M_S, airspeed_ramp_m_s2=1.0,
+                                       airspeed_ramp_from_below=True)
 
 
 def legacy_cruise_plan(**overrides: Any) -> CruisePlan:
     """The cruise plan of commit 62b8217 (before issue 14): the one the recorded controller
     trace of ``test_control_speed.py`` was flown with."""
     return replace(CruisePlan(handover_pitch_rad=0.0, post_stall_trim=False, stall_floor_margin_rad=None,
-                              height_thrust_gains=(0.0, 0.0), capture_k_attitude_per_s=None,
+                              height_thrust_gains=(0.0, 0.0), capture_energy_thrust=False,
+                              gains=replace(CruisePlan().gains, airspeed_ramp_from_below=False), capture_k_attitude_per_s=None,
                               capture_max_rate_rad_s=None), **overrides)
 
 
@@ -292,6 +300,11 @@ class TransitionFlight(FtFlightController):
                                            trim_throttle(self.p, self.p.control.omega_z_target_rad_s, h))
         return self._respin.update(t, sensors, dt_s)
 
+    def _cruise_altitude(self) -> float | None:
+        """The cruise altitude: the plan's, else the FT start altitude (None: not known)."""
+        alt = self.plan.altitude_m if self.plan.altitude_m is not None else self.cruise_altitude_m
+        return self.sequencer._ft_start_altitude if alt is None else alt
+
     def _cruise(self, t: float, sensors: Any, sp: FtSetpoint, dt_s: float) -> np.ndarray:
         plan = self.plan
         if self._capture_until is None:
@@ -318,6 +331,14 @@ class TransitionFlight(FtFlightController):
                 pitch_c = float(np.interp(speed, g.trim_schedule[0], g.trim_schedule[1]))
                 thrust = float(np.interp(speed, g.trim_schedule[0], g.trim_schedule[2]))
             q_trim = cruise_attitude(track, pitch_c, 0.0)
+            alt, pos = self._cruise_altitude(), self.ft_b.position_world_m
+            if plan.capture_energy_thrust and alt is not None and pos is not None:
+                # the cruise law's total-energy share already here: the nose-up rotation at 4-6 m/s
+                # (the elevator's down-force, the stalled drag) sinks the craft at up to 2.5 m/s, and
+                # the cruise law then met that sink with 10-15 N of thrust (the slipstream
+                # re-attached the flow: a 1 m zoom)
+                kh, kc = plan.height_thrust_gains
+                thrust += kh * (alt - float(pos[2])) - kc * float(v[2])
             q = self.ft_b.quaternion_wxyz
             near = q is not None and angle_between(q, q_trim) < plan.capture_attitude_rad
             if g.trim_schedule is not None and q is not None and speed >= 0.5 * g.trim_schedule[0][0]:
@@ -336,9 +357,7 @@ class TransitionFlight(FtFlightController):
                                         max_rate_rad_s=plan.capture_max_rate_rad_s)
         if self.cruise is None:
             assert sp.cruise is not None
-            alt = plan.altitude_m if plan.altitude_m is not None else self.cruise_altitude_m
-            if alt is None:
-                alt = self.sequencer._ft_start_altitude
+            alt = self._cruise_altitude()
             if alt is None:
                 pos = self.ft_b.position_world_m
                 alt = 0.0 if pos is None else float(pos[2])
