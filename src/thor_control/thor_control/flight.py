@@ -96,6 +96,11 @@ class CruisePlan:
     #: climb rate) to the capture's trim thrust too, before its slipstream cap (docs/control.md,
     #: "Cruise hand-over").
     capture_energy_thrust: bool = True
+    #: The lowest thrust (N) the capture's slipstream cap may leave below the trim schedule's first
+    #: speed (the cruise law's ``min_thrust_n`` at and above it): pitching up through the attached
+    #: band at 4.5-6 m/s on the flaps' 1 N the craft sank 0.5 m; 1.5-3.5 N measured alike, 4 N
+    #: re-attached the flow and climbed 3 m (docs/control.md, "Cruise hand-over").
+    capture_low_speed_thrust_floor_n: float = 2.5
     #: Tuned on the FT-b hand-over (docs/control.md): 2.5x the climb damping and 2.5x the speed
     #: gain of the orbit's defaults (with the defaults the craft, leaving FT-b nose-level at
     #: 7-12 m/s, swung 5-10 m in height: a phugoid); the speed setpoint ramped down at 1 m/s^2
@@ -113,6 +118,7 @@ def legacy_cruise_plan(**overrides: Any) -> CruisePlan:
     trace of ``test_control_speed.py`` was flown with."""
     return replace(CruisePlan(handover_pitch_rad=0.0, post_stall_trim=False, stall_floor_margin_rad=None,
                               height_thrust_gains=(0.0, 0.0), capture_energy_thrust=False,
+                              capture_low_speed_thrust_floor_n=0.0,
                               gains=replace(CruisePlan().gains, airspeed_ramp_from_below=False), capture_k_attitude_per_s=None,
                               capture_max_rate_rad_s=None), **overrides)
 
@@ -349,7 +355,11 @@ class TransitionFlight(FtFlightController):
                 nose = quat_rotate(q, np.array([0.0, 0.0, 1.0]))
                 alpha = math.asin(max(-1.0, min(1.0, float(nose[2])))) - math.atan2(float(v[2]), math.hypot(float(v[0]), float(v[1])))
                 margin = g.stall_floor_margin_rad or 0.0
-                thrust = min(thrust, max(thrust_at_local(self.p, SECTION_STALL_RAD + margin, speed, alpha), g.min_thrust_n))
+                # below the trim schedule's speeds (the short FT-b ends at 4.5-6 m/s) the attached lift
+                # is small and the rotation on the flaps' floor sank the craft at up to 2.5 m/s
+                floor = (g.min_thrust_n if speed >= g.trim_schedule[0][0]
+                         else max(g.min_thrust_n, plan.capture_low_speed_thrust_floor_n))
+                thrust = min(thrust, max(thrust_at_local(self.p, SECTION_STALL_RAD + margin, speed, alpha), floor))
             if float(np.linalg.norm(w)) > plan.capture_rate_rad_s or not near:
                 # the trim thrust, not less: the flaps that pitch the nose up sit in the slipstream
                 return self.ft_b.update(t, sensors, q_trim, None, dt_s, sp.wing_angle_rad, None, thrust_n=thrust,
