@@ -71,3 +71,27 @@ def test_cruise_hairpin_turn(mini, tmp_path):
     assert np.all(np.abs(pos[t > 10.0, 2] - 8.0) < 2.5)
     width = np.ptp(pos[t > HAIRPIN_AT_S, 0])
     assert 10.0 < width < 45.0  # the hairpin's width (m): a tight turn, not a wide orbit
+
+
+def test_cruise_speed_setpoint_ramps_from_the_speed_flown(mini):
+    """``airspeed_ramp_from_below``: the setpoint starts at the speed flown below the cruise speed
+    too (the short FT-b's capture leaves 4.5-6 m/s) and ramps up; without it only from above."""
+    from dataclasses import replace
+
+    from thor_control.cruise import CruiseConfig
+    from thor_dynamics.scenarios import SensorSnapshot
+    from thor_msgs_py.samples import ImuSample, PoseSample
+
+    q = tuple(cruise_attitude(0.0, 0.6, 0.0))
+    base = CruiseConfig(airspeed_sp_m_s=8.0, altitude_sp_m=10.0, course_sp_rad=0.0, airspeed_ramp_m_s2=1.0)
+    for below, v0 in ((True, 5.0), (False, 8.0)):
+        c = CruiseController(mini, replace(base, airspeed_ramp_from_below=below))
+        c.prime((0.0, 0.0, 10.0), (5.0, 0.0, 0.0), 0, q)
+        t = 0.0
+        for k in range(1, 251):  # 1 s at 250 Hz on the primed state
+            t = 0.004 * k
+            pose = PoseSample(int(round(t * 1e9)), (5.0 * t, 0.0, 10.0), q)
+            c.update(t, SensorSnapshot(imu=ImuSample(pose.stamp_ns, (0.0, 0.0, 0.0), (0.0, 0.0, 9.8)), pose=pose), 0.004)
+            if k == 1:
+                assert c._v_sp == pytest.approx(v0 + (0.004 if below else 0.0), abs=1e-6)
+        assert c._v_sp == pytest.approx(6.0 if below else 8.0, abs=0.01)

@@ -141,6 +141,8 @@ def test_transition_reaches_stable_cruise(mini, parts, tmp_path, yaw0, target, n
     assert r.modes == ["HOVER", "FT_A", "FT_B", "CRUISE"], r.modes
     assert r.success, r.reason
     assert r.altitude_lost_ft_m < 0.5  # the sequencer's abort bound is 1 m; measured 0.09-0.13 m
+    # issue 14: from the hand-over on within 0.5 m of the FT-a altitude (campaigns: at most 0.33 m)
+    assert r.handover_deviation_m <= 0.5, r.handover_deviation_m
     assert r.ft_b_duration_s < r.t_f_s + 0.3
     assert r.t_ft_a_s >= 5.0  # hovered >= 5 s first (Sec. 3.4.2)
     # the FT-b rates follow the table: RMS error to the desired rates below 0.45 rad/s on each axis

@@ -118,9 +118,9 @@ def legacy_cruise_plan(**overrides: Any) -> CruisePlan:
     trace of ``test_control_speed.py`` was flown with."""
     return replace(CruisePlan(handover_pitch_rad=0.0, post_stall_trim=False, stall_floor_margin_rad=None,
                               height_thrust_gains=(0.0, 0.0), capture_energy_thrust=False,
-                              capture_low_speed_thrust_floor_n=0.0,
-                              gains=replace(CruisePlan().gains, airspeed_ramp_from_below=False), capture_k_attitude_per_s=None,
-                              capture_max_rate_rad_s=None), **overrides)
+                              capture_low_speed_thrust_floor_n=0.0, capture_k_attitude_per_s=None,
+                              capture_max_rate_rad_s=None,
+                              gains=replace(CruisePlan().gains, airspeed_ramp_from_below=False)), **overrides)
 
 
 def resolve_plan(p: VehicleParams, plan: CruisePlan) -> CruisePlan:
