@@ -503,3 +503,12 @@ def test_the_benchmark_runs_a_seed_and_scores_it(tmp_path):
     assert case["named"] is True and case["param_error"] is not None and case["param_error"] < 0.5
     assert bb.TUNING_SEEDS and bb.HELDOUT_SEEDS and not set(bb.TUNING_SEEDS) & set(bb.HELDOUT_SEEDS)
     assert not set(bb.SPENT_HELDOUT_SEEDS) & (set(bb.HELDOUT_SEEDS) | set(bb.TUNING_SEEDS))
+
+
+def test_the_wind_sweep_refuses_bad_speeds(capsys):
+    from thor_dynamics.diagnosis import wind_sweep
+
+    assert wind_sweep.main(["--speeds", "0.1,fast"]) == 2
+    assert wind_sweep.main(["--speeds", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert "--speeds" in err and "Traceback" not in err

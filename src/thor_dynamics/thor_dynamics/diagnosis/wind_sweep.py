@@ -1,0 +1,82 @@
+"""How the cruise-wind estimate scales with the wind: THOR-Mini's cruise orbit flown in steady
+winds of the given speeds (through the model's own aerodynamics, ``truth_effects.ModelWind``),
+each diagnosed with the model that leaves the wind out; prints the verdict and the estimate.
+
+    python -m thor_dynamics.diagnosis.wind_sweep --speeds 0.05,0.2,0.4,0.8 [--seed 20]
+
+The wind blows from the direction (0.8, 0.6, 0) of the world frame; the flights last 20 s.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from ..model import ModelOptions
+from ..params import load_vehicle
+from ..scenarios import run_scenario
+from . import truth_effects as te
+from .tool import diagnose
+
+DIRECTION = (0.8, 0.6)
+
+
+def sweep(speeds: list[float], seed: int, duration_s: float = 20.0) -> list[dict]:
+    mini = load_vehicle("mini")
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for w in speeds:
+            truth = (DIRECTION[0] * w, DIRECTION[1] * w)
+            out = Path(tmp) / f"wind_{w:g}"
+            plug = te.ModelWind(mini, ModelOptions(), (truth[0], truth[1], 0.0))
+            s = run_scenario(mini, "cruise_orbit", seed, out, duration_s=duration_s,
+                             extra_physics=(("truth", plug),))
+            row: dict = {"speed": w, "truth": truth, "error": s.error}
+            if s.error is None:
+                res = diagnose(out, mini, "full", rollouts=False)
+                seg = next(x for x in res.findings["segments"] if x["regime"] == "CRUISE")
+                e = next((e for e in seg["named"] if e["candidate"] == "cruise_wind"), None)
+                row["verdict"] = res.verdict
+                if e is not None:
+                    row["estimate"] = (e["values"]["cruise_wind.w_x [m/s]"], e["values"]["cruise_wind.w_y [m/s]"])
+                    row["se"] = (e["se"]["cruise_wind.w_x [m/s]"], e["se"]["cruise_wind.w_y [m/s]"])
+            rows.append(row)
+            shutil.rmtree(out, ignore_errors=True)
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m thor_dynamics.diagnosis.wind_sweep", description=__doc__.split("\n")[0])
+    ap.add_argument("--speeds", default="0.05,0.2,0.4,0.8", help="comma list of wind speeds, m/s")
+    ap.add_argument("--seed", type=int, default=20)
+    a = ap.parse_args(argv)
+    try:
+        speeds = [float(v) for v in a.speeds.split(",") if v.strip()]
+    except ValueError:
+        print(f"--speeds: {a.speeds!r} is not a comma list of numbers", file=sys.stderr)
+        return 2
+    if not speeds or any(not math.isfinite(v) or v < 0 for v in speeds):
+        print(f"--speeds: {a.speeds!r}: give one or more speeds >= 0", file=sys.stderr)
+        return 2
+    print("wind m/s | truth (x, y) | estimate (x, y) +- se | |estimate - truth| / |w| | verdict")
+    for r in sweep(speeds, a.seed):
+        if r["error"]:
+            print(f"{r['speed']:g} | flight failed: {r['error']}")
+            continue
+        tx, ty = r["truth"]
+        if "estimate" in r:
+            ex, ey = r["estimate"]
+            sx, sy = r["se"]
+            rel = math.hypot(ex - tx, ey - ty) / max(math.hypot(tx, ty), 1e-12)
+            print(f"{r['speed']:g} | {tx:.3f}, {ty:.3f} | {ex:.3f} +- {sx:.3f}, {ey:.3f} +- {sy:.3f} | {100 * rel:.0f} % "
+                  f"| {r['verdict']}")
+        else:
+            print(f"{r['speed']:g} | {tx:.3f}, {ty:.3f} | - | - | {r['verdict']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
