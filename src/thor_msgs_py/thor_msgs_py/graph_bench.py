@@ -323,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
         print("realtime " + cpu_line(rt))
         if args.full_flight_s > 0:
             rt = _flight(Path(tmp) / "realtime_full", "realtime", args.full_flight_s, args.domain_id,
-                         "auto" if args.sched == "both" else args.sched, FULL_FLIGHT)
+                         "auto" if args.sched == "both" else args.sched, vehicle_scenario=FULL_FLIGHT)
             sim = rt["nodes"][topics_ext.NODE_SIM]
             ctl = rt["nodes"][topics_ext.NODE_CONTROLLER]
             pub, got, lost = _lost(rt)
