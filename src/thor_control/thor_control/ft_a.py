@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.linalg import _umath_linalg
 
 from thor_dynamics.model import initial_state, wrench
 from thor_dynamics.params import VehicleParams
@@ -55,7 +56,7 @@ def _qrot(q: Any, v: Any) -> tuple[float, float, float]:
 
 
 def _floats(v: Any) -> tuple[float, ...]:
-    return tuple(v.tolist()) if isinstance(v, np.ndarray) else tuple(float(x) for x in v)
+    return tuple(v.tolist()) if isinstance(v, np.ndarray) else tuple(map(float, v))
 
 
 def quat_mul(a: Any, b: Any) -> np.ndarray:
@@ -156,8 +157,9 @@ class AttitudeController:
     def update(self, q: Any, q_sp: Any, dt_s: float, yaw_rate_ff: float = 0.0) -> np.ndarray:
         st, g = self.status, self.gains
         qa, qb = _floats(q), _floats(q_sp)
-        na = math.sqrt(sum(v * v for v in qa)) if len(qa) == 4 else 0.0
-        nb = math.sqrt(sum(v * v for v in qb)) if len(qb) == 4 else 0.0
+        # (a0 a0 + a1 a1 + ...: the sum in the order sum() took it)
+        na = math.sqrt(qa[0] * qa[0] + qa[1] * qa[1] + qa[2] * qa[2] + qa[3] * qa[3]) if len(qa) == 4 else 0.0
+        nb = math.sqrt(qb[0] * qb[0] + qb[1] * qb[1] + qb[2] * qb[2] + qb[3] * qb[3]) if len(qb) == 4 else 0.0
         if not (math.isfinite(na) and math.isfinite(nb) and math.isfinite(yaw_rate_ff) and na > 0 and nb > 0):
             st.invalid_input = True
             st.invalid_count += 1
@@ -372,6 +374,17 @@ class EffectivenessTable:
         return [self.b[ti, oi], self.b[ti + 1, oi], self.b[ti, oi + 1], self.b[ti + 1, oi + 1]]
 
 
+def lu_solve(b: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """``np.linalg.solve(b, target)`` for float64 (..., 4, 4) and (..., 4): the LAPACK gufunc it
+    calls (``_umath_linalg.solve1``, dgesv per matrix) without its checks and error state
+    (~4 us of a 5 us call). A singular matrix gives non-finite values there; then
+    ``np.linalg.solve`` itself runs, and raises ``LinAlgError`` as before."""
+    x = _umath_linalg.solve1(b, target, signature="dd->d")
+    if not np.isfinite(x).all():
+        return np.linalg.solve(b, target[..., None])[..., 0] if x.ndim > 1 else np.linalg.solve(b, target)
+    return x
+
+
 def blend_cell(stack: np.ndarray, ti: int, tf: float, oi: int, of: float) -> np.ndarray:
     """Bilinear blend of ``stack[ti:ti+2, oi:oi+2]`` (last axis kept)."""
     lo = stack[ti, oi] * (1 - of) + stack[ti, oi + 1] * of
@@ -511,30 +524,39 @@ class ControlAllocator:
             c0, b, certified = affine
         return self._solve(d, c0, b, certified)
 
-    def _solve(self, d: tuple[float, ...], c0: np.ndarray, b: np.ndarray, certified: bool) -> np.ndarray:
+    def _solve(self, d: tuple[float, ...], c0: np.ndarray, b: np.ndarray, certified: bool,
+               target: np.ndarray | None = None, first: np.ndarray | None = None) -> np.ndarray:
         """Weighted least squares with box limits: solve, clip the actuators past a limit, fix
         them and solve again for the others (at most 4 passes). A first pass with all four
-        free on a certified cell is the square system's LU solution (= lstsq there)."""
+        free on a certified cell is the square system's LU solution (= lstsq there).
+
+        ``target`` (= d - c0) and ``first`` (its LU solution, certified cells only) when the
+        caller has them already (:class:`~thor_control.ft_b.SpeedScheduledAllocation` solves
+        its speeds in one call)."""
         st = self.status
         lo, hi, sw = self._lo, self._hi, self._sw
-        target = np.array(d) - c0
+        if target is None:
+            target = np.array(d) - c0
         u = [0.0, 0.0, 0.0, 0.0]
         u_a = None
         free = [True, True, True, True]
         for n_pass in range(4):
-            idx = [i for i in range(4) if free[i]]
             if n_pass == 0 and certified:
-                sol_a = np.linalg.solve(b, target)
+                sol_a = lu_solve(b, target) if first is None else first
                 sol = sol_a.tolist()
-                if all(lo_i <= v <= hi_i for v, lo_i, hi_i in zip(sol, lo, hi)):
+                s0, s1, s2, s3 = sol
+                if lo[0] <= s0 <= hi[0] and lo[1] <= s1 <= hi[1] and lo[2] <= s2 <= hi[2] and lo[3] <= s3 <= hi[3]:
                     u, u_a = sol, sol_a  # inside the limits: done in one pass
                     break
-            elif len(idx) == 4:
-                sol = np.linalg.lstsq(sw[:, None] * b, sw * target, rcond=1e-6)[0].tolist()
+                idx = [0, 1, 2, 3]
             else:
-                fixed = [i for i in range(4) if not free[i]]
-                rhs = target - b[:, fixed] @ np.array([u[i] for i in fixed])
-                sol = np.linalg.lstsq(sw[:, None] * b[:, idx], sw * rhs, rcond=1e-6)[0].tolist()
+                idx = [i for i in range(4) if free[i]]
+                if len(idx) == 4:
+                    sol = np.linalg.lstsq(sw[:, None] * b, sw * target, rcond=1e-6)[0].tolist()
+                else:
+                    fixed = [i for i in range(4) if not free[i]]
+                    rhs = target - b[:, fixed] @ np.array([u[i] for i in fixed])
+                    sol = np.linalg.lstsq(sw[:, None] * b[:, idx], sw * rhs, rcond=1e-6)[0].tolist()
             over = []
             for i, v in zip(idx, sol):
                 if v < lo[i]:

@@ -45,7 +45,8 @@ from thor_dynamics.model import motor_rate_rad_s
 from thor_dynamics.params import VehicleParams
 
 from .ft_a import (AllocationWeights, ControlAllocator, EffectivenessTable, RateController, RateGains, _qintegrate,
-                   _qmul, _qrot, blend_cell, quat_canonical, quat_conj, quat_integrate, quat_mul, quat_rotate)
+                   _qmul, _qrot, blend_cell, lu_solve, quat_canonical, quat_conj, quat_integrate, quat_mul,
+                   quat_rotate)
 
 
 @dataclass(frozen=True)
@@ -164,25 +165,24 @@ class SpeedScheduledAllocation:
         k = min(max(bisect_left(thr, v) - 1, 0), len(thr) - 2)
         return k, (v - thr[k]) / (thr[k + 1] - thr[k])
 
-    def _affines(self, idx: list[int], wing_angle_rad: float, omega_z_rad_s: float
-                 ) -> list[tuple[np.ndarray, np.ndarray, bool]]:
-        """(c0, B, certified) of the speeds ``idx`` at the last throttle: the wrench c0 + B u,
-        blended over the throttle and bilinearly at the (wing angle, roll rate) cell, all the
-        speeds at once (the tables share their grids)."""
-        t0 = self.tables[0][0]
-        ti, tf, oi, of = t0.cell(wing_angle_rad, omega_z_rad_s)
-        sub = self._stack[idx[0]:idx[-1] + 1, :, ti:ti + 2, oi:oi + 2]  # (n, n_throttle, 2, 2, 20)
+    def _blend(self, idx: list[int], wing_angle_rad: float, omega_z_rad_s: float) -> tuple[np.ndarray, tuple[int, ...]]:
+        """The rows c0 | B (n, 20) of the speeds ``idx`` (consecutive) and their cell's key.
+
+        Per element the same products and sums as a throttle blend of the four corners
+        followed by the bilinear one, (1 - a) x_k + a x_k+1, then lo = x_00 (1 - of) +
+        x_01 of, hi likewise, lo (1 - tf) + hi tf, done on stacked axes (9 numpy operations
+        instead of 18)."""
+        ti, tf, oi, of = self.tables[0][0].cell(wing_angle_rad, omega_z_rad_s)
         if len(self._thr_list) == 1:
             key: tuple[int, ...] = (ti, oi)
-            sub = sub[:, 0]
+            sub = self._stack[idx[0]:idx[-1] + 1, 0, ti:ti + 2, oi:oi + 2]  # (n, 2, 2, 20)
         else:
             k, a = self._throttle_bracket(self.last_throttle)
             key = (k, ti, oi)
-            sub = (1.0 - a) * sub[:, k] + a * sub[:, k + 1]
-        lo = sub[:, 0, 0] * (1 - of) + sub[:, 0, 1] * of
-        hi = sub[:, 1, 0] * (1 - of) + sub[:, 1, 1] * of
-        v = lo * (1 - tf) + hi * tf
-        return [(v[j, :4], v[j, 4:].reshape(4, 4), self.allocators[i]._certified[key]) for j, i in enumerate(idx)]
+            x = self._stack[idx[0]:idx[-1] + 1, k:k + 2, ti:ti + 2, oi:oi + 2]  # (n, 2, 2, 2, 20)
+            sub = (1.0 - a) * x[:, 0] + a * x[:, 1]
+        lh = sub[:, :, 0] * (1 - of) + sub[:, :, 1] * of  # (n, 2, 20): lo, hi
+        return lh[:, 0] * (1 - tf) + lh[:, 1] * tf, key
 
     def update(self, demand: np.ndarray, wing_angle_rad: float, omega_z_rad_s: float, airspeed_m_s: float,
                throttle: float | None = None) -> np.ndarray:
@@ -201,31 +201,42 @@ class SpeedScheduledAllocation:
             k = min(max(bisect_left(speeds, v) - 1, 0), len(speeds) - 2)
             a = (v - speeds[k]) / (speeds[k + 1] - speeds[k])
             pairs = [(k, 1.0 - a), (k + 1, a)]
-        d = tuple(demand.tolist()) if isinstance(demand, np.ndarray) else tuple(float(x) for x in demand)
+        d = tuple(demand.tolist()) if isinstance(demand, np.ndarray) else tuple(map(float, demand))
         finite = (len(d) == 4 and all(map(math.isfinite, d)) and math.isfinite(wing_angle_rad)
                   and math.isfinite(omega_z_rad_s))
-        affines: list[Any] = [None] * len(pairs)
+        u0 = u1 = u2 = u3 = 0.0
+        p0 = p1 = p2 = p3 = n0 = n1 = n2 = n3 = False
         if finite:
-            affines = list(self._affines([i for i, _ in pairs], wing_angle_rad, omega_z_rad_s))
-        u = [0.0, 0.0, 0.0, 0.0]
-        sp = [False] * 4
-        sn = [False] * 4
-        for (i, wgt), affine in zip(pairs, affines):
-            alloc = self.allocators[i]
-            if affine is None:  # bad input: the allocator's own checks (its last command, counted)
-                ui = alloc.update(demand, wing_angle_rad, omega_z_rad_s).tolist()
-            else:
+            # both speeds' c0 | B in one blend, their first LU passes in one gufunc call
+            idx = [i for i, _ in pairs]
+            v, key = self._blend(idx, wing_angle_rad, omega_z_rad_s)
+            n = len(idx)
+            c0s = v[:, :4]
+            bs = v[:, 4:].reshape(n, 4, 4)
+            targets = np.array(d) - c0s
+            allocs = [self.allocators[i] for i in idx]
+            certs = [a_._certified[key] for a_ in allocs]
+            firsts: Any = lu_solve(bs, targets) if all(certs) else (None,) * n
+        for j, (i, wgt) in enumerate(pairs):
+            if finite:
+                alloc = allocs[j]
                 alloc.status.invalid_input = False
-                ui = alloc._solve(d, *affine).tolist()
-            u = [u[j] + wgt * ui[j] for j in range(4)]
+                ui = alloc._solve(d, c0s[j], bs[j], certs[j], targets[j], firsts[j]).tolist()
+            else:  # bad input: the allocator's own checks (its last command, counted)
+                alloc = self.allocators[i]
+                ui = alloc.update(demand, wing_angle_rad, omega_z_rad_s).tolist()
+            u0, u1, u2, u3 = u0 + wgt * ui[0], u1 + wgt * ui[1], u2 + wgt * ui[2], u3 + wgt * ui[3]
             if wgt > 0.0:
                 st = alloc.status
-                sp = [s or b for s, b in zip(sp, st.saturated_pos)]
-                sn = [s or b for s, b in zip(sn, st.saturated_neg)]
-        self.saturated_pos = tuple(sp)  # type: ignore[assignment]
-        self.saturated_neg = tuple(sn)  # type: ignore[assignment]
-        if math.isfinite(u[0]) and math.isfinite(u[1]):
-            self.last_throttle = 0.5 * (u[0] + u[1])
+                a0, a1, a2, a3 = st.saturated_pos
+                b0, b1, b2, b3 = st.saturated_neg
+                p0, p1, p2, p3 = p0 or a0, p1 or a1, p2 or a2, p3 or a3
+                n0, n1, n2, n3 = n0 or b0, n1 or b1, n2 or b2, n3 or b3
+        self.saturated_pos = (p0, p1, p2, p3)  # type: ignore[assignment]
+        self.saturated_neg = (n0, n1, n2, n3)  # type: ignore[assignment]
+        if math.isfinite(u0) and math.isfinite(u1):
+            self.last_throttle = 0.5 * (u0 + u1)
+        u = [u0, u1, u2, u3]
         return np.array(u)
 
 
