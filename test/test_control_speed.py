@@ -136,3 +136,144 @@ def test_cruise_attitude_scalar_form_matches_the_rotation_matrix(mini):
                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
         np.testing.assert_allclose(r_q, r, atol=1e-12)
+
+
+@pytest.mark.filterwarnings("ignore:invalid value encountered in solve1:RuntimeWarning")
+def test_lu_solve_equals_numpy_solve():
+    """The gufunc call of the allocator's LU pass gives np.linalg.solve's values bit for bit,
+    one matrix or a stack, and a singular matrix still raises LinAlgError."""
+    from thor_control.ft_a import lu_solve
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        b = rng.normal(size=(4, 4))
+        t = rng.normal(size=4)
+        assert np.array_equal(lu_solve(b, t), np.linalg.solve(b, t))
+        bs, ts = rng.normal(size=(2, 4, 4)), rng.normal(size=(2, 4))
+        got = lu_solve(bs, ts)
+        assert np.array_equal(got[0], np.linalg.solve(bs[0], ts[0])) and np.array_equal(got[1], np.linalg.solve(bs[1], ts[1]))
+    with pytest.raises(np.linalg.LinAlgError):
+        lu_solve(np.zeros((4, 4)), np.ones(4))
+    with pytest.raises(np.linalg.LinAlgError):
+        lu_solve(np.stack([np.eye(4), np.zeros((4, 4))]), np.ones((2, 4)))
+
+
+def _reference_scheduled_update(al, demand, wing, om, airspeed, throttle=None):
+    """SpeedScheduledAllocation.update as it was before the one-pass blend (commit 50fd753):
+    per speed the throttle blend, then the bilinear one, 18 numpy operations; each speed's
+    allocation solved on its own with np.linalg.solve."""
+    from bisect import bisect_left
+
+    def solve(alloc, d, c0, b, certified):  # ControlAllocator._solve of before, verbatim
+        st = alloc.status
+        lo, hi, sw = alloc._lo, alloc._hi, alloc._sw
+        target = np.array(d) - c0
+        u = [0.0, 0.0, 0.0, 0.0]
+        u_a = None
+        free = [True, True, True, True]
+        for n_pass in range(4):
+            idx = [i for i in range(4) if free[i]]
+            if n_pass == 0 and certified:
+                sol_a = np.linalg.solve(b, target)
+                sol = sol_a.tolist()
+                if all(lo_i <= v <= hi_i for v, lo_i, hi_i in zip(sol, lo, hi)):
+                    u, u_a = sol, sol_a
+                    break
+            elif len(idx) == 4:
+                sol = np.linalg.lstsq(sw[:, None] * b, sw * target, rcond=1e-6)[0].tolist()
+            else:
+                fixed = [i for i in range(4) if not free[i]]
+                rhs = target - b[:, fixed] @ np.array([u[i] for i in fixed])
+                sol = np.linalg.lstsq(sw[:, None] * b[:, idx], sw * rhs, rcond=1e-6)[0].tolist()
+            over = []
+            for i, v in zip(idx, sol):
+                if v < lo[i]:
+                    over.append(i)
+                    v = lo[i]
+                elif v > hi[i]:
+                    over.append(i)
+                    v = hi[i]
+                u[i] = v
+            if not over:
+                break
+            for i in over:
+                free[i] = False
+            if not any(free):
+                break
+        if u_a is None:
+            u_a = np.array(u)
+        achieved = (c0 + b @ u_a).tolist()
+        st.command = tuple(u)
+        st.achieved = tuple(achieved)
+        pos, neg = [False] * 4, [False] * 4
+        for i in range(4):
+            m = d[i] - achieved[i]
+            tol = 1e-6 + 1e-3 * abs(d[i])
+            pos[i], neg[i] = m > tol, m < -tol
+        st.saturated_pos, st.saturated_neg = tuple(pos), tuple(neg)
+        return u_a
+
+    if throttle is not None and math.isfinite(throttle):
+        al.last_throttle = float(throttle)
+    speeds = al._speed_list
+    v = min(max(airspeed, speeds[0]), speeds[-1]) if math.isfinite(airspeed) else speeds[0]
+    k = min(max(bisect_left(speeds, v) - 1, 0), len(speeds) - 2)
+    a = (v - speeds[k]) / (speeds[k + 1] - speeds[k])
+    pairs = [(k, 1.0 - a), (k + 1, a)]
+    d = tuple(float(x) for x in demand)
+    idx = [i for i, _ in pairs]
+    ti, tf, oi, of = al.tables[0][0].cell(wing, om)
+    sub = al._stack[idx[0]:idx[-1] + 1, :, ti:ti + 2, oi:oi + 2]
+    if len(al._thr_list) == 1:
+        key = (ti, oi)
+        sub = sub[:, 0]
+    else:
+        kt, at = al._throttle_bracket(al.last_throttle)
+        key = (kt, ti, oi)
+        sub = (1.0 - at) * sub[:, kt] + at * sub[:, kt + 1]
+    lo = sub[:, 0, 0] * (1 - of) + sub[:, 0, 1] * of
+    hi = sub[:, 1, 0] * (1 - of) + sub[:, 1, 1] * of
+    vv = lo * (1 - tf) + hi * tf
+    u = [0.0, 0.0, 0.0, 0.0]
+    sp, sn = [False] * 4, [False] * 4
+    for j, (i, wgt) in enumerate(pairs):
+        alloc = al.allocators[i]
+        alloc.status.invalid_input = False
+        ui = solve(alloc, d, vv[j, :4], vv[j, 4:].reshape(4, 4), alloc._certified[key]).tolist()
+        u = [u[m] + wgt * ui[m] for m in range(4)]
+        if wgt > 0.0:
+            st = alloc.status
+            sp = [s or b for s, b in zip(sp, st.saturated_pos)]
+            sn = [s or b for s, b in zip(sn, st.saturated_neg)]
+    al.saturated_pos, al.saturated_neg = tuple(sp), tuple(sn)
+    if math.isfinite(u[0]) and math.isfinite(u[1]):
+        al.last_throttle = 0.5 * (u[0] + u[1])
+    return np.array(u)
+
+
+@pytest.mark.parametrize("throttles", [(0.5,), (0.2, 0.5, 0.8)])
+def test_speed_scheduled_allocation_equals_the_per_speed_reference(mini, throttles):
+    """The one-pass blend of both speeds and their one LU call give the commands, saturation
+    flags and throttle memory of the per-speed code of before, bit for bit (saturating or not)."""
+    from thor_control.ft_a import AllocationWeights
+    from thor_control.ft_b import SpeedScheduledAllocation
+
+    speeds = (0.0, 6.0, 12.0)
+    weights = AllocationWeights((1.0, 30.0, 30.0, 30.0))
+    fast = SpeedScheduledAllocation(mini, speeds, weights, throttles)
+    ref = SpeedScheduledAllocation(mini, speeds, weights, throttles)
+    wing = mini.actuators.cruise_wing_angle_rad
+    rng = np.random.default_rng(7)
+    n_sat = 0
+    for _ in range(400):
+        d = np.array([rng.uniform(0.5, 9.0), *rng.normal(0.0, 0.6, 3)])
+        om, v = rng.uniform(-4.0, 4.0), rng.uniform(-1.0, 14.0)
+        w = wing + rng.uniform(-0.06, 0.06)
+        thr = rng.uniform(0.0, 1.0) if rng.uniform() < 0.3 else None
+        got = fast.update(d, w, om, v, thr)
+        want = _reference_scheduled_update(ref, d, w, om, v, thr)
+        assert np.array_equal(got, want)
+        assert fast.saturated_pos == ref.saturated_pos and fast.saturated_neg == ref.saturated_neg
+        assert fast.last_throttle == ref.last_throttle
+        n_sat += any(fast.saturated_pos) or any(fast.saturated_neg)
+    assert n_sat > 20

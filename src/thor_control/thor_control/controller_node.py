@@ -402,7 +402,7 @@ class ControlLoop:
             self.controller.set_phase_setpoint(self.phase_setpoint)  # type: ignore[attr-defined]
         u = np.asarray(self.controller.update(tick.stamp_ns * 1e-9, self.snapshot, dt), dtype=float)
         self.computed += 1
-        return ActuatorSample(tick.stamp_ns, tuple(float(c) for c in u.reshape(-1))), self.controller.mode != mode
+        return ActuatorSample(tick.stamp_ns, tuple(u.reshape(-1).tolist())), self.controller.mode != mode
 
 
 # =======================================================================================

@@ -237,6 +237,8 @@ class RateController:
         self._i = [0.0, 0.0, 0.0]
         self._last_rate: tuple[float, ...] | None = None
         self.status = RateStatus()
+        # (gains, per axis (kp, ki, kd, ff, integral limit / ki)): made once per gains object
+        self._per_axis: tuple[RateGains, tuple[tuple[float, float, float, float, float], ...]] | None = None
 
     def update(self, rate: Any, rate_sp: Any, dt_s: float,
                saturated_pos: Any = (False, False, False), saturated_neg: Any = (False, False, False)) -> np.ndarray:
@@ -258,17 +260,18 @@ class RateController:
         integ = self._i
         out = [0.0, 0.0, 0.0]
         e = [0.0, 0.0, 0.0]
-        for i in range(3):
+        if self._per_axis is None or self._per_axis[0] is not g:
+            self._per_axis = (g, tuple(zip(g.kp, g.ki, g.kd, g.ff, [lim / ki if ki > 0 else 0.0
+                                                                    for lim, ki in zip(g.integral_limit, g.ki)])))
+        for i, (kp, ki, kd, ff, lim) in enumerate(self._per_axis[1]):
             ei = sp[i] - w[i]
             e[i] = ei
             di = ei * dt_s
             if (di > 0 and saturated_pos[i]) or (di < 0 and saturated_neg[i]):
                 di = 0.0
-            ki = g.ki[i]
-            lim = g.integral_limit[i] / ki if ki > 0 else 0.0
             integ[i] = min(max(integ[i] + di, -lim), lim)
             acc = 0.0 if last is None else (w[i] - last[i]) / dt_s
-            out[i] = g.kp[i] * ei + ki * integ[i] - g.kd[i] * acc + g.ff[i] * sp[i]
+            out[i] = kp * ei + ki * integ[i] - kd * acc + ff * sp[i]
         st.output = (out[0], out[1], out[2])
         st.integral = (integ[0], integ[1], integ[2])
         st.error = (e[0], e[1], e[2])
@@ -377,8 +380,9 @@ class EffectivenessTable:
 def lu_solve(b: np.ndarray, target: np.ndarray) -> np.ndarray:
     """``np.linalg.solve(b, target)`` for float64 (..., 4, 4) and (..., 4): the LAPACK gufunc it
     calls (``_umath_linalg.solve1``, dgesv per matrix) without its checks and error state
-    (~4 us of a 5 us call). A singular matrix gives non-finite values there; then
-    ``np.linalg.solve`` itself runs, and raises ``LinAlgError`` as before."""
+    (~4 us of a 5 us call). A singular matrix gives non-finite values there (and numpy's
+    "invalid value" RuntimeWarning); then ``np.linalg.solve`` itself runs, and raises
+    ``LinAlgError`` as before. The allocators call it on certified full-rank cells only."""
     x = _umath_linalg.solve1(b, target, signature="dd->d")
     if not np.isfinite(x).all():
         return np.linalg.solve(b, target[..., None])[..., 0] if x.ndim > 1 else np.linalg.solve(b, target)
@@ -576,14 +580,13 @@ class ControlAllocator:
             u_a = np.array(u)
         achieved = (c0 + b @ u_a).tolist()
         st.command = (u[0], u[1], u[2], u[3])
-        st.achieved = (achieved[0], achieved[1], achieved[2], achieved[3])
-        pos, neg = [False] * 4, [False] * 4
-        for i in range(4):
-            m = d[i] - achieved[i]
-            tol = 1e-6 + 1e-3 * abs(d[i])
-            pos[i], neg[i] = m > tol, m < -tol
-        st.saturated_pos = (pos[0], pos[1], pos[2], pos[3])
-        st.saturated_neg = (neg[0], neg[1], neg[2], neg[3])
+        st.achieved = a = (achieved[0], achieved[1], achieved[2], achieved[3])
+        # m = d - achieved against tol = 1e-6 + 1e-3 |d|, per axis
+        m0, m1, m2, m3 = d[0] - a[0], d[1] - a[1], d[2] - a[2], d[3] - a[3]
+        t0, t1, t2, t3 = (1e-6 + 1e-3 * abs(d[0]), 1e-6 + 1e-3 * abs(d[1]), 1e-6 + 1e-3 * abs(d[2]),
+                          1e-6 + 1e-3 * abs(d[3]))
+        st.saturated_pos = (m0 > t0, m1 > t1, m2 > t2, m3 > t3)
+        st.saturated_neg = (m0 < -t0, m1 < -t1, m2 < -t2, m3 < -t3)
         return u_a
 
 

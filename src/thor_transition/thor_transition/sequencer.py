@@ -612,9 +612,15 @@ class FtSequencer:
     def _fresh(self, m: FtMeasurement) -> bool:
         if m.quaternion_wxyz is None or m.body_rates_rad_s is None or m.altitude_m is None:
             return False
-        q = [float(v) for v in m.quaternion_wxyz]
-        vals = q + [float(v) for v in m.body_rates_rad_s] + [float(m.altitude_m)]
-        if not all(map(math.isfinite, vals)) or math.sqrt(sum(v * v for v in q)) < 0.5:
+        q = list(map(float, m.quaternion_wxyz))
+        isfinite = math.isfinite
+        if not (all(map(isfinite, q)) and all(map(isfinite, map(float, m.body_rates_rad_s)))
+                and isfinite(float(m.altitude_m))):
+            return False
+        n2 = 0.0
+        for v in q:  # the squares summed in order, as sum() of floats does (Python 3.11)
+            n2 += v * v
+        if math.sqrt(n2) < 0.5:
             return False
         for s in (m.attitude_stamp_s, m.rates_stamp_s, m.altitude_stamp_s):
             if s is None or m.t_s - s > self.config.sensor_timeout_s:
