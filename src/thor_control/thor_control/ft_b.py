@@ -44,9 +44,12 @@ import numpy as np
 from thor_dynamics.model import motor_rate_rad_s
 from thor_dynamics.params import VehicleParams
 
-from .ft_a import (AllocationWeights, ControlAllocator, EffectivenessTable, RateController, RateGains, _qintegrate,
-                   _qmul, _qrot, blend_cell, lu_solve, quat_canonical, quat_conj, quat_integrate, quat_mul,
+from .ft_a import (_EZ, AllocationWeights, ControlAllocator, EffectivenessTable, RateController, RateGains, _cross3,
+                   _qintegrate, _qmul, _qrot, blend_cell, lu_solve, quat_canonical, quat_conj, quat_integrate, quat_mul,
                    quat_rotate)
+
+#: np.clip's ufunc (np.clip itself adds ~2 us of argument handling per call; the same values)
+_clip = np.clip if not hasattr(np, "_core") else getattr(np._core.umath, "clip", np.clip)
 
 
 @dataclass(frozen=True)
@@ -286,12 +289,14 @@ class FtBRateFollower:
         p = self.p
         sigma = float(p.geometry.spin_direction)
         ct, sn = math.cos(wing_angle_rad), math.sin(wing_angle_rad)
-        h = np.zeros(3)
+        h0 = h1 = h2 = 0.0  # on floats: the sums and products of the (3,) arrays of before
         for side, spin, u in ((-1.0, p.motor.spin_port, self._last_throttle[0]),
                               (1.0, p.motor.spin_starboard, self._last_throttle[1])):
             rate = float(motor_rate_rad_s(u, p)) * p.motor.rotor_inertia_kg_m2 * float(spin)
-            h += rate * np.array([0.0, sigma * side * ct, sn])
-        return h
+            h0 += rate * 0.0
+            h1 += rate * (sigma * side * ct)
+            h2 += rate * sn
+        return np.array([h0, h1, h2])
 
     def reset(self) -> None:
         """Forget the rate integrator and the held altitude (the estimates are kept)."""
@@ -358,20 +363,23 @@ class FtBRateFollower:
             err = 2.0 * qe[1:]
         lim = np.array(c.max_rate_rad_s if max_rate_rad_s is None else max_rate_rad_s)
         kat = c.k_attitude_per_s if k_attitude_per_s is None else k_attitude_per_s
-        rate_sp = np.clip(ff + np.array(kat) * err, -lim, lim)
+        rate_sp = _clip(ff + np.array(kat) * err, -lim, lim)
         al = self.allocation
         acc = self.rates.update(gyro, rate_sp, dt, al.saturated_pos[1:], al.saturated_neg[1:])
         # Eq. (3) solved for the torque, with the propellers' precession torque -omega x h of
         # Eq. (17) taken back: both propellers spin the same way, so at FT-b's 1.3 rad/s about y
         # it is 0.05 N m about x, one way for yaw_init < 0 and the other for > 0
-        torque = self.inertia @ acc + np.cross(gyro, self.inertia @ gyro + self._rotor_momentum(wing_angle_rad))
+        # (np.cross of two 3-vectors is these products and differences, at ~20 us a call)
+        h = (self.inertia @ gyro + self._rotor_momentum(wing_angle_rad)).tolist()
+        torque = self.inertia @ acc + np.array(_cross3(gyro.tolist(), h))
         if self._altitude_sp is None or altitude_sp_m is not None:
             self._altitude_sp = float(self._pos[2]) if altitude_sp_m is None else float(altitude_sp_m)
-        cos_tilt = max(c.min_cos_tilt, float(quat_rotate(q, np.array([0.0, 0.0, 1.0]))[2]))
+        nose = quat_rotate(q, _EZ)
+        cos_tilt = max(c.min_cos_tilt, float(nose[2]))
         g = p.environment.gravity_m_s2
         thrust = p.rigid_body.mass_kg * (g + c.kp_z_per_s2 * (self._altitude_sp - float(self._pos[2]))
                                          - c.kd_z_per_s * float(self._vel[2])) / cos_tilt
-        airspeed = float(self._vel @ quat_rotate(q, np.array([0.0, 0.0, 1.0])))
+        airspeed = float(self._vel @ nose)
         if thrust_n is not None and math.isfinite(thrust_n):
             thrust = float(thrust_n)
         u4 = al.update(np.array([thrust, *torque]), wing_angle_rad, float(gyro[2]), airspeed,
