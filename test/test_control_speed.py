@@ -277,3 +277,20 @@ def test_speed_scheduled_allocation_equals_the_per_speed_reference(mini, throttl
         assert fast.last_throttle == ref.last_throttle
         n_sat += any(fast.saturated_pos) or any(fast.saturated_neg)
     assert n_sat > 20
+
+
+def test_ft_b_float_cores_equal_the_numpy_calls_they_replace():
+    """The FT-b follower's cross product on floats is np.cross bit for bit, its clamp is
+    np.clip's (signed zeros and NaN too)."""
+    from thor_control.ft_a import _cross3
+    from thor_control.ft_b import _clip
+
+    rng = np.random.default_rng(13)
+    for _ in range(500):
+        a, b = rng.normal(size=3) * 10.0 ** rng.integers(-6, 3), rng.normal(size=3)
+        assert np.array_equal(np.array(_cross3(a.tolist(), b.tolist())), np.cross(a, b))
+    lim = np.array([4.0, 6.0, 6.0])
+    x = np.concatenate([rng.normal(0.0, 8.0, 300), [0.0, -0.0, math.nan, 4.0, -4.0, math.inf, -math.inf]])
+    lo, hi = np.resize(-lim, x.size), np.resize(lim, x.size)
+    got, want = _clip(x, lo, hi), np.clip(x, lo, hi)
+    assert np.array_equal(got, want, equal_nan=True) and np.array_equal(np.signbit(got), np.signbit(want))
