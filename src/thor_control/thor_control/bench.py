@@ -7,7 +7,8 @@ magnetometer every 2.5 ticks, mocap every 2 ticks at 250 Hz control) and times
 ``--full-flight TRACE``: the whole-flight controller of the ``full_flight`` scenario
 (:func:`thor_control.flight.build_transition_flight`), replayed on a recorded trace of its
 own headless flight (:mod:`thor_control.replay`; ``--record-trace`` makes one), timed per
-tick and per flight mode, ``--repeat`` times (the median per mode is printed).
+tick and per flight mode, ``--repeat`` times (the median per mode is printed); ``--cpu`` times
+thread CPU time instead of wall time.
 """
 from __future__ import annotations
 
@@ -62,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="fly full_flight headless (--seconds, seed 1) and write its controller trace here first")
     ap.add_argument("--seconds", type=float, default=40.0, help="--record-trace: sim time, s (default 40)")
     ap.add_argument("--repeat", type=int, default=3, help="--full-flight: replays (default 3)")
+    ap.add_argument("--cpu", action="store_true",
+                    help="--full-flight: time each update in thread CPU time instead of wall time (a shared machine)")
     args = ap.parse_args(argv)
     if args.full_flight is not None or args.record_trace is not None:
         return _full_flight_main(args)
@@ -142,13 +145,14 @@ def _full_flight_main(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         ctl = sc.controller(p, ModelOptions(), sc.initial_state(p))
         build.append(time.perf_counter() - t0)
-        _, _, wall = replay(ctl, trace, timed=True)
+        _, _, wall = replay(ctl, trace, timed=True, cpu=args.cpu)
         assert wall is not None
         for m in dict.fromkeys(trace.modes):
             per_mode.setdefault(str(m), []).append(float(np.mean(wall[trace.modes == m])) * 1e6)
         per_mode.setdefault("all", []).append(float(np.mean(wall)) * 1e6)
     n = {m: int(np.sum(trace.modes == m)) for m in dict.fromkeys(trace.modes)}
-    print(f"whole-flight controller (full_flight, {len(trace.t)} ticks, median of {args.repeat} replays): "
+    print(f"whole-flight controller (full_flight, {len(trace.t)} ticks, median of {args.repeat} replays"
+          f"{', thread CPU time' if args.cpu else ''}): "
           + ", ".join(f"{m} {median(v):.0f} us/tick" + (f" ({n[m]} ticks)" if m in n else "")
                       for m, v in per_mode.items())
           + f"; built in {1e3 * median(build):.0f} ms")

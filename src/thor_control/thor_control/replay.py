@@ -94,9 +94,12 @@ class TraceRecorder:
                                np.array(self._u), np.array(self._m))
 
 
-def replay(controller: Any, trace: ControllerTrace, timed: bool = False
+def replay(controller: Any, trace: ControllerTrace, timed: bool = False, cpu: bool = False
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Feed the trace's snapshots to ``controller``.
+
+    ``cpu``: time the updates in this thread's CPU time (``time.thread_time``) instead of wall
+    time (on a shared machine the wall time of an update counts the other jobs' time slices).
 
     Returns
     -------
@@ -110,7 +113,7 @@ def replay(controller: Any, trace: ControllerTrace, timed: bool = False
     wall = np.zeros(n) if timed else None
     snaps = [trace.snapshot(k) for k in range(n)]
     update = controller.update
-    clock = time.perf_counter
+    clock = time.thread_time if cpu else time.perf_counter
     for k in range(n):
         t0 = clock()
         out[k] = update(float(trace.t[k]), snaps[k], float(trace.dt[k]))
