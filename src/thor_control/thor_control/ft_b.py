@@ -212,10 +212,10 @@ class SpeedScheduledAllocation:
         if finite:
             # both speeds' c0 | B in one blend, their first LU passes in one gufunc call
             idx = [i for i, _ in pairs]
-            v, key = self._blend(idx, wing_angle_rad, omega_z_rad_s)
+            rows, key = self._blend(idx, wing_angle_rad, omega_z_rad_s)
             n = len(idx)
-            c0s = v[:, :4]
-            bs = v[:, 4:].reshape(n, 4, 4)
+            c0s = rows[:, :4]
+            bs = rows[:, 4:].reshape(n, 4, 4)
             targets = np.array(d) - c0s
             allocs = [self.allocators[i] for i in idx]
             certs = [a_._certified[key] for a_ in allocs]
