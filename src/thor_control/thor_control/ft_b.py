@@ -44,8 +44,12 @@ import numpy as np
 from thor_dynamics.model import motor_rate_rad_s
 from thor_dynamics.params import VehicleParams
 
-from .ft_a import (AllocationWeights, ControlAllocator, EffectivenessTable, RateController, RateGains, _qintegrate,
-                   _qmul, _qrot, blend_cell, quat_canonical, quat_conj, quat_integrate, quat_mul, quat_rotate)
+from .ft_a import (_EZ, AllocationWeights, ControlAllocator, EffectivenessTable, RateController, RateGains, _cross3,
+                   _qintegrate, _qmul, _qrot, blend_cell, lu_solve, quat_canonical, quat_conj, quat_integrate, quat_mul,
+                   quat_rotate)
+
+#: np.clip's ufunc (np.clip itself adds ~2 us of argument handling per call; the same values)
+_clip = np.clip if not hasattr(np, "_core") else getattr(np._core.umath, "clip", np.clip)
 
 
 @dataclass(frozen=True)
@@ -164,25 +168,24 @@ class SpeedScheduledAllocation:
         k = min(max(bisect_left(thr, v) - 1, 0), len(thr) - 2)
         return k, (v - thr[k]) / (thr[k + 1] - thr[k])
 
-    def _affines(self, idx: list[int], wing_angle_rad: float, omega_z_rad_s: float
-                 ) -> list[tuple[np.ndarray, np.ndarray, bool]]:
-        """(c0, B, certified) of the speeds ``idx`` at the last throttle: the wrench c0 + B u,
-        blended over the throttle and bilinearly at the (wing angle, roll rate) cell, all the
-        speeds at once (the tables share their grids)."""
-        t0 = self.tables[0][0]
-        ti, tf, oi, of = t0.cell(wing_angle_rad, omega_z_rad_s)
-        sub = self._stack[idx[0]:idx[-1] + 1, :, ti:ti + 2, oi:oi + 2]  # (n, n_throttle, 2, 2, 20)
+    def _blend(self, idx: list[int], wing_angle_rad: float, omega_z_rad_s: float) -> tuple[np.ndarray, tuple[int, ...]]:
+        """The rows c0 | B (n, 20) of the speeds ``idx`` (consecutive) and their cell's key.
+
+        Per element the same products and sums as a throttle blend of the four corners
+        followed by the bilinear one, (1 - a) x_k + a x_k+1, then lo = x_00 (1 - of) +
+        x_01 of, hi likewise, lo (1 - tf) + hi tf, done on stacked axes (9 numpy operations
+        instead of 18)."""
+        ti, tf, oi, of = self.tables[0][0].cell(wing_angle_rad, omega_z_rad_s)
         if len(self._thr_list) == 1:
             key: tuple[int, ...] = (ti, oi)
-            sub = sub[:, 0]
+            sub = self._stack[idx[0]:idx[-1] + 1, 0, ti:ti + 2, oi:oi + 2]  # (n, 2, 2, 20)
         else:
             k, a = self._throttle_bracket(self.last_throttle)
             key = (k, ti, oi)
-            sub = (1.0 - a) * sub[:, k] + a * sub[:, k + 1]
-        lo = sub[:, 0, 0] * (1 - of) + sub[:, 0, 1] * of
-        hi = sub[:, 1, 0] * (1 - of) + sub[:, 1, 1] * of
-        v = lo * (1 - tf) + hi * tf
-        return [(v[j, :4], v[j, 4:].reshape(4, 4), self.allocators[i]._certified[key]) for j, i in enumerate(idx)]
+            x = self._stack[idx[0]:idx[-1] + 1, k:k + 2, ti:ti + 2, oi:oi + 2]  # (n, 2, 2, 2, 20)
+            sub = (1.0 - a) * x[:, 0] + a * x[:, 1]
+        lh = sub[:, :, 0] * (1 - of) + sub[:, :, 1] * of  # (n, 2, 20): lo, hi
+        return lh[:, 0] * (1 - tf) + lh[:, 1] * tf, key
 
     def update(self, demand: np.ndarray, wing_angle_rad: float, omega_z_rad_s: float, airspeed_m_s: float,
                throttle: float | None = None) -> np.ndarray:
@@ -201,31 +204,42 @@ class SpeedScheduledAllocation:
             k = min(max(bisect_left(speeds, v) - 1, 0), len(speeds) - 2)
             a = (v - speeds[k]) / (speeds[k + 1] - speeds[k])
             pairs = [(k, 1.0 - a), (k + 1, a)]
-        d = tuple(demand.tolist()) if isinstance(demand, np.ndarray) else tuple(float(x) for x in demand)
+        d = tuple(demand.tolist()) if isinstance(demand, np.ndarray) else tuple(map(float, demand))
         finite = (len(d) == 4 and all(map(math.isfinite, d)) and math.isfinite(wing_angle_rad)
                   and math.isfinite(omega_z_rad_s))
-        affines: list[Any] = [None] * len(pairs)
+        u0 = u1 = u2 = u3 = 0.0
+        p0 = p1 = p2 = p3 = n0 = n1 = n2 = n3 = False
         if finite:
-            affines = list(self._affines([i for i, _ in pairs], wing_angle_rad, omega_z_rad_s))
-        u = [0.0, 0.0, 0.0, 0.0]
-        sp = [False] * 4
-        sn = [False] * 4
-        for (i, wgt), affine in zip(pairs, affines):
-            alloc = self.allocators[i]
-            if affine is None:  # bad input: the allocator's own checks (its last command, counted)
-                ui = alloc.update(demand, wing_angle_rad, omega_z_rad_s).tolist()
-            else:
+            # both speeds' c0 | B in one blend, their first LU passes in one gufunc call
+            idx = [i for i, _ in pairs]
+            rows, key = self._blend(idx, wing_angle_rad, omega_z_rad_s)
+            n = len(idx)
+            c0s = rows[:, :4]
+            bs = rows[:, 4:].reshape(n, 4, 4)
+            targets = np.array(d) - c0s
+            allocs = [self.allocators[i] for i in idx]
+            certs = [a_._certified[key] for a_ in allocs]
+            firsts: Any = lu_solve(bs, targets) if all(certs) else (None,) * n
+        for j, (i, wgt) in enumerate(pairs):
+            if finite:
+                alloc = allocs[j]
                 alloc.status.invalid_input = False
-                ui = alloc._solve(d, *affine).tolist()
-            u = [u[j] + wgt * ui[j] for j in range(4)]
+                ui = alloc._solve(d, c0s[j], bs[j], certs[j], targets[j], firsts[j]).tolist()
+            else:  # bad input: the allocator's own checks (its last command, counted)
+                alloc = self.allocators[i]
+                ui = alloc.update(demand, wing_angle_rad, omega_z_rad_s).tolist()
+            u0, u1, u2, u3 = u0 + wgt * ui[0], u1 + wgt * ui[1], u2 + wgt * ui[2], u3 + wgt * ui[3]
             if wgt > 0.0:
                 st = alloc.status
-                sp = [s or b for s, b in zip(sp, st.saturated_pos)]
-                sn = [s or b for s, b in zip(sn, st.saturated_neg)]
-        self.saturated_pos = tuple(sp)  # type: ignore[assignment]
-        self.saturated_neg = tuple(sn)  # type: ignore[assignment]
-        if math.isfinite(u[0]) and math.isfinite(u[1]):
-            self.last_throttle = 0.5 * (u[0] + u[1])
+                a0, a1, a2, a3 = st.saturated_pos
+                b0, b1, b2, b3 = st.saturated_neg
+                p0, p1, p2, p3 = p0 or a0, p1 or a1, p2 or a2, p3 or a3
+                n0, n1, n2, n3 = n0 or b0, n1 or b1, n2 or b2, n3 or b3
+        self.saturated_pos = (p0, p1, p2, p3)  # type: ignore[assignment]
+        self.saturated_neg = (n0, n1, n2, n3)  # type: ignore[assignment]
+        if math.isfinite(u0) and math.isfinite(u1):
+            self.last_throttle = 0.5 * (u0 + u1)
+        u = [u0, u1, u2, u3]
         return np.array(u)
 
 
@@ -275,12 +289,14 @@ class FtBRateFollower:
         p = self.p
         sigma = float(p.geometry.spin_direction)
         ct, sn = math.cos(wing_angle_rad), math.sin(wing_angle_rad)
-        h = np.zeros(3)
+        h0 = h1 = h2 = 0.0  # on floats: the sums and products of the (3,) arrays of before
         for side, spin, u in ((-1.0, p.motor.spin_port, self._last_throttle[0]),
                               (1.0, p.motor.spin_starboard, self._last_throttle[1])):
             rate = float(motor_rate_rad_s(u, p)) * p.motor.rotor_inertia_kg_m2 * float(spin)
-            h += rate * np.array([0.0, sigma * side * ct, sn])
-        return h
+            h0 += rate * 0.0
+            h1 += rate * (sigma * side * ct)
+            h2 += rate * sn
+        return np.array([h0, h1, h2])
 
     def reset(self) -> None:
         """Forget the rate integrator and the held altitude (the estimates are kept)."""
@@ -347,20 +363,23 @@ class FtBRateFollower:
             err = 2.0 * qe[1:]
         lim = np.array(c.max_rate_rad_s if max_rate_rad_s is None else max_rate_rad_s)
         kat = c.k_attitude_per_s if k_attitude_per_s is None else k_attitude_per_s
-        rate_sp = np.clip(ff + np.array(kat) * err, -lim, lim)
+        rate_sp = _clip(ff + np.array(kat) * err, -lim, lim)
         al = self.allocation
         acc = self.rates.update(gyro, rate_sp, dt, al.saturated_pos[1:], al.saturated_neg[1:])
         # Eq. (3) solved for the torque, with the propellers' precession torque -omega x h of
         # Eq. (17) taken back: both propellers spin the same way, so at FT-b's 1.3 rad/s about y
         # it is 0.05 N m about x, one way for yaw_init < 0 and the other for > 0
-        torque = self.inertia @ acc + np.cross(gyro, self.inertia @ gyro + self._rotor_momentum(wing_angle_rad))
+        # (np.cross of two 3-vectors is these products and differences, at ~20 us a call)
+        h = (self.inertia @ gyro + self._rotor_momentum(wing_angle_rad)).tolist()
+        torque = self.inertia @ acc + np.array(_cross3(gyro.tolist(), h))
         if self._altitude_sp is None or altitude_sp_m is not None:
             self._altitude_sp = float(self._pos[2]) if altitude_sp_m is None else float(altitude_sp_m)
-        cos_tilt = max(c.min_cos_tilt, float(quat_rotate(q, np.array([0.0, 0.0, 1.0]))[2]))
+        nose = quat_rotate(q, _EZ)
+        cos_tilt = max(c.min_cos_tilt, float(nose[2]))
         g = p.environment.gravity_m_s2
         thrust = p.rigid_body.mass_kg * (g + c.kp_z_per_s2 * (self._altitude_sp - float(self._pos[2]))
                                          - c.kd_z_per_s * float(self._vel[2])) / cos_tilt
-        airspeed = float(self._vel @ quat_rotate(q, np.array([0.0, 0.0, 1.0])))
+        airspeed = float(self._vel @ nose)
         if thrust_n is not None and math.isfinite(thrust_n):
             thrust = float(thrust_n)
         u4 = al.update(np.array([thrust, *torque]), wing_angle_rad, float(gyro[2]), airspeed,
