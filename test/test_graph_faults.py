@@ -355,9 +355,13 @@ def test_in_realtime_a_killed_recorder_loses_one_chunk_and_a_killed_controller_e
     n = sum(c for _t, c in r.topics.values())
     assert sum(_rosbags_counts(out).values()) == n == _indexed_mcap_count(mcap_file)
     loss_s = killed_at - float(r.imu.t[-1])
+    # the kill is timed by the wall clock, the bag by sim time, which falls behind the wall clock
+    # by up to the sim's largest lag on a loaded machine (0.49 s "lost" once with 2 cores busy)
+    lag_s = float(sim["max_lag_ms"]) / 1e3
     print(f"realtime recorder SIGKILLed at {killed_at:.2f} s: the bag ends at {r.imu.t[-1]:.3f} s "
-          f"({loss_s:.3f} s lost); controller lost {lost - newest:.3f} s after its last command")
-    assert -0.05 < loss_s < 0.25 + 0.2
+          f"({loss_s:.3f} s lost; sim time at most {lag_s:.3f} s behind the wall clock); controller lost "
+          f"{lost - newest:.3f} s after its last command")
+    assert -0.05 < loss_s < 0.25 + 0.2 + lag_s
 
 
 def test_two_launchers_two_seconds_apart_fly_on_two_domains_without_crosstalk(tmp_path):
