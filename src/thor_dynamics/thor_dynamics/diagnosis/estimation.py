@@ -83,9 +83,8 @@ class ArNoise:
         return int(self.a.size)
 
     @classmethod
-    def fit(cls, residual: np.ndarray, mask: np.ndarray, pmax: int = 60, order: int | None = None) -> "ArNoise":
-        """AR(p) of ``residual`` (N,) on its valid runs, p <= ``pmax`` by AIC (or p = ``order``:
-        two residuals' innovation variances compare at one order).
+    def fit(cls, residual: np.ndarray, mask: np.ndarray, pmax: int = 60) -> "ArNoise":
+        """AR(p) of ``residual`` (N,) on its valid runs, p <= ``pmax`` by AIC.
 
         Each run's mean and linear trend are removed first: a drift is not noise. A lag window
         of 60 samples cannot resolve frequencies below ~1/(60 dt) anyway, and a trend left in
@@ -108,10 +107,6 @@ class ArNoise:
             return cls(np.zeros(0), 1.0)
         best = (n * math.log(acf[0]), np.zeros(0), float(acf[0]))
         for a, s2 in levinson(acf, pmax):
-            if order is not None:
-                if a.size <= order:
-                    best = (0.0, a, s2)
-                continue
             aic = n * math.log(max(s2, 1e-300)) + 2 * a.size
             if aic < best[0]:
                 best = (aic, a, s2)

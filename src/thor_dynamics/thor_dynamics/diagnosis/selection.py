@@ -128,8 +128,6 @@ class RoundState:
     folds: list
     #: (rows without one block, its basis) for the block jackknife
     jk: list = field(default_factory=list)
-    #: the noise model the rows are whitened with (channel -> ArNoise)
-    noise: dict = field(default_factory=dict)
 
 
 class Selector:
@@ -142,8 +140,6 @@ class Selector:
         self.base = setup.base_problem()
         self.block = np.floor(setup.flight.t / settings.block_s).astype(int)
         self.bias_beyond_spec = False
-        #: the first name was judged under its alternative's noise model (see evaluate)
-        self.alt_noise = False
         self._cols: dict[Any, tuple[np.ndarray | None, np.ndarray]] = {}
         self.notes: list[str] = []
 
@@ -204,14 +200,12 @@ class Selector:
         bounds = np.array([p.bound for p in st.calib] + [np.inf] * (pr.k - len(st.calib)))
         order = list(range(len(st.calib)))
         fixed0 = np.zeros(pr.k, dtype=bool)
-        self._white = white
         w = whiten_problem(pr, white)
         self._base_fixed = identifiable(w, pr.names, bounds, fixed0, order, pr.prior)
         for _ in range(2):
             fit = solve(w, pr.names, fixed=self._base_fixed, prior=pr.prior)
             res = pr.target - np.einsum("nck,k->nc", pr.columns, fit.params)
             self.noise = {c: ArNoise.fit(res[:, c], pr.mask, self.s.ar_order_max) for c in pr.channels}
-            self._base_res = res
             w = whiten_problem(pr, self.noise)
             # which calibration parameters the flight identifies, judged under the noise model
             self._base_fixed = identifiable(w, pr.names, bounds, fixed0, order, pr.prior)
@@ -221,8 +215,7 @@ class Selector:
         if not_ident:
             self.notes.append("not identifiable from this flight, kept at the vehicle's value: " + ", ".join(not_ident))
 
-    def jackknife(self, fit: FitResult, w: Whitened, pr: Problem, fixed: np.ndarray,
-                  noise: dict | None = None) -> FitResult:
+    def jackknife(self, fit: FitResult, w: Whitened, pr: Problem, fixed: np.ndarray) -> FitResult:
         """The fit with each standard error raised to its block jackknife where that is larger.
 
         The Cramer-Rao bound holds for the noise model; a slow systematic error the AR model
@@ -231,8 +224,7 @@ class Selector:
         says. Leaving out each 2 s block in turn and refitting, se_jk^2 = (B-1)/B sum (theta_b
         - mean)^2 measures that spread from the data (tuning seeds: the truth of a named effect
         within 2 sigma 23 of 34 with the bound alone)."""
-        noise = self.noise if noise is None else noise
-        blk = block_rows(w, self.block, {c: noise[c].order for c in pr.channels}, clean=False)
+        blk = block_rows(w, self.block, {c: self.noise[c].order for c in pr.channels}, clean=False)
         blocks = [b for b in np.unique(blk) if b >= 0]
         if len(blocks) < 4:
             return fit
@@ -247,9 +239,9 @@ class Selector:
         return FitResult(fit.names, fit.params, bse, fit.cov, fit.chi2, fit.n_rows, fit.fixed, fit.residual_rows,
                          fit.chi2_channel)
 
-    def fit(self, terms: list[Term], noise: dict | None = None) -> tuple[FitResult, Whitened, Problem, np.ndarray]:
+    def fit(self, terms: list[Term]) -> tuple[FitResult, Whitened, Problem, np.ndarray]:
         pr, fixed = self.problem(terms)
-        w = whiten_problem(pr, self.noise if noise is None else noise)
+        w = whiten_problem(pr, self.noise)
         return solve(w, pr.names, fixed=fixed, prior=pr.prior), w, pr, fixed
 
     def applicable(self, cand: Candidate, used: set[str]) -> str | None:
@@ -281,61 +273,19 @@ class Selector:
         return None
 
     # ------------------------------------------------------------------ one round's state
-    def round_state(self, terms: list[Term], noise: dict | None = None) -> "RoundState":
-        """The model of ``terms`` whitened by ``noise`` (default: the recalibrated model's)."""
-        noise = self.noise if noise is None else noise
+    def round_state(self, terms: list[Term]) -> "RoundState":
         pr, fixed = self.problem(terms)
-        w = whiten_problem(pr, noise)
-        blk = block_rows(w, self.block, {c: noise[c].order for c in pr.channels})
+        w = whiten_problem(pr, self.noise)
+        blk = block_rows(w, self.block, {c: self.noise[c].order for c in pr.channels})
         folds = []
         for fold in (0, 1):
             train = (blk >= 0) & (blk % 2 == fold)
             test = (blk >= 0) & (blk % 2 != fold)
             if np.any(train) and np.any(test):
                 folds.append((train, test, Basis(w, fixed, pr.prior, rows=train)))
-        jblk = block_rows(w, self.block, {c: noise[c].order for c in pr.channels}, clean=False)
+        jblk = block_rows(w, self.block, {c: self.noise[c].order for c in pr.channels}, clean=False)
         jk = [(jblk != b, Basis(w, fixed, pr.prior, rows=jblk != b)) for b in np.unique(jblk) if b >= 0]
-        return RoundState(terms, pr, fixed, w, Basis(w, fixed, pr.prior), blk, folds, jk if len(jk) >= 4 else [],
-                          noise)
-
-    def under_alternative(self, rs: "RoundState", cols: np.ndarray, names: list[str]) -> tuple["RoundState", float]:
-        """The round's model whitened by the noise model of the alternative (the AR fit to the
-        residual of the model plus the candidate's ``cols`` (N, 6, k)), and the likelihood ratio
-        of the two noise models: sum over channels of n log(sigma0^2 / sigma1^2), the innovation
-        variances of the two residuals at the null's AR orders.
-
-        A noise model fitted to a residual that still holds the effect takes the effect's slow
-        part for coloured noise, and the effect then hides under its own standard error: a
-        0.8 m/s wind in THOR-Mini's cruise orbit (a once-per-orbit airspeed change) raised the
-        world-force channels' low-frequency level 200-400x and came out 0.02 m/s, "nothing
-        beyond the noise", although the innovations' spread doubled. The innovation ratio sees
-        that (the whitened LR cannot: its noise model has absorbed the effect); a constant, which
-        the AR fit's detrending never sees, leaves it at 0."""
-        pr, fixed = self.problem(rs.terms)
-        pr1 = pr.with_columns(None, cols, names)
-        fixed1 = np.concatenate([fixed, np.zeros(cols.shape[2], dtype=bool)])
-        noise1, res1 = self.noise_of(pr1, fixed1)
-        lr = 0.0
-        for c in pr.channels:
-            p = rs.noise[c].order
-            s0 = ArNoise.fit(self._base_res[:, c], pr.mask, self.s.ar_order_max, order=p).sigma
-            s1 = ArNoise.fit(res1[:, c], pr.mask, self.s.ar_order_max, order=p).sigma
-            lr += float(np.count_nonzero(pr.mask)) * 2.0 * math.log(s0 / max(s1, 1e-300))
-        return self.round_state(rs.terms, noise1), lr
-
-    def noise_of(self, pr: Problem, fixed: np.ndarray) -> tuple[dict, np.ndarray]:
-        """The noise model of ``pr``'s residual and that residual, by iterated feasible GLS
-        started as the recalibration is, from least squares weighted by each channel's
-        high-frequency spread: least squares is consistent under any stationary noise, while a
-        start from another model's noise stays where that model put an effect (the 0.8 m/s
-        wind came out 0.02 m/s again after one refit from the null's noise model)."""
-        noise: dict = self._white
-        res = pr.target
-        for _ in range(2):
-            fit = solve(whiten_problem(pr, noise), pr.names, fixed=fixed, prior=pr.prior)
-            res = pr.target - np.einsum("nck,k->nc", pr.columns, fit.params)
-            noise = {c: ArNoise.fit(res[:, c], pr.mask, self.s.ar_order_max) for c in pr.channels}
-        return noise, res
+        return RoundState(terms, pr, fixed, w, Basis(w, fixed, pr.prior), blk, folds, jk if len(jk) >= 4 else [])
 
     def robust(self, rs: "RoundState", cw: np.ndarray, beta: np.ndarray, cov: np.ndarray) -> tuple[float, np.ndarray]:
         """The Wald statistic of ``beta`` under its block-jackknife covariance, and that covariance
@@ -365,9 +315,8 @@ class Selector:
     def whitened_columns(self, rs: "RoundState", cols: np.ndarray) -> np.ndarray:
         """Observation-space columns (N, 6, k) whitened onto the rows of ``rs.w`` (M, k)."""
         out = []
-        noise = rs.noise or self.noise
         for c in rs.pr.channels:
-            rows, _idx = noise[c].whiten(cols[:, c, :], rs.pr.mask)
+            rows, _idx = self.noise[c].whiten(cols[:, c, :], rs.pr.mask)
             out.append(rows)
         cw = np.concatenate(out, axis=0)
         n_extra = rs.w.y.size - cw.shape[0]
@@ -445,33 +394,12 @@ class Selector:
                 best = (bic, lr, beta, cov, sub)
         if best is None:
             return None
-        _bic, _lr0, _beta0, _cov0, sub = best
-        # the hypotheses are compared under the alternative's noise model where the data prefer
-        # it to the null's (its innovation likelihood ratio passes the naming bar: the null's
-        # noise model holds the effect; see under_alternative), else under the null's. First
-        # round only; later rounds keep the recalibrated model's, as the round states do (see
-        # run): refitted beside a named term of 10^5 chi2, a leftover of 10^-4 of it named a
-        # vertical force of 1.5 final standard errors after the climb inflow on a lift test.
-        # (Under the alternative's noise model always, 3 of 36 null lift tests named a vertical
-        # force on the tuning seeds: its AR fit's extrapolated low-frequency level moved by
-        # 10-20 %, and a constant's weight with it.)
-        rs1 = rs
-        if not rs.terms:
-            alt, lr_noise = self.under_alternative(rs, cols[:, :, sub], [names[j] for j in sub])
-            if lr_noise > float(chi2_dist.isf(self.s.alpha_name, len(sub))):
-                rs1 = alt
-                ev_alt = True
-            else:
-                ev_alt = False
-        else:
-            ev_alt = False
-        cw1 = self.whitened_columns(rs1, cols[:, :, sub]) if rs1 is not rs else cw[:, sub]
-        lr_crlb, beta, cov = rs1.basis.test(cw1)
-        wald, cov = self.robust(rs1, cw1, beta, cov)
+        _bic, lr_crlb, beta, cov, sub = best
+        wald, cov = self.robust(rs, cw[:, sub], beta, cov)
         lr = min(lr_crlb, wald)
         k = len(sub)
         bar = float(chi2_dist.isf(self.s.alpha_name, k))
-        gain, tstat, better, consistent = self.heldout(rs1, cw1)
+        gain, tstat, better, consistent = self.heldout(rs, cw[:, sub])
         values = {names[j]: float(beta[i]) for i, j in enumerate(sub)}
         ses = {names[j]: float(math.sqrt(max(cov[i, i], 0.0))) for i, j in enumerate(sub)}
         plausible = all(abs(values[names[j]]) <= self.s.plausible_factor * bounds[j] for j in sub)
@@ -486,7 +414,6 @@ class Selector:
                       float(chi2_dist.sf(max(lr, 0.0), k)), gain, tstat, better, consistent, plausible, values, ses, {},
                       why)
         ev._term = Term(cand, None, names, [j not in sub for j in range(k_all)])  # type: ignore[attr-defined]
-        ev._alt_noise = ev_alt  # type: ignore[attr-defined]
         return ev
 
     # ------------------------------------------------------------------ actuator candidates
@@ -628,8 +555,6 @@ class Selector:
                 named.append(entry)
                 used.add("imu_bias")
                 continue
-            if not terms:
-                self.alt_noise = bool(getattr(best, "_alt_noise", False))
             new_terms = terms + [best._term]  # type: ignore[attr-defined]
             amb = []
             if rivals:
@@ -653,13 +578,8 @@ class Selector:
             used.add(best.family)
             terms = new_terms
         self.terms = terms
-        # the named terms' values and errors under the noise model their evidence was judged
-        # by: the final model's own where the first name was judged under the alternative's
-        # (under the recalibrated model's, which holds that effect's slow part, a 0.32 m/s
-        # cruise wind came out 0.10 m/s)
-        noise_f = self.noise_of(*self.problem(terms))[0] if self.alt_noise else self.noise
-        final, final_w, final_pr, final_fx = self.fit(terms, noise_f)
-        final = self.jackknife(final, final_w, final_pr, final_fx, noise_f)
+        final, final_w, final_pr, final_fx = self.fit(terms)
+        final = self.jackknife(final, final_w, final_pr, final_fx)
         for e in named:
             for key in list(e["se"]):
                 if key in final.names:
