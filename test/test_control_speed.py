@@ -139,10 +139,17 @@ def test_cruise_attitude_scalar_form_matches_the_rotation_matrix(mini):
 
 
 @pytest.mark.filterwarnings("ignore:invalid value encountered in solve1:RuntimeWarning")
-def test_lu_solve_equals_numpy_solve():
+@pytest.mark.parametrize("private", [True, False], ids=["gufunc", "public fallback"])
+def test_lu_solve_equals_numpy_solve(private, monkeypatch):
     """The gufunc call of the allocator's LU pass gives np.linalg.solve's values bit for bit,
-    one matrix or a stack, and a singular matrix still raises LinAlgError."""
+    one matrix or a stack, and a singular matrix still raises LinAlgError; so does the public
+    call it falls back to on a numpy without the private gufunc."""
+    from thor_control import ft_a
     from thor_control.ft_a import lu_solve
+
+    assert ft_a._solve1 is not None  # the pinned numpy has it
+    if not private:
+        monkeypatch.setattr(ft_a, "_solve1", None)
 
     rng = np.random.default_rng(11)
     for _ in range(200):

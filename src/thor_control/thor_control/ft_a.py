@@ -25,16 +25,28 @@ same first-order + rate-limit model the simulator uses.
 """
 from __future__ import annotations
 
+import importlib
 import math
 from bisect import bisect_left
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.linalg import _umath_linalg
 
 from thor_dynamics.model import initial_state, wrench
 from thor_dynamics.params import VehicleParams
+
+
+def _private_solve1() -> Any:
+    """numpy's private LAPACK gufunc behind np.linalg.solve (see lu_solve), or None where this
+    numpy has none (then lu_solve is the public call)."""
+    try:
+        return importlib.import_module("numpy.linalg._umath_linalg").solve1
+    except (ImportError, AttributeError):
+        return None
+
+
+_solve1 = _private_solve1()
 
 # ---------------------------------------------------------------- quaternions (w, x, y, z)
 
@@ -383,9 +395,9 @@ def lu_solve(b: np.ndarray, target: np.ndarray) -> np.ndarray:
     (~4 us of a 5 us call). A singular matrix gives non-finite values there (and numpy's
     "invalid value" RuntimeWarning); then ``np.linalg.solve`` itself runs, and raises
     ``LinAlgError`` as before. The allocators call it on certified full-rank cells only."""
-    x = _umath_linalg.solve1(b, target, signature="dd->d")
-    if not np.isfinite(x).all():
-        return np.linalg.solve(b, target[..., None])[..., 0] if x.ndim > 1 else np.linalg.solve(b, target)
+    x = None if _solve1 is None else _solve1(b, target, signature="dd->d")
+    if x is None or not np.isfinite(x).all():
+        return np.linalg.solve(b, target[..., None])[..., 0] if target.ndim > 1 else np.linalg.solve(b, target)
     return x
 
 
