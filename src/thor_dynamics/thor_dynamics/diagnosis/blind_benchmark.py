@@ -130,7 +130,22 @@ def _mk_offset(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
 
 
 def _mk_fade(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    # nominal (whole flight); run_seed scores against the analysed segment's span (drift_truth)
     return {"plugin": te.ThrustFade(p, m), "truth": {"thrust_drift.a [-]": -m * DURATION_S}}
+
+
+def drift_truth(res: Any, rate_per_s: float) -> float:
+    """The thrust-drift candidate's ``a`` that a fade of ``rate_per_s`` is on the analysed
+    segment: the candidate's time is normalised by that segment's span (library
+    ``_thrust_drift``), which is shorter than the flight (take-off and landing are cut), and
+    gain x (1 - rate t) = gain x (1 - rate t_mean) - gain x rate x span x s there: the
+    constant goes to the recalibrated thrust, the drift column (thrust x s) takes
+    a = -rate x span. (Scored against the flight's length, the estimates were 5-10 % "off"
+    by the ratio of the two spans alone.)"""
+    seg = next(s for s in res.segments if s.selector is not None)
+    st = seg.selector.setup
+    tm = st.flight.t[st.mask]
+    return -rate_per_s * float(tm.max() - tm.min())
 
 
 def _mk_inflow(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
@@ -411,6 +426,8 @@ def run_seed(seed: int, scenario: str, families: tuple[str, ...], workdir: str, 
         model = fam.model if fam.model is not None else "full"
         r = diagnose(rec, p0, model, settings=settings, rollouts=False)
         truth = dict(made["truth"])
+        if name == "thrust_drift":
+            truth = {"thrust_drift.a [-]": drift_truth(r, units * dl)}
         if name == "gyro_bias":
             from ..sensors import SensorSuite
 
