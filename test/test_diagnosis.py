@@ -167,12 +167,30 @@ def test_a_null_hover_names_nothing_and_says_so(hover_null_result):
 
 def test_the_gyro_bias_is_pinned_by_the_attitude_kinematics(hover_null_result, spartan):
     """The simulated gyro's turn-on bias (drawn from the spec with the flight's seed) comes back
-    within three standard errors on every axis: with the rate-damping Jacobian and the
-    kinematics, a body-fixed torque cannot hide in it."""
+    within three standard errors on every axis (the rate-damping Jacobian and the kinematics)."""
     g = _seg(hover_null_result)["imu"]["gyro_bias_rad_s"]
     truth = SensorSuite(spartan, np.random.default_rng(11)).gyro_bias
     err = np.abs(np.array(g["estimate"]) - truth)
     assert np.all(err < 3 * np.array(g["se"]) + 2e-4), (g, truth)
+
+
+def test_a_com_offset_below_its_limit_does_not_bias_the_reported_gyro_bias(tmp_path, spartan):
+    """A CoM offset of 40 um (within a build spec, nothing to name) is a body-fixed torque that
+    a roll/pitch gyro bias at constant spin reproduces. The model that holds the bias alone
+    reads it as bias, several of its standard errors off; the reported bias (beside an
+    unknown body-fixed torque) stays within 2 standard errors of the sensor's true bias."""
+    mg = spartan.rigid_body.mass_kg * spartan.environment.gravity_m_s2
+    res = diagnose(_fly(tmp_path, spartan, "hover_box", 21, [te.CentreOfMassShift((3e-5, 3e-5), mg, 31.0)]), spartan,
+                   "full", rollouts=False)
+    seg = _seg(res)
+    assert seg["named"] == [], seg["named"]
+    truth = SensorSuite(spartan, np.random.default_rng(21)).gyro_bias
+    g = seg["imu"]["gyro_bias_rad_s"]
+    est, se = np.array(g["estimate"]), np.array(g["se"])
+    assert np.all(np.abs(est - truth)[:2] <= 2 * se[:2]), (est, se, truth)
+    cond = [_value(res, f"nuisance.gyro_bias_{a}") for a in "xy"]
+    assert max(abs(c["value"] - t) / c["sigma"] for c, t in zip(cond, truth)) > 3, (cond, truth)
+    assert np.all(se[:2] >= [c["sigma"] for c in cond])
 
 
 def test_a_concealed_wind_is_named_with_its_force_only(tmp_path, spartan):
@@ -195,6 +213,18 @@ def test_a_concealed_com_offset_is_named_as_a_body_fixed_torque(tmp_path, sparta
     named = _named(res)
     assert "com_offset" in named
     assert named <= {"com_offset", "products_of_inertia", "precession_mismatch"}
+
+
+def test_spin_rate_steps_name_a_com_offset_outright(tmp_path, spartan):
+    """A CoM offset in the model's own forces (0.5 mm; the torque follows the thrust and the
+    ground effect, not omega_z^2): on the omega_z steps of a lift test its torque no longer
+    scales like a product of inertia's or a precession's, and it is named alone."""
+    plug = te.ForceAtOffset(spartan, ModelOptions(), (4e-4, 3e-4))
+    res = diagnose(_fly(tmp_path, spartan, "lift_test", 31, [plug], duration=20.0), spartan, "full", rollouts=False)
+    seg = _seg(res)
+    assert [(e["candidate"], e.get("ambiguous_with", [])) for e in seg["named"]] == [("com_offset", [])], res.verdict
+    d = _value(res, "com_offset.d_y [m]")
+    assert abs(d["value"] - 3e-4) < 0.25 * 3e-4, d
 
 
 def test_a_motor_lag_is_named_on_the_spin_steps_and_not_on_a_null(tmp_path, spartan):
@@ -254,8 +284,9 @@ def test_a_thrust_asymmetry_is_named_outright(tmp_path, spartan):
 
 def test_a_wind_in_cruise_is_named(tmp_path, mini):
     """THOR-Mini's cruise orbit in a 0.05 m/s wind the model leaves out: named in CRUISE, its value
-    within half its size (measured: 0.031, 0.015 for 0.040, 0.030). From 0.2 m/s on the noise
-    model absorbs it (docs/diagnosis.md, known limits; `wind_sweep`)."""
+    (estimated under the named model's own noise model) within 15 % of its size (measured:
+    0.039, 0.027 for 0.040, 0.030). From 0.2 m/s on the noise model absorbs it
+    (docs/diagnosis.md, known limits; `wind_sweep`)."""
     plug = te.ModelWind(mini, ModelOptions(), (0.04, 0.03, 0.0))
     res = diagnose(_fly(tmp_path, mini, "cruise_orbit", 20, [plug], duration=20.0), mini, "full", rollouts=False)
     seg = _seg(res, "CRUISE")
@@ -264,7 +295,7 @@ def test_a_wind_in_cruise_is_named(tmp_path, mini):
     assert "cruise_wind" in named, res.verdict
     e = next(e for e in seg["named"] if e["candidate"] == "cruise_wind")
     w = np.array([e["values"]["cruise_wind.w_x [m/s]"], e["values"]["cruise_wind.w_y [m/s]"]])
-    assert np.linalg.norm(w - [0.04, 0.03]) < 0.025, w
+    assert np.linalg.norm(w - [0.04, 0.03]) < 0.15 * 0.05, w
 
 
 def test_physics_outside_the_library_is_located_not_named(tmp_path, spartan):
@@ -493,6 +524,20 @@ def test_the_benchmark_runs_a_seed_and_scores_it(tmp_path):
     assert case["named"] is True and case["param_error"] is not None and case["param_error"] < 0.5
     assert bb.TUNING_SEEDS and bb.HELDOUT_SEEDS and not set(bb.TUNING_SEEDS) & set(bb.HELDOUT_SEEDS)
     assert not set(bb.SPENT_HELDOUT_SEEDS) & (set(bb.HELDOUT_SEEDS) | set(bb.TUNING_SEEDS))
+
+
+def test_a_thrust_fade_is_scored_on_the_span_the_diagnosis_analysed():
+    """The drift candidate's time is normalised by the analysed segment's span, so a fade of
+    rate r is a = -r x span there, not -r x the flight's length."""
+    from types import SimpleNamespace
+
+    from thor_dynamics.diagnosis import blind_benchmark as bb
+
+    t = np.arange(0.0, 20.0, 0.01)
+    mask = (t > 1.5) & (t < 19.0)
+    st = SimpleNamespace(flight=SimpleNamespace(t=t), mask=mask)
+    res = SimpleNamespace(segments=[SimpleNamespace(selector=None), SimpleNamespace(selector=SimpleNamespace(setup=st))])
+    assert bb.drift_truth(res, 1e-3) == pytest.approx(-1e-3 * (18.99 - 1.51))
 
 
 def test_the_wind_sweep_refuses_bad_speeds(capsys):

@@ -49,6 +49,8 @@ from .library import Candidate, switch_candidate
 from .setup import GYRO_BIAS, Setup, heading
 
 
+#: The consider parameters the gyro bias is reported beside (:meth:`Selector.bias_beside_torque`).
+BODY_TORQUE_NUISANCE = ("nuisance.body_torque_x", "nuisance.body_torque_y")
 #: Values a nonlinear parameter is searched over (both signs together).
 PROFILE_POINTS = 16
 
@@ -215,7 +217,8 @@ class Selector:
         if not_ident:
             self.notes.append("not identifiable from this flight, kept at the vehicle's value: " + ", ".join(not_ident))
 
-    def jackknife(self, fit: FitResult, w: Whitened, pr: Problem, fixed: np.ndarray) -> FitResult:
+    def jackknife(self, fit: FitResult, w: Whitened, pr: Problem, fixed: np.ndarray,
+                  noise: dict[int, ArNoise] | None = None) -> FitResult:
         """The fit with each standard error raised to its block jackknife where that is larger.
 
         The Cramer-Rao bound holds for the noise model; a slow systematic error the AR model
@@ -224,7 +227,8 @@ class Selector:
         says. Leaving out each 2 s block in turn and refitting, se_jk^2 = (B-1)/B sum (theta_b
         - mean)^2 measures that spread from the data (tuning seeds: the truth of a named effect
         within 2 sigma 23 of 34 with the bound alone)."""
-        blk = block_rows(w, self.block, {c: self.noise[c].order for c in pr.channels}, clean=False)
+        nm = self.noise if noise is None else noise
+        blk = block_rows(w, self.block, {c: nm[c].order for c in pr.channels}, clean=False)
         blocks = [b for b in np.unique(blk) if b >= 0]
         if len(blocks) < 4:
             return fit
@@ -580,21 +584,41 @@ class Selector:
         self.terms = terms
         final, final_w, final_pr, final_fx = self.fit(terms)
         final = self.jackknife(final, final_w, final_pr, final_fx)
+        est = self.final_estimate(final, final_pr, final_fx) if terms else final
         for e in named:
             for key in list(e["se"]):
-                if key in final.names:
-                    e["se"][key] = float(final.bse[final.names.index(key)])
-                    e["values"][key] = float(final.params[final.names.index(key)])
+                if key in est.names:
+                    e["se"][key] = float(est.bse[est.names.index(key)])
+                    e["values"][key] = float(est.params[est.names.index(key)])
         self.final = final
         unexplained = self.unexplained(final, final_w, final_pr)
         return {"regime": st.regime, "model": st.pred.label, "channels_assessed": [CHANNELS[c] for c in st.channels],
                 "not_assessable": st.not_assessable, "recalibration": self.params_report(self.recal),
-                "final_parameters": self.params_report(final), "tested": tested, "named": named,
+                "final_parameters": self.params_report(est), "tested": tested, "named": named,
                 "suspected": suspected, "unexplained": unexplained,
-                "imu": self.imu_report(final), "noise": {CHANNELS[c]: {"ar_order": n.order, "sigma": n.sigma}
+                "imu": self.imu_report(self.bias_beside_torque(terms, final)), "noise": {CHANNELS[c]: {"ar_order": n.order, "sigma": n.sigma}
                                                          for c, n in self.noise.items()},
                 "fit": self.fit_improvement(final_w), "plausibility": self.plausibility(self.recal),
                 "notes": list(self.notes)}
+
+    def final_estimate(self, final: FitResult, pr: Problem, fixed: np.ndarray, iterations: int = 2) -> FitResult:
+        """The named model's parameters by iterated feasible GLS: the noise model refitted to
+        the named model's own residual, the fit repeated under it (block-jackknife errors).
+
+        The selection judges every candidate under the recalibrated model's noise model, whose
+        low-frequency level still holds the effect (a slow effect looks like coloured noise
+        there); that keeps the naming honest, but the estimate it weights is pulled towards
+        zero: a cruise wind came out at 35-52 % of its size. Once the model carries the
+        effect, its residual is the noise, and the estimate under that noise model is the
+        one the flight-test literature's equation error method reports."""
+        f = final
+        noise, w = self.noise, whiten_problem(pr, self.noise)
+        for _ in range(iterations):
+            res = pr.target - np.einsum("nck,k->nc", pr.columns, f.params)
+            noise = {c: ArNoise.fit(res[:, c], pr.mask, self.s.ar_order_max) for c in pr.channels}
+            w = whiten_problem(pr, noise)
+            f = solve(w, pr.names, fixed=fixed, prior=pr.prior)
+        return self.jackknife(f, w, pr, fixed, noise)
 
     def _wide_prior(self) -> list[tuple[int, float, float]]:
         pr = self.base
@@ -620,12 +644,44 @@ class Selector:
         ses = {pr.names[j]: float(f1.bse[j]) for j in idx}
         spec = self.setup.vehicle.sensors.gyro_bias_sigma_rad_s
         beyond = any(abs(v) > self.s.imu_bias_sigmas * spec for v in est.values())
+        gain, tstat, better, consistent = self._heldout_prior(rs, wide)
         why = [] if lr > bar else [f"LR {lr:.1f} below the naming bar {bar:.1f}"]
+        if not consistent:
+            why.append(f"held out not consistent (gain {gain:.4f}, t {tstat:.2f}, blocks better {better})")
         if not beyond:
             why.append(f"the relaxed bias stays within {self.s.imu_bias_sigmas:.0f}x its spec")
         ev = Evidence("gyro_bias", "imu_bias", ["b_x", "b_y", "b_z"], lr, k, bar, float(chi2_dist.sf(max(lr, 0), k)),
-                      0.0, 0.0, "-", True, beyond, est, ses, {}, why)
+                      gain, tstat, better, consistent, beyond, est, ses, {}, why)
         return ev
+
+    def _heldout_prior(self, rs: "RoundState", wide: list[tuple[int, float, float]]) -> tuple[float, float, str, bool]:
+        """The held-out check of :meth:`heldout` for a relaxed prior instead of new columns:
+        both priors fitted on one fold's blocks, scored on the other's. The gyro bias beyond
+        its spec is held to the same standard as the body-fixed torques it competes with (it
+        was exempt, and a CoM offset whose own term failed held out was named a gyro bias
+        beyond its spec)."""
+        d_blocks: list[float] = []
+        tot0 = tot1 = 0.0
+        pr = rs.pr
+        for train, test, _basis in rs.folds:
+            f0 = solve(rs.w, pr.names, rows=train, fixed=rs.fixed, prior=pr.prior)
+            f1 = solve(rs.w, pr.names, rows=train, fixed=rs.fixed, prior=wide)
+            r0 = rs.w.y[test] - rs.w.x[test] @ f0.params
+            r1 = rs.w.y[test] - rs.w.x[test] @ f1.params
+            bt = rs.blk[test]
+            for b in np.unique(bt):
+                m = bt == b
+                c0, c1 = float(r0[m] @ r0[m]), float(r1[m] @ r1[m])
+                d_blocks.append(c0 - c1)
+                tot0 += c0
+                tot1 += c1
+        d = np.array(d_blocks)
+        if d.size == 0 or tot0 <= 0:
+            return 0.0, 0.0, "0 of 0", False
+        gain = 1.0 - tot1 / tot0
+        tstat = float(np.mean(d) / (np.std(d, ddof=1) / math.sqrt(d.size) + 1e-300)) if d.size > 2 else 0.0
+        nb = int(np.sum(d > 0))
+        return float(gain), tstat, f"{nb} of {d.size}", bool(np.sum(d) > 0 and 2 * nb >= d.size)
 
     def _entry(self, e: Evidence) -> dict:
         if e.candidate == "gyro_bias":
@@ -679,6 +735,32 @@ class Selector:
                 bad.append(f"{spec.name} = {spec.nominal + f.params[i]:.4g} is {ratio:.2f}x the vehicle's {spec.nominal:.4g}")
         return {"implausible": bad, "message": ("fit implausible for this vehicle (" + "; ".join(bad) + "): the recording "
                                                 "may be of another vehicle than the one given") if bad else ""}
+
+    def bias_beside_torque(self, terms: list[Term], final: FitResult) -> FitResult:
+        """The fit the gyro bias is reported from: the final model with an unknown constant
+        body-fixed roll/pitch torque beside the bias (a consider parameter, free).
+
+        At constant spin a roll/pitch gyro bias b enters the dynamics as a body-fixed torque
+        (b x I w + w x I b, ~ b omega_z (I_xx - I_zz)), the signature of a CoM offset, and in
+        the attitude kinematics it draws the circle of radius |b| / omega_z that the mocap's
+        misalignment also draws. A body torque the model does not carry is then read as bias:
+        on null hovers with CoM offsets of a few 1e-5 m (within spec, below the CoM offset's
+        detection limit) the roll/pitch bias came out 3-10 of its standard errors off. With
+        the torque free, the bias keeps only what the data separate from it (the kinematics
+        where the spin rate varies, else the spec prior), and its standard error says so. A
+        model that names a body-fixed torque already has it free."""
+        if GYRO_BIAS[0] not in final.names or any(t.cand.family == "body_fixed_torque" for t in terms):
+            return final
+        st = self.setup
+        tq = np.zeros((st.n, 6, 2))
+        tq[:, 3, 0] = 1.0
+        tq[:, 4, 1] = 1.0
+        pr, fixed = self.problem(terms)
+        pr2 = pr.with_columns(None, st.observe(tq), list(BODY_TORQUE_NUISANCE))
+        fx2 = np.concatenate([fixed, np.zeros(2, dtype=bool)])
+        w2 = whiten_problem(pr2, self.noise)
+        f2 = solve(w2, pr2.names, fixed=fx2, prior=pr2.prior)
+        return self.jackknife(f2, w2, pr2, fx2)
 
     def imu_report(self, f: FitResult) -> dict:
         if GYRO_BIAS[0] not in f.names:

@@ -75,6 +75,32 @@ class CentreOfMassShift:
         return np.zeros(3), np.array([dy * lift, -dx * lift, 0.0])
 
 
+class ForceAtOffset:
+    """A CoM offset in the model's own forces: the forces of the model (wings, flaps, motors;
+    not gravity) act at d = (d_x, d_y, 0) from the CoM in the body frame, so the body torque
+    gains d x F_body(x, u) (the library's com_offset convention). Unlike :class:`CentreOfMassShift` (lift ~ omega_z^2) this
+    follows the thrust and the ground effect through spin-rate steps."""
+
+    def __init__(self, p: VehicleParams, opts: Any, offset_m: tuple[float, float]) -> None:
+        import casadi as ca
+
+        from ..model import NU, NX, wrench
+        from ..symbolic import CASADI
+
+        x = ca.SX.sym("x", NX)
+        u = ca.SX.sym("u", NU)
+        w = wrench([x[i] for i in range(NX)], [u[i] for i in range(NU)], p, opts, CASADI)
+        self.f = ca.Function("force_body", [x, u], [ca.vertcat(*w.force_body)])
+        self.d = np.array([offset_m[0], offset_m[1], 0.0])
+        self.names = names.ACTUATOR_NAMES
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        x = np.concatenate([state.position, state.velocity, state.quaternion, state.angular_velocity, state.wing_angles])
+        u = np.array([float(command[k]) for k in self.names])
+        f = np.array(self.f(x, u)).ravel()
+        return np.zeros(3), np.cross(self.d, f)
+
+
 class MotorMismatch:
     """The starboard motor makes eps more thrust per throttle, the port one eps less."""
 
