@@ -154,6 +154,12 @@ def _mk_cruise_wind(p: VehicleParams, m: float, rng: np.random.Generator) -> dic
             "truth": {"cruise_wind.w_x [m/s]": d[0], "cruise_wind.w_y [m/s]": d[1]}}
 
 
+def _mk_cruise_lift_curve(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    # the identifiable sub-form: the lift-curve scale (the stall shift is fixed in cruise, library.py)
+    k = m * _sign(rng)
+    return {"plugin": te.CruiseSectionMismatch(p, k, 0.0), "truth": {"cruise_lift_curve.k_L [-]": k}}
+
+
 def _mk_rev_torque(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
     d = _unit(rng) * m
     return {"plugin": te.WorldFixedTorque((d[0], d[1])), "truth": {}}
@@ -174,6 +180,7 @@ FAMILIES: dict[str, Family] = {f.name: f for f in (
     Family("cruise_wind", "cruise_orbit", frozenset({"cruise_wind"}), 2, _mk_cruise_wind),
     Family("flap_saturation", "hover_box", frozenset(), 1, _mk_flap_sat, in_library=False),
     Family("once_per_rev_torque", "hover_box", frozenset(), 2, _mk_rev_torque, in_library=False),
+    Family("cruise_lift_curve", "cruise_orbit", frozenset({"cruise_lift_curve"}), 1, _mk_cruise_lift_curve),
 )}
 #: Names that count as "within an ambiguity" of a family (they share its signature here).
 SHARED = {"com_offset": BODY_TORQUE, "precession_mismatch": BODY_TORQUE}
@@ -282,7 +289,8 @@ def _inflation(sel: Selector, rs: Any, fam: Family) -> float:
 #: Reference magnitude of each family for the signature (the signature is linear in it to first order).
 REFERENCE = {"constant_wind": 0.005, "com_offset": 5e-4, "thrust_asymmetry": 0.005, "precession_mismatch": 2.0,
              "gyro_bias": 0.01, "motor_lag": 0.02, "time_offset": 0.02, "thrust_drift": 0.002, "climb_inflow": 0.3,
-             "flap_saturation": 5.0, "once_per_rev_torque": 0.002, "cruise_wind": 0.3}
+             "flap_saturation": 5.0, "once_per_rev_torque": 0.002, "cruise_wind": 0.3,
+             "cruise_lift_curve": 0.01}
 #: The vehicle each scenario flies (THOR-Mini alone transforms).
 VEHICLE_OF = {"hover_box": "spartan", "lift_test": "spartan", "cruise_orbit": "mini"}
 

@@ -292,6 +292,50 @@ def _cruise_wind(ctx: Any, _nl: float) -> Columns:
     return None, cols
 
 
+#: Width of the NACA 0012 table's lift break (9 -> 10 deg) and the band either side of its middle
+#: where the cruise section candidate has no columns (see ``_cruise_lift_curve``).
+BREAK_WIDTH_RAD = math.radians(1.0)
+BREAK_BAND_RAD = math.radians(1.5)
+
+
+def section_stall_angle_rad(table: Any) -> float:
+    """The cruise section's stall angle: the last angle before its C_l first falls (the
+    Sheldahl-Klimas NACA 0012 table: 9 deg, C_l 0.85 -> 0.13 at 10 deg)."""
+    drop = np.flatnonzero(np.diff(table.cl) < 0)
+    return float(table.alpha_rad[drop[0]]) if drop.size else float(table.alpha_rad[-1])
+
+
+def _cruise_lift_curve(ctx: Any, _nl: float) -> Columns:
+    # the cruise section's data off (Eqs. 33-36): C_l = (1 + k_L) c_l(alpha) (the lift-curve
+    # slope scaled; the whole curve, as the trim is past the table's stall), and the stall at
+    # alpha_s + d_alpha_s: past it, c_l and c_d are the table's at |alpha| - d_alpha_s (the lift
+    # break and the drag rise move together), so per unit d_alpha_s they change by minus the
+    # table's slope there. The delta at the break itself is left out: a flight crosses it in
+    # an instant. Both through the model's own wrench per unit C_l and C_d of each wing.
+    from ..section import load_table
+
+    cs = ctx.pred.cruise_section(ctx.x, ctx.u)
+    table = load_table()
+    a = np.abs(cs.alpha_rad)
+    sgn = np.sign(cs.alpha_rad)
+    h = math.radians(0.1)
+    cl = sgn * np.interp(a, table.alpha_rad, table.cl)
+    dcl = sgn * (np.interp(a + h, table.alpha_rad, table.cl) - np.interp(a - h, table.alpha_rad, table.cl)) / (2 * h)
+    dcd = (np.interp(a + h, table.alpha_rad, table.cd) - np.interp(a - h, table.alpha_rad, table.cd)) / (2 * h)
+    a_s = section_stall_angle_rad(table)
+    past = a > a_s
+    # across the break (C_l 0.85 -> 0.13 between 9 and 10 deg) the columns would follow the
+    # alpha of the state estimate, which in a fast transient is a few tenths of a degree off:
+    # there the candidate says nothing
+    sure = np.abs(a - (a_s + 0.5 * BREAK_WIDTH_RAD)) > BREAK_BAND_RAD
+    cols = _zero(ctx.n, 2)
+    for k in range(2):
+        cols[:, :, 0] += cs.lift[:, :, k] * (cl[:, k] * sure[:, k])[:, None]
+        cols[:, :, 1] -= (cs.lift[:, :, k] * dcl[:, k, None] + cs.drag[:, :, k] * dcd[:, k, None]) * \
+            (past[:, k] & sure[:, k])[:, None]
+    return None, cols
+
+
 # ----------------------------------------------------------------------------- bounds
 
 def _force_bounds(ctx: Any) -> tuple[float, ...]:
@@ -363,6 +407,16 @@ LIBRARY: tuple[Candidate, ...] = (
               "v_air = v - (w_x, w_y, 0) in every aerodynamic term (Eqs. 30-40)",
               "airspeed and sideslip offsets that turn with the heading", "wrench", ("w_x [m/s]", "w_y [m/s]"),
               (8.0, 8.0), _cruise_wind, regimes=("CRUISE",), needs=("thor",)),
+    Candidate("cruise_lift_curve", "cruise_section", "cruise wing section data off (lift-curve slope, stall angle)",
+              "C_l = (1 + k_L) c_l(alpha) (Eq. 36); past the stall c_l, c_d at |alpha| - d_alpha_s (the stall at "
+              "alpha_s + d_alpha_s, alpha_s = 9 deg in the NACA 0012 table); Eqs. 33-34, 39-40",
+              "lift and drag at the trim angle of attack off, turning with the wings", "wrench",
+              # the stall shift is fixed (sub-form k_L only): past the stall a translated section is,
+              # at the orbit's nearly constant trim (11.4-12.4 deg), an angle-of-attack offset, the
+              # signature of the mocap's roll/pitch misalignment; only the start transient separates
+              # them, where the model is least certain (docs/diagnosis.md)
+              ("k_L [-]", "d_alpha_s [rad]"), (0.5, math.radians(4.0)), _cruise_lift_curve, subforms=(1,),
+              regimes=("CRUISE",), needs=("thor",)),
 )
 
 #: THOR's model switches as candidates (kind ``switch``): name -> (family, label, formula, signature, params, bounds).

@@ -215,6 +215,55 @@ class ThorPredictor:
         g, _, k = name.partition(".")
         return float(getattr(getattr(self.p, g), k))
 
+    # -- the cruise wings' section data (Eqs. 30-40)
+    def cruise_section(self, x: np.ndarray, u: np.ndarray) -> "CruiseSection":
+        """Per cruise wing (port, starboard): its angle of attack (Eq. 31) and the body wrench
+        per unit change of its section C_l and C_d (Eqs. 33-34, 39-40, handover weight
+        included), at states ``x`` (N, 15) and commands ``u`` (N, 6).
+
+        From the model itself, not a second copy of Eqs. (30)-(40): C_l(alpha, delta) =
+        c_l(alpha) + cl_delta delta (Eq. 36), so d^2 W / (d cl_delta d delta_k) is wing k's
+        wrench per unit C_l, exactly (nothing else in the model depends on both), and likewise
+        cd_delta for C_d. Wing k's unit lift direction is cos(alpha) n + sin(alpha) c (normal,
+        chord), which gives its alpha. Zero where the transition model has no weight (hover),
+        and everywhere when the model under test has no flaps (then delta is not an input)."""
+        import casadi as ca
+
+        from ..model import NU, NX, _wing_axes, wrench
+        from ..symbolic import CASADI, substitute_parameters
+
+        if "cruise_section" not in self._fun:
+            ps, theta = substitute_parameters(self.p, ("section.cl_delta", "section.cd_delta"))
+            xs = ca.SX.sym("x", NX)
+            us = ca.SX.sym("u", NU)
+            wr = wrench([xs[i] for i in range(NX)], [us[i] for i in range(NU)], ps, self.opts, CASADI)
+            j = ca.jacobian(ca.vertcat(*wr.force_body, *wr.torque_body), theta)  # (6, 2)
+            per_wing = [ca.jacobian(j[:, i], us[2:4]) for i in range(2)]  # (6, 2) each: C_l, C_d by wing
+            f = ca.Function("cruise_section", [xs, us, theta], per_wing)
+            self._fun["cruise_section"] = f
+        n = x.shape[0]
+        f = self._fun["cruise_section"].map(n, "thread", 2)
+        th = np.tile(np.array([[self.p.section.cl_delta], [self.p.section.cd_delta]]), (1, n))
+        lift, drag = (np.array(m).T.reshape(n, 2, 6).transpose(0, 2, 1) for m in f(x.T, u.T, th))
+        alpha = np.zeros((n, 2))
+        sigma = float(self.p.geometry.spin_direction)
+        for k, side in enumerate((-1.0, 1.0)):
+            chord, normal = _wing_axes(x[:, 13 + k], side, sigma, np)
+            fl = lift[:, 0:3, k]
+            alpha[:, k] = np.arctan2(fl[:, 1] * chord[1] + fl[:, 2] * chord[2], fl[:, 1] * normal[1] + fl[:, 2] * normal[2])
+        return CruiseSection(alpha, lift, drag)
+
+
+@dataclass(frozen=True)
+class CruiseSection:
+    """The cruise wings' section sensitivity (:meth:`ThorPredictor.cruise_section`):
+    ``alpha_rad`` (N, 2) per wing (port, starboard; Eq. 31), ``lift`` and ``drag`` (N, 6, 2):
+    the body wrench [F, tau] per unit C_l and per unit C_d of each wing."""
+
+    alpha_rad: np.ndarray
+    lift: np.ndarray
+    drag: np.ndarray
+
 
 def heading_attitude(flight: Flight) -> np.ndarray:
     """A level attitude turning at the measured spin rate (for flights without attitude: the

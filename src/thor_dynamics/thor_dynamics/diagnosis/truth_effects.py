@@ -313,3 +313,81 @@ class ModelWind:
         u = np.array([float(command[k]) for k in self.names])
         d = np.array(self.f(x, u, self.w)).ravel()
         return d[:3], d[3:]
+
+
+class CruiseSectionMismatch:
+    """The cruise wings' section data off (Sec. 3.1): C_l = (1 + k_lift) c_l(alpha), and the stall
+    of the NACA 0012 table at alpha_s + d_alpha_s (the pre-stall line carried on for a later
+    stall; the post-stall C_l and C_d translated by d_alpha_s), both exactly, not linearised.
+    The lift and drag difference on each wing (Eqs. 30-35, 39-40, written out here from the
+    wing geometry and the motors' thrust, weighted by the handover) as an extra wrench."""
+
+    def __init__(self, p: VehicleParams, k_lift: float, d_alpha_stall_rad: float) -> None:
+        from ..section import load_table
+
+        self.p = p
+        self.k = k_lift
+        self.d = d_alpha_stall_rad
+        self.table = load_table()
+        cl = self.table.cl
+        i = int(np.flatnonzero(np.diff(cl) < 0)[0])  # the last angle before the lift falls
+        self.a_s = float(self.table.alpha_rad[i])
+        self.cl_s = float(cl[i])
+        self.slope_pre = float((cl[i] - cl[i - 1]) / (self.table.alpha_rad[i] - self.table.alpha_rad[i - 1]))
+        self.cd_s = float(self.table.cd[i])
+        self.cd_slope_pre = float((self.table.cd[i] - self.table.cd[i - 1])
+                                  / (self.table.alpha_rad[i] - self.table.alpha_rad[i - 1]))
+
+    def coefficients(self, alpha: float) -> tuple[float, float]:
+        """(C_l, C_d) of the mismatched section at ``alpha`` (rad)."""
+        a = abs(alpha)
+        t = self.table
+        if a <= self.a_s + self.d:
+            if a <= self.a_s:
+                cl, cd = float(np.interp(a, t.alpha_rad, t.cl)), float(np.interp(a, t.alpha_rad, t.cd))
+            else:
+                cl, cd = self.cl_s + self.slope_pre * (a - self.a_s), self.cd_s + self.cd_slope_pre * (a - self.a_s)
+        else:
+            b = min(max(a - self.d, 0.0), t.alpha_max)
+            cl, cd = float(np.interp(b, t.alpha_rad, t.cl)), float(np.interp(b, t.alpha_rad, t.cd))
+        return math.copysign(1.0, alpha) * (1.0 + self.k) * cl, cd
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        from ..model import handover_weight, motor_thrust
+
+        p = self.p
+        g = p.geometry
+        rho = p.environment.air_density_kg_m3
+        sigma = float(g.spin_direction)
+        area = g.wing_chord_m * (g.wing_tip_radius_m - g.wing_root_radius_m)
+        a_prop = math.pi * (0.5 * g.propeller_diameter_m) ** 2
+        r_ref = 0.5 * (g.wing_root_radius_m + g.wing_tip_radius_m)
+        vb = _body_from_world(np.array(state.quaternion), np.array(state.velocity))
+        w = np.array(state.angular_velocity)
+        f = np.zeros(3)
+        tq = np.zeros(3)
+        for k, (side, motor) in enumerate(((-1.0, "motor_port"), (1.0, "motor_starboard"))):
+            th = float(state.wing_angles[k])
+            tw = float(handover_weight(th, p))
+            if tw <= 0.0:
+                continue
+            chord = np.array([0.0, sigma * side * math.cos(th), math.sin(th)])
+            normal = np.array([0.0, -sigma * side * math.sin(th), math.cos(th)])
+            xm = side * g.motor_radius_m
+            v_axial = (vb[1] + w[2] * xm) * chord[1] + (vb[2] - w[1] * xm) * chord[2]
+            thrust = float(motor_thrust(float(command[motor]), v_axial, p, True))
+            xw = side * r_ref
+            rel = np.array([0.0, vb[1] + w[2] * xw, vb[2] - w[1] * xw])
+            uc, un = float(rel @ chord), float(rel @ normal)
+            v_sum = math.sqrt(uc * uc + 2.0 * thrust / (rho * a_prop))  # slipstream, Eq. (30)
+            alpha = math.atan2(-un, v_sum)  # Eq. (31)
+            speed = math.hypot(un, v_sum)  # Eq. (32)
+            cl1, cd1 = self.coefficients(alpha)
+            cl0, cd0 = self.table.coefficients(alpha)
+            qs = tw * 0.5 * rho * speed * speed * area
+            lift_dir = (v_sum * normal - un * chord) / speed
+            drag_dir = -(v_sum * chord + un * normal) / speed
+            df = qs * ((cl1 - float(cl0)) * lift_dir + (cd1 - float(cd0)) * drag_dir)
+            f += df
+            tq += np.array([0.0, -xw * df[2], xw * df[1]])
+        return f, tq
