@@ -540,6 +540,16 @@ def test_a_thrust_fade_is_scored_on_the_span_the_diagnosis_analysed():
     assert bb.drift_truth(res, 1e-3) == pytest.approx(-1e-3 * (18.99 - 1.51))
 
 
+def test_the_com_sweep_refuses_bad_input(capsys):
+    from thor_dynamics.diagnosis import com_sweep
+
+    assert com_sweep.main(["--seeds", "1,x"]) == 2
+    assert com_sweep.main(["--scenarios", "cruise_orbit"]) == 2
+    assert com_sweep.main(["--offset-mm", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert "--seeds" in err and "--scenarios" in err and "--offset-mm" in err and "Traceback" not in err
+
+
 def test_the_wind_sweep_refuses_bad_speeds(capsys):
     from thor_dynamics.diagnosis import wind_sweep
 
