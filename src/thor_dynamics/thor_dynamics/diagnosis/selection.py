@@ -610,7 +610,13 @@ class Selector:
         there); that keeps the naming honest, but the estimate it weights is pulled towards
         zero: a cruise wind came out at 35-52 % of its size. Once the model carries the
         effect, its residual is the noise, and the estimate under that noise model is the
-        one the flight-test literature's equation error method reports."""
+        one the flight-test literature's equation error method reports.
+
+        Its standard errors are not smaller than the recalibrated noise model's: the refitted
+        model's lower low-frequency level made them smaller than the values' actual error,
+        and the truth fell outside 2 sigma (tuning seeds, climb inflow 1 of 7 within,
+        was 7 of 7; cruise wind 4 of 7, was 6 of 7). The noise model is itself an estimate
+        and the two bracket it, so the larger error is reported."""
         f = final
         noise, w = self.noise, whiten_problem(pr, self.noise)
         for _ in range(iterations):
@@ -618,7 +624,9 @@ class Selector:
             noise = {c: ArNoise.fit(res[:, c], pr.mask, self.s.ar_order_max) for c in pr.channels}
             w = whiten_problem(pr, noise)
             f = solve(w, pr.names, fixed=fixed, prior=pr.prior)
-        return self.jackknife(f, w, pr, fixed, noise)
+        f = self.jackknife(f, w, pr, fixed, noise)
+        bse = np.where(np.isfinite(final.bse), np.fmax(f.bse, final.bse), f.bse)
+        return FitResult(f.names, f.params, bse, f.cov, f.chi2, f.n_rows, f.fixed, f.residual_rows, f.chi2_channel)
 
     def _wide_prior(self) -> list[tuple[int, float, float]]:
         pr = self.base
