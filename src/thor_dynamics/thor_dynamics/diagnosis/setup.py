@@ -63,11 +63,14 @@ class Setup:
         # within an 8 ms interval, the measured motion integrates it, and a point sample
         # aliases the fast part into a residual that a lag or a delay then "explains"
         self.u = self.grid_average(self.fine_command()[1])
-        # the model's wrench at the measured states (velocity as measured: exact in transients),
-        # its Jacobians (the columns) at the states with the velocity smoothed further (their
-        # noise would otherwise correlate with the residual's: errors in the variables)
+        # the model's Jacobians (the columns) at the states with the velocity smoothed further
+        # (their noise would otherwise correlate with the residual's: errors in the variables);
+        # its wrench there too in the hover, where the velocity is of the size of its own noise,
+        # and at the measured velocity in transition and cruise, where it is the airspeed and
+        # the smoothing would distort its transients (see model_inputs)
         self.x = predictor.states(model_inputs(flight), self.u)
-        self.x_measured = predictor.states(model_inputs(flight, smooth_velocity=False), self.u)
+        self.x_measured = self.x if regime == "HOVER" else predictor.states(
+            model_inputs(flight, smooth_velocity=False), self.u)
         self.rot = body_to_world(flight)
         self.rates = np.nan_to_num(flight.rates)
         self.rates_dot = np.nan_to_num(flight.rates_dot)
@@ -277,8 +280,14 @@ def model_inputs(flight: Flight, smooth_velocity: bool = True) -> Flight:
     omega_z also smoothed (0.25 s) 0.1-4 / 16-26 (the smoothing lags the spin-rate steps).
     So: the position smoothed by the force kernel (a slow signal), the velocity as above,
     the body rates raw. The smoothed velocity distorts fast transients (25 mm/s rms in the
-    first 2 s of a cruise that starts in one, enough to name a wind), so it serves the columns
-    (Jacobians) only; the model's wrench itself is evaluated at the measured velocity."""
+    first 2 s of a cruise that starts in one, enough to name a wind), so in transition and
+    cruise it serves the columns (Jacobians) only and the model's wrench is evaluated at the
+    measured velocity. In the hover the wrench is evaluated at the smoothed velocity too: the
+    climb velocity is of the size of its noise there, and that noise, the derivative of the
+    acceleration's own position noise, passes through the disc drag (-k_dd v_z |v_z|) and the
+    climb inflow into the wrench; on null lift tests of a perfect Spartan it made a vertical
+    force of -0.02 to -0.05 N (LR 2-16 against a bar of 15; seeds 102, 105, 109, 201), which
+    halves with the smoothed velocity (seeds 102, 105: LR 7.8 -> 2.1, 16.0 -> 5.8)."""
     import dataclasses
 
     from scipy.signal import savgol_coeffs
