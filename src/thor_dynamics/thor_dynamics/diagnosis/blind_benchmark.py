@@ -58,10 +58,12 @@ from ..distributed import RunError, add_engine_arguments, engine_options, run_ta
 TUNING_SEEDS = tuple(range(101, 113))
 #: Frozen held-out seeds: run once at the end, reported beside the tuning figure; the figures
 #: in docs/diagnosis.md are this estimator's on them. A set is spent once an estimator has been
-#: run on it: 9101-9112 were run once on an estimator that was not kept (its figures are in the
-#: commit that reverted it). A changed estimator needs a fresh set.
-HELDOUT_SEEDS = tuple(range(9001, 9013))
-SPENT_HELDOUT_SEEDS = tuple(range(9101, 9113))
+#: run on it: 9001-9012 measured the estimator before the consider-parameter gyro bias, the
+#: FGLS values and the smoothed hover velocity; 9101-9112 were run once on an estimator that
+#: was not kept (its figures are in the commit that reverted it). A changed estimator needs a
+#: fresh set.
+HELDOUT_SEEDS = tuple(range(9201, 9213))
+SPENT_HELDOUT_SEEDS = tuple(range(9001, 9013)) + tuple(range(9101, 9113))
 DURATION_S = 20.0
 #: Magnitudes in detection-limit units, log-uniform over this range.
 MAGNITUDE_RANGE = (1.0, 10.0)
