@@ -37,16 +37,18 @@ from thor_dynamics.model import initial_state, wrench
 from thor_dynamics.params import VehicleParams
 
 
-def _private_solve1() -> Any:
-    """numpy's private LAPACK gufunc behind np.linalg.solve (see lu_solve), or None where this
-    numpy has none (then lu_solve is the public call)."""
+def _private_gufunc(name: str = "solve1") -> Any:
+    """numpy's private LAPACK gufunc ``name`` behind np.linalg.solve (``solve1``, see lu_solve) or
+    np.linalg.lstsq (``lstsq``, see lstsq_solve), or None where this numpy has none (then those
+    are the public calls)."""
     try:
-        return importlib.import_module("numpy.linalg._umath_linalg").solve1
+        return getattr(importlib.import_module("numpy.linalg._umath_linalg"), name)
     except (ImportError, AttributeError):
         return None
 
 
-_solve1 = _private_solve1()
+_solve1 = _private_gufunc("solve1")
+_lstsq = _private_gufunc("lstsq")
 
 # ---------------------------------------------------------------- quaternions (w, x, y, z)
 
@@ -167,15 +169,19 @@ class AttitudeController:
         self.status = AttitudeStatus()
 
     def update(self, q: Any, q_sp: Any, dt_s: float, yaw_rate_ff: float = 0.0) -> np.ndarray:
+        return np.array(self.update_floats(_floats(q), _floats(q_sp), dt_s, yaw_rate_ff))
+
+    def update_floats(self, qa: tuple[float, ...], qb: tuple[float, ...], dt_s: float,
+                      yaw_rate_ff: float = 0.0) -> tuple[float, float, float]:
+        """:meth:`update` on tuples of floats, the rate setpoint as a tuple (the per-tick core)."""
         st, g = self.status, self.gains
-        qa, qb = _floats(q), _floats(q_sp)
         # (a0 a0 + a1 a1 + ...: the sum in the order sum() took it)
         na = math.sqrt(qa[0] * qa[0] + qa[1] * qa[1] + qa[2] * qa[2] + qa[3] * qa[3]) if len(qa) == 4 else 0.0
         nb = math.sqrt(qb[0] * qb[0] + qb[1] * qb[1] + qb[2] * qb[2] + qb[3] * qb[3]) if len(qb) == 4 else 0.0
         if not (math.isfinite(na) and math.isfinite(nb) and math.isfinite(yaw_rate_ff) and na > 0 and nb > 0):
             st.invalid_input = True
             st.invalid_count += 1
-            return np.array(st.rate_sp)
+            return st.rate_sp
         st.invalid_input = False
         qa = (qa[0] / na, qa[1] / na, qa[2] / na, qa[3] / na)
         qd = (qb[0] / nb, qb[1] / nb, qb[2] / nb, qb[3] / nb)
@@ -194,15 +200,15 @@ class AttitudeController:
         sgn = -2.0 if qe[0] < 0 else 2.0
         err = (sgn * qe[1], sgn * qe[2], sgn * qe[3])
         kp, lim = g.kp, g.max_rate_rad_s
-        rate = [kp[0] * err[0], kp[1] * err[1], kp[2] * err[2]]
+        r0, r1, r2 = kp[0] * err[0], kp[1] * err[1], kp[2] * err[2]
         # yaw-rate feed-forward about the world Z axis, expressed in the body frame
         if yaw_rate_ff != 0.0:
             zb = _qrot((qa[0], -qa[1], -qa[2], -qa[3]), (0.0, 0.0, 1.0))
-            rate = [rate[i] + zb[i] * yaw_rate_ff for i in range(3)]
-        r = (min(max(rate[0], -lim[0]), lim[0]), min(max(rate[1], -lim[1]), lim[1]), min(max(rate[2], -lim[2]), lim[2]))
+            r0, r1, r2 = r0 + zb[0] * yaw_rate_ff, r1 + zb[1] * yaw_rate_ff, r2 + zb[2] * yaw_rate_ff
+        r = (min(max(r0, -lim[0]), lim[0]), min(max(r1, -lim[1]), lim[1]), min(max(r2, -lim[2]), lim[2]))
         st.rate_sp = r
         st.error = err
-        return np.array(r)
+        return r
 
 
 # ---------------------------------------------------------------- body rates
@@ -254,15 +260,24 @@ class RateController:
 
     def update(self, rate: Any, rate_sp: Any, dt_s: float,
                saturated_pos: Any = (False, False, False), saturated_neg: Any = (False, False, False)) -> np.ndarray:
-        g, st = self.gains, self.status
         w = _floats(rate)
         sp = _floats(rate_sp)
         if len(w) != 3 or len(sp) != 3:
             raise ValueError(f"rate and rate_sp must have 3 values, got {len(w)} and {len(sp)}")
-        if not all(map(math.isfinite, w + sp)):
+        return np.array(self.update_floats(w, sp, dt_s, saturated_pos, saturated_neg))
+
+    def update_floats(self, w: tuple[float, ...], sp: tuple[float, ...], dt_s: float,
+                      saturated_pos: Any = (False, False, False),
+                      saturated_neg: Any = (False, False, False)) -> tuple[float, float, float]:
+        """:meth:`update` on two 3-tuples of floats, the demand as a tuple (the per-tick core)."""
+        g, st = self.gains, self.status
+        w0, w1, w2 = w
+        s0, s1, s2 = sp
+        if not (math.isfinite(w0) and math.isfinite(w1) and math.isfinite(w2)
+                and math.isfinite(s0) and math.isfinite(s1) and math.isfinite(s2)):
             st.invalid_input = True
             st.invalid_count += 1
-            return np.array(st.output)
+            return st.output
         st.invalid_input = False
         if not math.isfinite(dt_s) or dt_s < g.dt_min_s or dt_s > g.dt_max_s:
             st.dt_clamped_count += 1
@@ -270,24 +285,34 @@ class RateController:
         last = self._last_rate
         self._last_rate = w
         integ = self._i
-        out = [0.0, 0.0, 0.0]
-        e = [0.0, 0.0, 0.0]
-        if self._per_axis is None or self._per_axis[0] is not g:
-            self._per_axis = (g, tuple(zip(g.kp, g.ki, g.kd, g.ff, [lim / ki if ki > 0 else 0.0
-                                                                    for lim, ki in zip(g.integral_limit, g.ki)])))
-        for i, (kp, ki, kd, ff, lim) in enumerate(self._per_axis[1]):
-            ei = sp[i] - w[i]
-            e[i] = ei
-            di = ei * dt_s
-            if (di > 0 and saturated_pos[i]) or (di < 0 and saturated_neg[i]):
-                di = 0.0
-            integ[i] = min(max(integ[i] + di, -lim), lim)
-            acc = 0.0 if last is None else (w[i] - last[i]) / dt_s
-            out[i] = kp * ei + ki * integ[i] - kd * acc + ff * sp[i]
-        st.output = (out[0], out[1], out[2])
-        st.integral = (integ[0], integ[1], integ[2])
-        st.error = (e[0], e[1], e[2])
-        return np.array(out)
+        per = self._per_axis
+        if per is None or per[0] is not g:
+            per = self._per_axis = (g, tuple(zip(g.kp, g.ki, g.kd, g.ff, [lim / ki if ki > 0 else 0.0
+                                                                          for lim, ki in zip(g.integral_limit, g.ki)])))
+        (kp0, ki0, kd0, ff0, lim0), (kp1, ki1, kd1, ff1, lim1), (kp2, ki2, kd2, ff2, lim2) = per[1]
+        # per axis: e = sp - w; the integral moves by e dt unless the allocation is saturated
+        # that way, and is clamped; out = kp e + ki integral - kd (w - w_last) / dt + ff sp
+        e0, e1, e2 = s0 - w0, s1 - w1, s2 - w2
+        d0, d1, d2 = e0 * dt_s, e1 * dt_s, e2 * dt_s
+        if (d0 > 0 and saturated_pos[0]) or (d0 < 0 and saturated_neg[0]):
+            d0 = 0.0
+        if (d1 > 0 and saturated_pos[1]) or (d1 < 0 and saturated_neg[1]):
+            d1 = 0.0
+        if (d2 > 0 and saturated_pos[2]) or (d2 < 0 and saturated_neg[2]):
+            d2 = 0.0
+        i0 = integ[0] = min(max(integ[0] + d0, -lim0), lim0)
+        i1 = integ[1] = min(max(integ[1] + d1, -lim1), lim1)
+        i2 = integ[2] = min(max(integ[2] + d2, -lim2), lim2)
+        if last is None:
+            a0 = a1 = a2 = 0.0
+        else:
+            a0, a1, a2 = (w0 - last[0]) / dt_s, (w1 - last[1]) / dt_s, (w2 - last[2]) / dt_s
+        out = (kp0 * e0 + ki0 * i0 - kd0 * a0 + ff0 * s0, kp1 * e1 + ki1 * i1 - kd1 * a1 + ff1 * s1,
+               kp2 * e2 + ki2 * i2 - kd2 * a2 + ff2 * s2)
+        st.output = out
+        st.integral = (i0, i1, i2)
+        st.error = (e0, e1, e2)
+        return out
 
 
 # ---------------------------------------------------------------- allocation
@@ -396,9 +421,22 @@ def lu_solve(b: np.ndarray, target: np.ndarray) -> np.ndarray:
     "invalid value" RuntimeWarning); then ``np.linalg.solve`` itself runs, and raises
     ``LinAlgError`` as before. The allocators call it on certified full-rank cells only."""
     x = None if _solve1 is None else _solve1(b, target, signature="dd->d")
-    if x is None or not np.isfinite(x).all():
+    if x is None or not all(map(math.isfinite, x.ravel().tolist())):  # (np.isfinite(x).all(): 2.5x the time)
         return np.linalg.solve(b, target[..., None])[..., 0] if target.ndim > 1 else np.linalg.solve(b, target)
     return x
+
+
+def lstsq_solve(a: np.ndarray, rhs: np.ndarray, rcond: float) -> list[float]:
+    """``np.linalg.lstsq(a, rhs, rcond=rcond)[0].tolist()`` for float64 (m, n) and (m,), m >= 1:
+    the LAPACK gufunc it calls (``_umath_linalg.lstsq``, dgelsd) without its checks, error state
+    and output copies (~40 % of the call). Where dgelsd fails (numpy's "invalid value"
+    RuntimeWarning, non-finite values) ``np.linalg.lstsq`` itself runs, and raises
+    ``LinAlgError`` as before."""
+    if _lstsq is not None:
+        x = _lstsq(a, rhs[:, None], rcond, signature="ddd->ddid")[0][:, 0].tolist()
+        if all(map(math.isfinite, x)):
+            return x
+    return np.linalg.lstsq(a, rhs, rcond=rcond)[0].tolist()
 
 
 def blend_cell(stack: np.ndarray, ti: int, tf: float, oi: int, of: float) -> np.ndarray:
@@ -549,7 +587,6 @@ class ControlAllocator:
         ``target`` (= d - c0) and ``first`` (its LU solution, certified cells only) when the
         caller has them already (:class:`~thor_control.ft_b.SpeedScheduledAllocation` solves
         its speeds in one call)."""
-        st = self.status
         lo, hi, sw = self._lo, self._hi, self._sw
         if target is None:
             target = np.array(d) - c0
@@ -568,11 +605,11 @@ class ControlAllocator:
             else:
                 idx = [i for i in range(4) if free[i]]
                 if len(idx) == 4:
-                    sol = np.linalg.lstsq(sw[:, None] * b, sw * target, rcond=1e-6)[0].tolist()
+                    sol = lstsq_solve(sw[:, None] * b, sw * target, 1e-6)
                 else:
                     fixed = [i for i in range(4) if not free[i]]
                     rhs = target - b[:, fixed] @ np.array([u[i] for i in fixed])
-                    sol = np.linalg.lstsq(sw[:, None] * b[:, idx], sw * rhs, rcond=1e-6)[0].tolist()
+                    sol = lstsq_solve(sw[:, None] * b[:, idx], sw * rhs, 1e-6)
             over = []
             for i, v in zip(idx, sol):
                 if v < lo[i]:
@@ -590,7 +627,12 @@ class ControlAllocator:
                 break
         if u_a is None:
             u_a = np.array(u)
-        achieved = (c0 + b @ u_a).tolist()
+        self._set_status(d, u, (c0 + b @ u_a).tolist())
+        return u_a
+
+    def _set_status(self, d: tuple[float, ...], u: list[float], achieved: list[float]) -> None:
+        """The command, the wrench it achieves (c0 + B u) and the saturation flags of it."""
+        st = self.status
         st.command = (u[0], u[1], u[2], u[3])
         st.achieved = a = (achieved[0], achieved[1], achieved[2], achieved[3])
         # m = d - achieved against tol = 1e-6 + 1e-3 |d|, per axis
@@ -599,7 +641,6 @@ class ControlAllocator:
                           1e-6 + 1e-3 * abs(d[3]))
         st.saturated_pos = (m0 > t0, m1 > t1, m2 > t2, m3 > t3)
         st.saturated_neg = (m0 < -t0, m1 < -t1, m2 < -t2, m3 < -t3)
-        return u_a
 
 
 # ---------------------------------------------------------------- the FT-a controller

@@ -136,6 +136,14 @@ class SpeedScheduledAllocation:
         self._thr_list = [float(v) for v in thr]
         # (speed, throttle, theta, omega, 20): every table's c0 | B, for one blend of a speed pair
         self._stack = np.array([[t._stack_c0b for t in row] for row in self.tables])  # type: ignore[attr-defined]
+        # (speed pair k, throttle, theta, omega, 2, 20): speeds k and k + 1 side by side, so that
+        # the blend of a pair runs on contiguous blocks (~30 % less time, the same products and sums)
+        self._pairs = (np.ascontiguousarray(np.stack([self._stack[k:k + 2] for k in range(len(speeds) - 1)])
+                                            .transpose(0, 2, 3, 4, 1, 5)) if len(speeds) > 1 else None)
+        t00 = self.tables[0][0]
+        self._theta_list: list[float] = t00._theta_list  # type: ignore[attr-defined]
+        self._omega_list: list[float] = t00._omega_list  # type: ignore[attr-defined]
+        self._signed: bool = t00._signed  # type: ignore[attr-defined]
         # the throttle-blended cells too, at construction (the tables' own cells are done)
         for alloc, row in zip(self.allocators, self.tables):
             t0 = row[0]
@@ -168,24 +176,31 @@ class SpeedScheduledAllocation:
         k = min(max(bisect_left(thr, v) - 1, 0), len(thr) - 2)
         return k, (v - thr[k]) / (thr[k + 1] - thr[k])
 
-    def _blend(self, idx: list[int], wing_angle_rad: float, omega_z_rad_s: float) -> tuple[np.ndarray, tuple[int, ...]]:
-        """The rows c0 | B (n, 20) of the speeds ``idx`` (consecutive) and their cell's key.
+    def _blend(self, k: int, n: int, wing_angle_rad: float, omega_z_rad_s: float) -> tuple[np.ndarray, tuple[int, ...]]:
+        """The rows c0 | B (n, 20) of the speeds k .. k + n - 1 (n = 1 or 2) and their cell's key.
 
         Per element the same products and sums as a throttle blend of the four corners
         followed by the bilinear one, (1 - a) x_k + a x_k+1, then lo = x_00 (1 - of) +
         x_01 of, hi likewise, lo (1 - tf) + hi tf, done on stacked axes (9 numpy operations
         instead of 18)."""
-        ti, tf, oi, of = self.tables[0][0].cell(wing_angle_rad, omega_z_rad_s)
+        # the cell as EffectivenessTable.cell (_bracket_list on both axes), inline
+        th, om = self._theta_list, self._omega_list
+        v = min(max(wing_angle_rad, th[0]), th[-1])
+        ti = min(max(bisect_left(th, v) - 1, 0), len(th) - 2)
+        tf = (v - th[ti]) / (th[ti + 1] - th[ti])
+        v = min(max(omega_z_rad_s if self._signed else abs(omega_z_rad_s), om[0]), om[-1])
+        oi = min(max(bisect_left(om, v) - 1, 0), len(om) - 2)
+        of = (v - om[oi]) / (om[oi + 1] - om[oi])
+        x = self._pairs[k] if n == 2 else self._stack[k, :, :, :, None, :]  # type: ignore[index]  # (throttle, theta, omega, n, 20)
         if len(self._thr_list) == 1:
             key: tuple[int, ...] = (ti, oi)
-            sub = self._stack[idx[0]:idx[-1] + 1, 0, ti:ti + 2, oi:oi + 2]  # (n, 2, 2, 20)
+            sub = x[0, ti:ti + 2, oi:oi + 2]  # (2, 2, n, 20)
         else:
-            k, a = self._throttle_bracket(self.last_throttle)
-            key = (k, ti, oi)
-            x = self._stack[idx[0]:idx[-1] + 1, k:k + 2, ti:ti + 2, oi:oi + 2]  # (n, 2, 2, 2, 20)
-            sub = (1.0 - a) * x[:, 0] + a * x[:, 1]
-        lh = sub[:, :, 0] * (1 - of) + sub[:, :, 1] * of  # (n, 2, 20): lo, hi
-        return lh[:, 0] * (1 - tf) + lh[:, 1] * tf, key
+            kt, a = self._throttle_bracket(self.last_throttle)
+            key = (kt, ti, oi)
+            sub = (1.0 - a) * x[kt, ti:ti + 2, oi:oi + 2] + a * x[kt + 1, ti:ti + 2, oi:oi + 2]
+        lh = sub[:, 0] * (1 - of) + sub[:, 1] * of  # (2, n, 20): lo, hi
+        return lh[0] * (1 - tf) + lh[1] * tf, key
 
     def update(self, demand: np.ndarray, wing_angle_rad: float, omega_z_rad_s: float, airspeed_m_s: float,
                throttle: float | None = None) -> np.ndarray:
@@ -194,16 +209,22 @@ class SpeedScheduledAllocation:
         ``throttle``: the throttle the flaps' slipstream comes from (the caller's last command);
         None: the mean throttle of this allocation's last command.
         """
+        return np.array(self.update_floats(demand, wing_angle_rad, omega_z_rad_s, airspeed_m_s, throttle))
+
+    def update_floats(self, demand: Any, wing_angle_rad: float, omega_z_rad_s: float, airspeed_m_s: float,
+                      throttle: float | None = None) -> tuple[float, float, float, float]:
+        """:meth:`update`, the commands as a tuple (the per-tick core)."""
         if throttle is not None and math.isfinite(throttle):
             self.last_throttle = float(throttle)
         speeds = self._speed_list
         v = min(max(airspeed_m_s, speeds[0]), speeds[-1]) if math.isfinite(airspeed_m_s) else speeds[0]
+        pairs: tuple[tuple[int, float], ...]
         if len(speeds) == 1:
-            pairs = [(0, 1.0)]
+            k, pairs = 0, ((0, 1.0),)
         else:
             k = min(max(bisect_left(speeds, v) - 1, 0), len(speeds) - 2)
             a = (v - speeds[k]) / (speeds[k + 1] - speeds[k])
-            pairs = [(k, 1.0 - a), (k + 1, a)]
+            pairs = ((k, 1.0 - a), (k + 1, a))
         d = tuple(demand.tolist()) if isinstance(demand, np.ndarray) else tuple(map(float, demand))
         finite = (len(d) == 4 and all(map(math.isfinite, d)) and math.isfinite(wing_angle_rad)
                   and math.isfinite(omega_z_rad_s))
@@ -211,20 +232,36 @@ class SpeedScheduledAllocation:
         p0 = p1 = p2 = p3 = n0 = n1 = n2 = n3 = False
         if finite:
             # both speeds' c0 | B in one blend, their first LU passes in one gufunc call
-            idx = [i for i, _ in pairs]
-            rows, key = self._blend(idx, wing_angle_rad, omega_z_rad_s)
-            n = len(idx)
+            n = len(pairs)
+            rows, key = self._blend(k, n, wing_angle_rad, omega_z_rad_s)
             c0s = rows[:, :4]
             bs = rows[:, 4:].reshape(n, 4, 4)
             targets = np.array(d) - c0s
-            allocs = [self.allocators[i] for i in idx]
+            allocs = self.allocators[k:k + n]
             certs = [a_._certified[key] for a_ in allocs]
-            firsts: Any = lu_solve(bs, targets) if all(certs) else (None,) * n
+            firsts: Any = (None,) * n
+            inside = [False] * n
+            if all(certs):
+                firsts = lu_solve(bs, targets)
+                sols = firsts.tolist()
+                for j, (a_, (s0, s1, s2, s3)) in enumerate(zip(allocs, sols)):
+                    lo, hi = a_._lo, a_._hi
+                    inside[j] = lo[0] <= s0 <= hi[0] and lo[1] <= s1 <= hi[1] and lo[2] <= s2 <= hi[2] and lo[3] <= s3 <= hi[3]
+                # a first pass inside the limits is where ControlAllocator._solve stops; the wrenches
+                # of those in one batched matmul (the same gemv per speed)
+                achieved = (c0s + (bs @ firsts[:, :, None])[:, :, 0]).tolist()
+                for j in range(n):
+                    if inside[j]:
+                        allocs[j].status.invalid_input = False
+                        allocs[j]._set_status(d, sols[j], achieved[j])
         for j, (i, wgt) in enumerate(pairs):
             if finite:
                 alloc = allocs[j]
-                alloc.status.invalid_input = False
-                ui = alloc._solve(d, c0s[j], bs[j], certs[j], targets[j], firsts[j]).tolist()
+                if inside[j]:
+                    ui = sols[j]
+                else:
+                    alloc.status.invalid_input = False
+                    ui = alloc._solve(d, c0s[j], bs[j], certs[j], targets[j], firsts[j]).tolist()
             else:  # bad input: the allocator's own checks (its last command, counted)
                 alloc = self.allocators[i]
                 ui = alloc.update(demand, wing_angle_rad, omega_z_rad_s).tolist()
@@ -239,8 +276,7 @@ class SpeedScheduledAllocation:
         self.saturated_neg = (n0, n1, n2, n3)  # type: ignore[assignment]
         if math.isfinite(u0) and math.isfinite(u1):
             self.last_throttle = 0.5 * (u0 + u1)
-        u = [u0, u1, u2, u3]
-        return np.array(u)
+        return (u0, u1, u2, u3)
 
 
 class FtBRateFollower:
@@ -328,13 +364,18 @@ class FtBRateFollower:
         pose = sensors.pose
         if pose is None or pose.stamp_ns == self._pose_ns:
             return
-        pos = np.asarray(pose.position_m, dtype=float)
+        p0, p1, p2 = pose.position_m
+        x, y, z = float(p0), float(p1), float(p2)
         if self._pos is not None and self._pose_ns is not None:
             dtp = (pose.stamp_ns - self._pose_ns) * 1e-9
             if dtp > 0:
                 a = dtp / (self.config.velocity_filter_s + dtp)
-                self._vel = self._vel + a * ((pos - self._pos) / dtp - self._vel)
-        self._pos, self._pose_ns = pos, pose.stamp_ns
+                # v + a ((pos - pos_last) / dtp - v) on floats: the (3,) array expression's
+                # products and sums at a third of its time
+                (ox, oy, oz), (vx, vy, vz) = self._pos.tolist(), self._vel.tolist()
+                self._vel = np.array([vx + a * ((x - ox) / dtp - vx), vy + a * ((y - oy) / dtp - vy),
+                                      vz + a * ((z - oz) / dtp - vz)])
+        self._pos, self._pose_ns = np.array([x, y, z]), pose.stamp_ns
         self._q = np.asarray(pose.quaternion_wxyz, dtype=float)
 
     def update(self, t: float, sensors: Any, q_ref: Any, rate_ff: Any, dt_s: float,
