@@ -20,6 +20,7 @@ into an orbit of ``orbit_radius_m``.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -179,23 +180,58 @@ def body_alpha_at_local(p: VehicleParams, local_alpha_rad: float, airspeed_m_s: 
     per motor, tan(local) = V sin a / v_sum, so sin^2 a = k^2 (V^2 + c) / (V^2 (1 + k^2)),
     k = tan(local), c = thrust / (rho A_prop). The slipstream makes it grow with the thrust.
     """
-    a_prop = math.pi * (0.5 * p.geometry.propeller_diameter_m) ** 2
-    c = max(thrust_n, 0.0) / (p.environment.air_density_kg_m3 * a_prop)
-    v2 = max(airspeed_m_s, 0.5) ** 2
-    k = math.tan(local_alpha_rad)
-    return math.asin(min(1.0, math.sqrt(k * k * (v2 + c) / (v2 * (1.0 + k * k)))))
+    return _body_alpha(p.environment.air_density_kg_m3, _prop_area_m2(p), local_alpha_rad, airspeed_m_s, thrust_n)
 
 
 def thrust_at_local(p: VehicleParams, local_alpha_rad: float, airspeed_m_s: float, body_alpha_rad: float) -> float:
     """Total thrust (N) whose slipstream puts the wings' local angle at ``local_alpha`` for the
     body angle ``body_alpha`` (the inverse of :func:`body_alpha_at_local`): more thrust than
     this at that angle re-attaches the flow. 0 when the angle is below it even without thrust."""
-    a_prop = math.pi * (0.5 * p.geometry.propeller_diameter_m) ** 2
+    return _thrust_at(p.environment.air_density_kg_m3, _prop_area_m2(p), local_alpha_rad, airspeed_m_s, body_alpha_rad)
+
+
+def _prop_area_m2(p: VehicleParams) -> float:
+    return math.pi * (0.5 * p.geometry.propeller_diameter_m) ** 2
+
+
+# (the two on the air density and the disc area: the cruise law's tick takes them once)
+def _body_alpha(rho: float, a_prop: float, local_alpha_rad: float, airspeed_m_s: float, thrust_n: float) -> float:
+    c = max(thrust_n, 0.0) / (rho * a_prop)
+    v2 = max(airspeed_m_s, 0.5) ** 2
+    k = math.tan(local_alpha_rad)
+    return math.asin(min(1.0, math.sqrt(k * k * (v2 + c) / (v2 * (1.0 + k * k)))))
+
+
+def _thrust_at(rho: float, a_prop: float, local_alpha_rad: float, airspeed_m_s: float, body_alpha_rad: float) -> float:
     v2 = max(airspeed_m_s, 0.5) ** 2
     k = math.tan(local_alpha_rad)
     s2 = math.sin(max(body_alpha_rad, 0.0)) ** 2
     c = v2 * (1.0 + k * k) * s2 / (k * k) - v2
-    return max(c, 0.0) * p.environment.air_density_kg_m3 * a_prop
+    return max(c, 0.0) * rho * a_prop
+
+
+def interp(x: float, xp: Any, fp: Any) -> float:
+    """``float(np.interp(x, xp, fp))`` for a float ``x`` and increasing sequences of floats (2 or
+    more), by numpy's own steps (``arr_interp``: the last xp[j] <= x, fp[j] on a grid point,
+    else slope (x - xp[j]) + fp[j], the other end if that is NaN), without its array
+    conversions (~3 us a call)."""
+    n = len(xp)
+    if n < 2 or x != x:
+        return float(np.interp(x, xp, fp))
+    if x > xp[n - 1]:
+        return float(fp[n - 1])
+    if x < xp[0]:
+        return float(fp[0])
+    j = bisect_right(xp, x) - 1
+    if j == n - 1 or xp[j] == x:
+        return float(fp[j])
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    r = slope * (x - xp[j]) + fp[j]
+    if r != r:
+        r = slope * (x - xp[j + 1]) + fp[j + 1]
+        if r != r and fp[j] == fp[j + 1]:
+            r = fp[j]
+    return float(r)
 
 
 def post_stall_trim(p: VehicleParams, airspeeds_m_s: Any = (6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0)
@@ -294,16 +330,17 @@ class CruiseController:
                               if scheduled_allocation is None else scheduled_allocation)
         self.status = CruiseStatus()
         self._pose_ns: int | None = None
-        self._q: np.ndarray | None = None
-        self._pos: np.ndarray | None = None
-        self._vel = np.zeros(3)
+        # the estimates on floats (the per-tick filter: the same products and sums as on (3,) arrays)
+        self._q: tuple[float, ...] | None = None
+        self._pos: tuple[float, float, float] | None = None
+        self._vel = (0.0, 0.0, 0.0)
         self._i_alt = 0.0
         self._i_speed = 0.0
         self._v_sp: float | None = None
         self._wing = wing
         self._inertia = np.array(p.rigid_body.inertia_kg_m2, float).tolist()
         self._thrust_prev = p.rigid_body.mass_kg * p.environment.gravity_m_s2 * math.sin(self.config.pitch_trim_rad)
-        self._schedule: Any = None
+        self._rho, self._a_prop = p.environment.air_density_kg_m3, _prop_area_m2(p)
 
     def prime(self, position_m: Any, velocity_world_m_s: Any, pose_stamp_ns: int, quaternion_wxyz: Any) -> None:
         """Start from another controller's estimates (the FT-b -> cruise hand-over).
@@ -319,42 +356,52 @@ class CruiseController:
         q = np.asarray(quaternion_wxyz, float).reshape(4)
         if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)) and np.all(np.isfinite(q))):
             raise ValueError("prime: position, velocity and quaternion must be finite")
-        self._pos, self._vel, self._q, self._pose_ns = pos, vel, q, int(pose_stamp_ns)
+        px, py, pz = pos.tolist()
+        vx, vy, vz = vel.tolist()
+        self._pos, self._vel, self._q, self._pose_ns = (px, py, pz), (vx, vy, vz), tuple(q.tolist()), int(pose_stamp_ns)
 
     def update(self, t: float, sensors: Any, dt_s: float) -> np.ndarray:
         c, st, p = self.config, self.status, self.p
         dt = min(max(dt_s, 1e-4), 0.05) if math.isfinite(dt_s) else 0.004
         imu, pose = sensors.imu, sensors.pose
-        gyro = (0.0, 0.0, 0.0) if imu is None else tuple(float(v) for v in imu.gyro_rad_s)
+        if imu is None:
+            gyro: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        else:
+            g0, g1, g2 = imu.gyro_rad_s
+            gyro = (float(g0), float(g1), float(g2))
         if pose is not None and pose.stamp_ns != self._pose_ns:
-            pos = np.asarray(pose.position_m, float)
+            p0, p1, p2 = pose.position_m
+            pos = (float(p0), float(p1), float(p2))
             if self._pos is not None and self._pose_ns is not None:
                 dtp = (pose.stamp_ns - self._pose_ns) * 1e-9
                 if dtp > 0:
                     a = dtp / (0.08 + dtp)
-                    self._vel = self._vel + a * ((pos - self._pos) / dtp - self._vel)
+                    (ox, oy, oz), (wx, wy, wz) = self._pos, self._vel
+                    self._vel = (wx + a * ((pos[0] - ox) / dtp - wx), wy + a * ((pos[1] - oy) / dtp - wy),
+                                 wz + a * ((pos[2] - oz) / dtp - wz))
             self._pos, self._pose_ns = pos, pose.stamp_ns
-            self._q = np.asarray(pose.quaternion_wxyz, float)
+            self._q = tuple(map(float, pose.quaternion_wxyz))
         if self._q is None or self._pos is None or self._pose_ns is None:
             return np.array([0.5, 0.5, 0.0, 0.0, self._wing, self._wing])
-        q0 = tuple(self._q.tolist())
+        q0 = self._q
         qi = _qintegrate(q0, gyro[0], gyro[1], gyro[2], max(0.0, t - self._pose_ns * 1e-9))
         q = q0 if qi is None else qi
-        vx, vy, vz = self._vel.tolist()
+        vx, vy, vz = self._vel
+        px, py, pz = self._pos
         speed = math.sqrt(vx * vx + vy * vy + vz * vz)
         course = math.atan2(vy, vx) if math.hypot(vx, vy) > 1.0 else c.course_sp_rad
         # course / orbit -> bank
         ff = 0.0
         chi_sp = c.course_sp_rad
         if c.orbit_center_m is not None:
-            rx, ry = float(self._pos[0]) - c.orbit_center_m[0], float(self._pos[1]) - c.orbit_center_m[1]
+            rx, ry = px - c.orbit_center_m[0], py - c.orbit_center_m[1]
             chi_sp = math.atan2(ry, rx) + math.pi / 2 + math.atan(c.orbit_gain_per_m * (math.hypot(rx, ry) - c.orbit_radius_m))
             ff = -math.atan(speed * speed / (p.environment.gravity_m_s2 * c.orbit_radius_m))  # counter-clockwise: bank left
         g = p.environment.gravity_m_s2
         bank = -c.k_course * max(speed, 1.0) / g * wrap_angle(chi_sp - course) + ff
         bank = min(max(bank, -c.max_bank_rad), c.max_bank_rad)
         # altitude -> pitch (PI, climb-rate damping)
-        e_h = c.altitude_sp_m - float(self._pos[2])
+        e_h = c.altitude_sp_m - pz
         v_sp = c.airspeed_sp_m_s
         if c.airspeed_ramp_m_s2 is not None:
             # the setpoint starts at the speed flown (if faster, or always with the ramp from below)
@@ -367,26 +414,24 @@ class CruiseController:
         # in a bank the wings' lift tilts away from the vertical: more pitch by 1/cos(bank) - 1
         trim = c.pitch_trim_rad
         trim_thrust = None
-        if c.trim_schedule is not None:
-            if self._schedule is None or self._schedule[0] is not c.trim_schedule:
-                self._schedule = (c.trim_schedule, *(np.asarray(v, dtype=float) for v in c.trim_schedule))
-            _, sched_v, sched_a, sched_t = self._schedule
-            trim = float(np.interp(speed, sched_v, sched_a))
-            trim_thrust = float(np.interp(speed, sched_v, sched_t))
+        sched = c.trim_schedule
+        if sched is not None:
+            trim = interp(speed, sched[0], sched[1])
+            trim_thrust = interp(speed, sched[0], sched[2])
         if c.speed_scaled_trim:
             trim *= min(max((c.airspeed_sp_m_s / max(speed, 1e-3)) ** 2, 0.5), 2.0)
         bank_comp = trim * (1.0 / math.cos(bank) - 1.0)
         pitch_raw = trim + bank_comp + c.k_overspeed_pitch_rad_s_per_m * max(0.0, speed - v_sp) + c.k_alt_rad_per_m * e_h + c.ki_alt_rad_per_m_s * self._i_alt - c.k_climb_rad_s_per_m * vz
         lo_pitch = c.min_pitch_rad
-        floor_active = (c.stall_floor_margin_rad is not None and c.trim_schedule is not None
-                        and speed >= c.trim_schedule[0][0])
+        margin = c.stall_floor_margin_rad
+        floor_active = margin is not None and sched is not None and speed >= sched[0][0]
         gamma = 0.0
         if floor_active:
-            assert c.stall_floor_margin_rad is not None
+            assert margin is not None
             # past the stall, always: the flight-path angle plus the stall angle of the
             # slipstreamed wing (Eqs. 30-31) at the thrust demanded last, plus a margin
             gamma = math.atan2(vz, max(math.hypot(vx, vy), 1e-3))
-            stall = body_alpha_at_local(p, SECTION_STALL_RAD + c.stall_floor_margin_rad, speed, self._thrust_prev)
+            stall = _body_alpha(self._rho, self._a_prop, SECTION_STALL_RAD + margin, speed, self._thrust_prev)
             lo_pitch = max(lo_pitch, gamma + stall)
             st.stall_floor_rad = lo_pitch
         pitch = min(max(pitch_raw, lo_pitch), c.max_pitch_rad)
@@ -396,33 +441,33 @@ class CruiseController:
                 lim = c.alt_integral_limit_rad / c.ki_alt_rad_per_m_s
                 self._i_alt = min(max(self._i_alt, -lim), lim)
         q_sp = _cruise_attitude(course, pitch, bank)  # forward axis on the ground track; the bank turns it
-        rate_sp = self.attitude.update(q, q_sp, dt)
+        rate_sp = self.attitude.update_floats(q, q_sp, dt)
         al = self.allocator.status if self.scheduled is None else self.scheduled
-        acc = self.rates.update(gyro, rate_sp, dt, al.saturated_pos[1:], al.saturated_neg[1:]).tolist()
-        ii = self._inertia
-        torque = [ii[r][0] * acc[0] + ii[r][1] * acc[1] + ii[r][2] * acc[2] for r in range(3)]
+        sat_pos, sat_neg = al.saturated_pos, al.saturated_neg
+        acc0, acc1, acc2 = self.rates.update_floats(gyro, rate_sp, dt, sat_pos[1:], sat_neg[1:])
+        i0, i1, i2 = self._inertia
+        torque = (i0[0] * acc0 + i0[1] * acc1 + i0[2] * acc2, i1[0] * acc0 + i1[1] * acc1 + i1[2] * acc2,
+                  i2[0] * acc0 + i2[1] * acc1 + i2[2] * acc2)
         e_v = v_sp - speed
         ff = p.rigid_body.mass_kg * g * math.sin(pitch) if trim_thrust is None else trim_thrust
         thrust = (ff + c.k_speed_n_s_per_m * e_v + c.ki_speed_n_per_m * self._i_speed
                   + c.k_height_thrust_n_per_m * e_h - c.k_climb_thrust_n_s_per_m * vz)
+        nose = _qrot(q, (0.0, 0.0, 1.0))
         if floor_active:
             # nor a slipstream that re-attaches the flow at the angle of attack flown now
-            nose = _qrot(q, (0.0, 0.0, 1.0))
             alpha = math.asin(max(-1.0, min(1.0, nose[2]))) - gamma
-            margin = c.stall_floor_margin_rad or 0.0
-            thrust = min(thrust, max(thrust_at_local(p, SECTION_STALL_RAD + margin, speed, alpha),
-                                     c.min_thrust_n))
+            thrust = min(thrust, max(_thrust_at(self._rho, self._a_prop, SECTION_STALL_RAD + (margin or 0.0), speed,
+                                                alpha), c.min_thrust_n))
         clamped = thrust < c.min_thrust_n
         thrust = max(thrust, c.min_thrust_n)
         self._thrust_prev = thrust
-        if not (al.saturated_pos[0] and e_v > 0) and not ((al.saturated_neg[0] or clamped) and e_v < 0):
+        if not (sat_pos[0] and e_v > 0) and not ((sat_neg[0] or clamped) and e_v < 0):
             self._i_speed += e_v * dt
         if self.scheduled is None:
-            u4 = self.allocator.update((thrust, *torque), self._wing, gyro[2])
+            u4 = self.allocator.update((thrust, *torque), self._wing, gyro[2]).tolist()
         else:
-            nose = _qrot(q, (0.0, 0.0, 1.0))
             along = vx * nose[0] + vy * nose[1] + vz * nose[2]
-            u4 = self.scheduled.update((thrust, *torque), self._wing, gyro[2], along)
+            u4 = self.scheduled.update_floats((thrust, *torque), self._wing, gyro[2], along)
         st.airspeed_m_s, st.course_rad, st.course_sp_rad = speed, course, chi_sp
         st.bank_sp_rad, st.pitch_sp_rad, st.thrust_n = bank, pitch, thrust
         return np.array([u4[0], u4[1], u4[2], u4[3], self._wing, self._wing])
