@@ -282,6 +282,7 @@ def test_speed_scheduled_allocation_equals_the_per_speed_reference(mini, throttl
         assert np.array_equal(got, want)
         assert fast.saturated_pos == ref.saturated_pos and fast.saturated_neg == ref.saturated_neg
         assert fast.last_throttle == ref.last_throttle
+        assert [a.status for a in fast.allocators] == [a.status for a in ref.allocators]
         n_sat += any(fast.saturated_pos) or any(fast.saturated_neg)
     assert n_sat > 20
 
@@ -301,3 +302,199 @@ def test_ft_b_float_cores_equal_the_numpy_calls_they_replace():
     lo, hi = np.resize(-lim, x.size), np.resize(lim, x.size)
     got, want = _clip(x, lo, hi), np.clip(x, lo, hi)
     assert np.array_equal(got, want, equal_nan=True) and np.array_equal(np.signbit(got), np.signbit(want))
+
+
+COMMANDS_C527B0F = Path(__file__).parent / "data" / "full_flight_commands_c527b0f.npz"
+
+
+def test_full_flight_controller_gives_the_commands_of_c527b0f_bit_for_bit(mini):
+    """Today's ``full_flight`` controller (the scenario's, not LEGACY_PLAN) replayed on the
+    recorded trace gives the commands and modes it gave at commit c527b0f, before the float
+    cores of the cruise tick, bit for bit (``data/full_flight_commands_c527b0f.npz``: that
+    commit's ``replay(sc.controller(...), trace)``). Exact on the pinned numpy/OpenBLAS of
+    requirements.lock: a change of law must rewrite the file, a speed change must not."""
+    from thor_control.replay import ControllerTrace, replay
+
+    trace = ControllerTrace.load(TRACE)
+    sc = find_scenario("full_flight")
+    u, modes, _ = replay(sc.controller(mini, ModelOptions(), sc.initial_state(mini)), trace)
+    with np.load(COMMANDS_C527B0F) as z:
+        want, want_modes = z["commands"], z["modes"].astype(str)
+    assert list(modes) == list(want_modes)
+    bad = np.nonzero(~((u == want) & (np.signbit(u) == np.signbit(want))).all(axis=1))[0]
+    assert bad.size == 0, (f"{bad.size} ticks differ, first at {bad[0]} ({modes[bad[0]]}): "
+                           f"max |diff| {np.max(np.abs(u - want)):.3g}")
+
+
+def test_cruise_interp_equals_np_interp():
+    """cruise.interp gives np.interp's value bit for bit: inside, on the grid points, at and
+    past both ends, NaN, a flat segment, the trim schedule's own grid."""
+    from thor_control.cruise import interp
+
+    rng = np.random.default_rng(17)
+    grids = [(tuple(np.arange(6.0, 16.0)), tuple(rng.uniform(0.4, 0.7, 10))),
+             ((0.0, 1.0), (2.0, 2.0)), ((-1.0, 0.5, 3.0), (1e300, -1e300, 0.0))]
+    for _ in range(50):
+        xp = np.sort(rng.normal(0.0, 5.0, rng.integers(2, 12)))
+        if np.all(np.diff(xp) > 0):
+            grids.append((tuple(xp.tolist()), tuple(rng.normal(0.0, 3.0, xp.size).tolist())))
+    n = 0
+    for xp, fp in grids:
+        xs = list(rng.uniform(xp[0] - 2.0, xp[-1] + 2.0, 40)) + list(xp) + [math.nan, math.inf, -math.inf]
+        for x in xs:
+            got, want = interp(float(x), xp, fp), float(np.interp(float(x), xp, fp))
+            assert got == want or (math.isnan(got) and math.isnan(want)), (x, xp, fp)
+            assert math.copysign(1.0, got) == math.copysign(1.0, want)
+            n += 1
+    assert n > 2000
+
+
+@pytest.mark.parametrize("private", [True, False], ids=["gufunc", "public fallback"])
+def test_lstsq_solve_equals_numpy_lstsq(private, monkeypatch):
+    """ft_a.lstsq_solve (the clipping passes' weighted lstsq) is np.linalg.lstsq's solution bit
+    for bit, square, tall and rank-deficient, through the private gufunc or without it."""
+    from thor_control import ft_a
+    from thor_control.ft_a import lstsq_solve
+
+    assert ft_a._lstsq is not None  # the pinned numpy has it
+    if not private:
+        monkeypatch.setattr(ft_a, "_lstsq", None)
+    rng = np.random.default_rng(19)
+    for _ in range(300):
+        ncol = int(rng.integers(1, 5))
+        a = rng.normal(size=(4, ncol)) * np.sqrt(np.array([1.0, 30.0, 30.0, 30.0]))[:, None]
+        if ncol > 1 and rng.uniform() < 0.2:
+            a[:, -1] = a[:, 0]  # rank-deficient: rcond truncates
+        rhs = rng.normal(size=4)
+        assert lstsq_solve(a, rhs, 1e-6) == np.linalg.lstsq(a, rhs, rcond=1e-6)[0].tolist()
+
+
+def _reference_rate_update(rc, rate, rate_sp, dt_s, saturated_pos, saturated_neg):
+    """RateController.update as it was at c527b0f (the per-axis loop), verbatim."""
+    g, st = rc.gains, rc.status
+    w = tuple(float(v) for v in rate)
+    sp = tuple(float(v) for v in rate_sp)
+    if not all(map(math.isfinite, w + sp)):
+        st.invalid_input = True
+        st.invalid_count += 1
+        return np.array(st.output)
+    st.invalid_input = False
+    if not math.isfinite(dt_s) or dt_s < g.dt_min_s or dt_s > g.dt_max_s:
+        st.dt_clamped_count += 1
+        dt_s = g.dt_min_s if not math.isfinite(dt_s) or dt_s < g.dt_min_s else g.dt_max_s
+    last = rc._last_rate
+    rc._last_rate = w
+    integ = rc._i
+    out = [0.0, 0.0, 0.0]
+    e = [0.0, 0.0, 0.0]
+    per_axis = tuple(zip(g.kp, g.ki, g.kd, g.ff, [lim / ki if ki > 0 else 0.0 for lim, ki in zip(g.integral_limit, g.ki)]))
+    for i, (kp, ki, kd, ff, lim) in enumerate(per_axis):
+        ei = sp[i] - w[i]
+        e[i] = ei
+        di = ei * dt_s
+        if (di > 0 and saturated_pos[i]) or (di < 0 and saturated_neg[i]):
+            di = 0.0
+        integ[i] = min(max(integ[i] + di, -lim), lim)
+        acc = 0.0 if last is None else (w[i] - last[i]) / dt_s
+        out[i] = kp * ei + ki * integ[i] - kd * acc + ff * sp[i]
+    st.output = (out[0], out[1], out[2])
+    st.integral = (integ[0], integ[1], integ[2])
+    st.error = (e[0], e[1], e[2])
+    return np.array(out)
+
+
+def _reference_attitude_update(ac, q, q_sp, dt_s, yaw_rate_ff=0.0):
+    """AttitudeController.update as it was at c527b0f (the rate setpoint on a list), verbatim."""
+    from thor_control.ft_a import _from_two, _qmul, _qrot
+
+    st, g = ac.status, ac.gains
+    qa, qb = tuple(map(float, q)), tuple(map(float, q_sp))
+    na = math.sqrt(qa[0] * qa[0] + qa[1] * qa[1] + qa[2] * qa[2] + qa[3] * qa[3])
+    nb = math.sqrt(qb[0] * qb[0] + qb[1] * qb[1] + qb[2] * qb[2] + qb[3] * qb[3])
+    if not (math.isfinite(na) and math.isfinite(nb) and math.isfinite(yaw_rate_ff) and na > 0 and nb > 0):
+        st.invalid_input = True
+        st.invalid_count += 1
+        return np.array(st.rate_sp)
+    st.invalid_input = False
+    qa = (qa[0] / na, qa[1] / na, qa[2] / na, qa[3] / na)
+    qd = (qb[0] / nb, qb[1] / nb, qb[2] / nb, qb[3] / nb)
+    qd_red = _qmul(_from_two(_qrot(qa, (0.0, 0.0, 1.0)), _qrot(qd, (0.0, 0.0, 1.0))), qa)
+    m = _qmul((qd_red[0], -qd_red[1], -qd_red[2], -qd_red[3]), qd)
+    if m[0] < 0:
+        m = (-m[0], -m[1], -m[2], -m[3])
+    wz = min(max(m[0], -1.0), 1.0)
+    zz = min(max(m[3], -1.0), 1.0)
+    qd = _qmul(qd_red, (math.cos(g.yaw_weight * math.acos(wz)), 0.0, 0.0, math.sin(g.yaw_weight * math.asin(zz))))
+    qe = _qmul((qa[0], -qa[1], -qa[2], -qa[3]), qd)
+    sgn = -2.0 if qe[0] < 0 else 2.0
+    err = (sgn * qe[1], sgn * qe[2], sgn * qe[3])
+    kp, lim = g.kp, g.max_rate_rad_s
+    rate = [kp[0] * err[0], kp[1] * err[1], kp[2] * err[2]]
+    if yaw_rate_ff != 0.0:
+        zb = _qrot((qa[0], -qa[1], -qa[2], -qa[3]), (0.0, 0.0, 1.0))
+        rate = [rate[i] + zb[i] * yaw_rate_ff for i in range(3)]
+    r = (min(max(rate[0], -lim[0]), lim[0]), min(max(rate[1], -lim[1]), lim[1]), min(max(rate[2], -lim[2]), lim[2]))
+    st.rate_sp = r
+    st.error = err
+    return np.array(r)
+
+
+def test_rate_and_attitude_float_cores_equal_the_code_of_before():
+    """The unrolled rate PI and the attitude loop's float core (update_floats) give the outputs
+    and status of the per-axis code of c527b0f bit for bit, over sequences (the integrator and
+    the last rate carried), with saturation flags, dt past its clamps, feed-forward, a D term,
+    non-finite inputs, and the quaternion sign flip."""
+    from thor_control.ft_a import AttitudeController, AttitudeGains, RateController, RateGains
+
+    rng = np.random.default_rng(23)
+    gains = RateGains(kp=(30.0, 25.0, 6.0), ki=(30.0, 10.0, 0.0), kd=(0.0, 0.2, 0.05), ff=(0.0, 0.1, 0.3),
+                      integral_limit=(200.0, 0.05, 3.0))
+    fast, ref = RateController(gains), RateController(gains)
+    n_sat = 0
+    for _ in range(600):
+        w, sp = tuple(rng.normal(0.0, 2.0, 3).tolist()), tuple(rng.normal(0.0, 2.0, 3).tolist())
+        if rng.uniform() < 0.03:
+            w = (math.nan, w[1], w[2])
+        dt = float(rng.choice([0.004, 0.004, 1e-6, 0.2, math.inf]))
+        sat_p, sat_n = tuple(bool(b) for b in rng.uniform(size=3) < 0.2), tuple(bool(b) for b in rng.uniform(size=3) < 0.2)
+        n_sat += any(sat_p) or any(sat_n)
+        got = fast.update_floats(w, sp, dt, sat_p, sat_n)
+        want = _reference_rate_update(ref, w, sp, dt, sat_p, sat_n)
+        assert np.array_equal(np.array(got), want)
+        assert fast.status == ref.status and fast._i == ref._i and fast._last_rate == ref._last_rate
+        assert np.array_equal(fast.update(w, sp, 0.004), _reference_rate_update(ref, w, sp, 0.004, (False,) * 3, (False,) * 3))
+    assert n_sat > 100 and fast.status.invalid_count > 5 and fast.status.dt_clamped_count > 100
+
+    for weight in (0.0, 1.0, 0.4):
+        ag = AttitudeGains(kp=(5.0, 5.0, 4.0), yaw_weight=weight, max_rate_rad_s=(2.0, 2.0, 3.0))
+        fast_a, ref_a = AttitudeController(ag), AttitudeController(ag)
+        for _ in range(300):
+            q, q_sp = rng.normal(size=4), rng.normal(size=4)
+            if rng.uniform() < 0.2:
+                q_sp = -q  # the sign flip: the same attitude
+            if rng.uniform() < 0.02:
+                q = np.zeros(4)
+            ff = float(rng.choice([0.0, 0.0, 1.3, -2.0]))
+            got = fast_a.update_floats(tuple(q.tolist()), tuple(q_sp.tolist()), 0.004, ff)
+            want = _reference_attitude_update(ref_a, q, q_sp, 0.004, ff)
+            assert np.array_equal(np.array(got), want) and fast_a.status == ref_a.status
+
+
+def test_slipstream_helpers_equal_the_formulas_of_before(mini):
+    """body_alpha_at_local / thrust_at_local (now on the density and disc area, as the cruise
+    tick calls them) give the values of their formulas of c527b0f bit for bit."""
+    from thor_control.cruise import body_alpha_at_local, thrust_at_local
+
+    p = mini
+    rng = np.random.default_rng(29)
+    for _ in range(300):
+        local, v, f, a = rng.uniform(0.05, 0.3), rng.uniform(-1.0, 20.0), rng.uniform(-2.0, 12.0), rng.uniform(-0.2, 1.2)
+        a_prop = math.pi * (0.5 * p.geometry.propeller_diameter_m) ** 2
+        c = max(f, 0.0) / (p.environment.air_density_kg_m3 * a_prop)
+        v2 = max(v, 0.5) ** 2
+        k = math.tan(local)
+        want_alpha = math.asin(min(1.0, math.sqrt(k * k * (v2 + c) / (v2 * (1.0 + k * k)))))
+        s2 = math.sin(max(a, 0.0)) ** 2
+        want_thrust = max(v2 * (1.0 + k * k) * s2 / (k * k) - v2, 0.0) * p.environment.air_density_kg_m3 * a_prop
+        assert body_alpha_at_local(p, local, v, f) == want_alpha
+        assert thrust_at_local(p, local, v, a) == want_thrust
