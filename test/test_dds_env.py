@@ -225,3 +225,30 @@ def test_the_launcher_schedules_lockstep_in_batch_unless_others_hold_the_cores(t
     busy = busy_cores(0.0, stat=Advancing())
     assert busy == pytest.approx(300 / 400 * (os.cpu_count() or 1))
     assert busy_cores(0.0, stat=str(tmp_path / "missing")) is None
+
+
+_PARAMS = r"""
+import json, sys
+import thor_msgs_py.env  # what every THOR process does before rclpy
+import rclpy
+from rclpy.node import Node
+from thor_msgs_py.launch import _ros_args
+values = json.loads(sys.argv[1])
+rclpy.init(args=["--ros-args", *_ros_args(values)])
+node = Node("thor_param_probe", automatically_declare_parameters_from_overrides=True)
+out = {k: [node.get_parameter(k).type_.name, node.get_parameter(k).value] for k in values}
+node.destroy_node()
+rclpy.shutdown()
+print(json.dumps(out))
+"""
+
+
+def test_the_launcher_passes_string_parameters_as_strings_to_rcl():
+    """rcl reads '1e5' as a DOUBLE where PyYAML reads a string: a random hex flight id of digits
+    and one 'e' reached the nodes as a number once. Every string goes quoted."""
+    values = {"flight_id": "4589894036e1", "a": "1e5", "b": "123456789012", "c": "true", "d": "x: y", "e": ""}
+    proc = subprocess.run([sys.executable, "-c", _PARAMS, json.dumps(values)], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got == {k: ["STRING", v] for k, v in values.items()}, got

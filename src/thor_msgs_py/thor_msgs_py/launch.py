@@ -120,21 +120,14 @@ def _ros_args(params: dict[str, Any]) -> list[str]:
         elif isinstance(v, (list, tuple)):
             text = json.dumps([str(x) for x in v])
         elif isinstance(v, str):
-            # quoted where YAML would read another type ('123456789012', 'true') or a special char
-            text = json.dumps(v) if (v == "" or any(c in v for c in " :,[]{}#'\"") or not _yaml_is_str(v)) else v
+            # always quoted: rcl's parameter parser reads '1e5' as the DOUBLE 100000.0 where
+            # PyYAML (YAML 1.1) reads a string, so no PyYAML check can tell; a random hex flight
+            # id of digits and one 'e' arrived as a DOUBLE and the nodes refused it
+            text = json.dumps(v)
         else:
             text = repr(v)
         out += ["-p", f"{k}:={text}"]
     return out
-
-
-def _yaml_is_str(text: str) -> bool:
-    import yaml  # type: ignore[import-untyped]
-
-    try:
-        return isinstance(yaml.safe_load(text), str)
-    except yaml.YAMLError:
-        return False
 
 
 def build_children(args: argparse.Namespace) -> list[Child]:
