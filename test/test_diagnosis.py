@@ -526,6 +526,25 @@ def test_the_benchmark_runs_a_seed_and_scores_it(tmp_path):
     assert not set(bb.SPENT_HELDOUT_SEEDS) & (set(bb.HELDOUT_SEEDS) | set(bb.TUNING_SEEDS))
 
 
+def test_an_effect_flight_that_cannot_be_analysed_is_its_own_error_case(tmp_path, monkeypatch):
+    """An effect that grounds the craft leaves a recording the diagnosis refuses: that case is an
+    error, the seed's null twin and other cases stand (one such case lost a whole scenario)."""
+    from thor_dynamics.diagnosis import blind_benchmark as bb
+
+    real, calls = bb.diagnose, []
+
+    def refuse_effects(rec, *a, **k):
+        calls.append(rec)
+        if len(calls) > 1 and "_constant_wind" in str(rec):
+            raise DiagnosisInputError("not identifiable: 1.0 s of usable flight (need 4 s); dropped: 1 ground contact")
+        return real(rec, *a, **k)
+
+    monkeypatch.setattr(bb, "diagnose", refuse_effects)
+    rs = bb.run_seed(7, "hover_box", ("constant_wind", "thrust_asymmetry"), str(tmp_path), duration_s=14.0)
+    assert [r["family"] for r in rs] == [None, "constant_wind", "thrust_asymmetry"]
+    assert "verdict" in rs[0] and "ground contact" in rs[1]["error"] and "named" in rs[2], rs
+
+
 def test_a_thrust_fade_is_scored_on_the_span_the_diagnosis_analysed():
     """The drift candidate's time is normalised by the analysed segment's span, so a fade of
     rate r is a = -r x span there, not -r x the flight's length."""

@@ -47,7 +47,7 @@ from ..model import ModelOptions
 from ..monocopter import from_thor
 from ..params import VehicleParams, load_vehicle
 from . import truth_effects as te
-from .flight import load, rotations
+from .flight import DiagnosisInputError, load, rotations
 from .library import by_name
 from .selection import Selector, Settings
 from .setup import Setup
@@ -434,7 +434,15 @@ def run_seed(seed: int, scenario: str, families: tuple[str, ...], workdir: str, 
             out.append(case)
             continue
         model = fam.model if fam.model is not None else "full"
-        r = diagnose(rec, p0, model, settings=settings, rollouts=False)
+        try:
+            r = diagnose(rec, p0, model, settings=settings, rollouts=False)
+        except DiagnosisInputError as exc:
+            # an effect that grounds the craft (or leaves too little flight) is not concealed:
+            # the case is an error of its own, the seed's other cases stand
+            case["error"] = f"DiagnosisInputError: {exc}"
+            out.append(case)
+            shutil.rmtree(rec, ignore_errors=True)
+            continue
         truth = dict(made["truth"])
         if name == "thrust_drift":
             truth = {"thrust_drift.a [-]": drift_truth(r, units * dl)}
