@@ -592,12 +592,13 @@ class Selector:
                     e["values"][key] = float(est.params[est.names.index(key)])
         self.final = final
         unexplained = self.unexplained(final, final_w, final_pr)
+        imu = self.imu_report(self.bias_beside_torque(terms, final))
         return {"regime": st.regime, "model": st.pred.label, "channels_assessed": [CHANNELS[c] for c in st.channels],
                 "not_assessable": st.not_assessable, "recalibration": self.params_report(self.recal),
                 "final_parameters": self.params_report(est), "tested": tested, "named": named,
                 "suspected": suspected, "unexplained": unexplained,
-                "imu": self.imu_report(self.bias_beside_torque(terms, final)), "noise": {CHANNELS[c]: {"ar_order": n.order, "sigma": n.sigma}
-                                                         for c, n in self.noise.items()},
+                "imu": imu, "noise": {CHANNELS[c]: {"ar_order": n.order, "sigma": n.sigma}
+                                      for c, n in self.noise.items()},
                 "fit": self.fit_improvement(final_w), "plausibility": self.plausibility(self.recal),
                 "notes": list(self.notes)}
 
@@ -618,8 +619,7 @@ class Selector:
         was 7 of 7; cruise wind 4 of 7, was 6 of 7). The noise model is itself an estimate
         and the two bracket it, so the larger error is reported."""
         f = final
-        noise, w = self.noise, whiten_problem(pr, self.noise)
-        for _ in range(iterations):
+        for _ in range(max(iterations, 1)):
             res = pr.target - np.einsum("nck,k->nc", pr.columns, f.params)
             noise = {c: ArNoise.fit(res[:, c], pr.mask, self.s.ar_order_max) for c in pr.channels}
             w = whiten_problem(pr, noise)
