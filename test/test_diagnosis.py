@@ -193,6 +193,40 @@ def test_a_com_offset_below_its_limit_does_not_bias_the_reported_gyro_bias(tmp_p
     assert np.all(se[:2] >= [c["sigma"] for c in cond])
 
 
+def test_a_com_offset_is_never_named_a_gyro_bias_alone(tmp_path, spartan):
+    """A 0.4 mm CoM offset in the model's own forces, in a constant-spin hover: its torque is
+    what a roll/pitch gyro bias beyond its spec also makes. The bias has no held-out test (it
+    is a prior), the CoM term failed its own here (a coin flip for a DC-like term), and the
+    bias used to be named alone: now the body-fixed torques within the ambiguity margin are
+    its rivals on the same terms, and a bias is only ever named beside them."""
+    plug = te.ForceAtOffset(spartan, ModelOptions(), (3.2e-4, 2.4e-4))
+    res = diagnose(_fly(tmp_path, spartan, "hover_box", 31, [plug], duration=20.0), spartan, "full", rollouts=False)
+    seg = _seg(res)
+    assert seg["named"], res.verdict
+    for e in seg["named"]:
+        assert {e["candidate"], *e.get("ambiguous_with", [])} & {"com_offset", "products_of_inertia",
+                                                                 "precession_mismatch"}, res.verdict
+
+
+def test_a_thrust_asymmetry_is_told_apart_from_a_body_fixed_torque(tmp_path, spartan):
+    """A 1 % thrust asymmetry in a constant-spin hover: a CoM offset and a product of inertia
+    come within the ambiguity margin of it (LR ~33-34 vs 37), since most of its signature is a
+    body-fixed roll/pitch torque. But it also has the motors' differential drag torque, which
+    they lack: once either is in, the asymmetry still adds evidence held out (LR ~16), while
+    they add nothing on top of it. The encompassing test names it alone and says why."""
+    rec = _fly(tmp_path, spartan, "hover_box", 13, [te.MotorMismatch(spartan, 0.01)], duration=20.0)
+    res = diagnose(rec, spartan, "full", rollouts=False, out=tmp_path / "rep")
+    seg = _seg(res)
+    assert [(e["candidate"], e.get("ambiguous_with", [])) for e in seg["named"]] == [("thrust_asymmetry", [])], \
+        res.verdict
+    apart = {a["rival"]: a for a in seg["told_apart"]}
+    assert {"com_offset", "products_of_inertia"} <= set(apart), seg["told_apart"]
+    assert all(a["winner_lr_on_top_of_rival"] > 10.8 for a in apart.values())
+    eps = _value(res, "thrust_asymmetry.eps [-]")
+    assert abs(eps["value"] - 0.01) < 3 * eps["sigma"] + 1e-3, eps
+    assert "told apart: `thrust_asymmetry` over `com_offset`" in (tmp_path / "rep" / "report.md").read_text()
+
+
 def test_a_concealed_wind_is_named_with_its_force_only(tmp_path, spartan):
     """A 4 mN steady wind in a position hold (the craft holds position with a 1 mrad tilt):
     named, in its force-only sub-form (a hover cannot identify the drag terms), within 3 se."""

@@ -106,6 +106,10 @@ def write_report(res: Any, out: Path) -> None:
             lines.append(f"* **named: {e['label']}** (`{e['candidate']}`): {e['formula']}. {vals}. LR {e['lr']:.1f} against "
                          f"the bar {e['bar']:.1f}; held out {e['blocks_better']} blocks better, gain {e['heldout_gain']:+.4f}."
                          + (f" *{e['ambiguity']}*." if "ambiguity" in e else ""))
+        for a in s.get("told_apart", []):
+            lines.append(f"* told apart: `{a['winner']}` over `{a['rival']}` (LR {a['rival_lr']:.1f}, within the ambiguity "
+                         f"margin): the rival adds nothing once `{a['winner']}` is in, `{a['winner']}` adds LR "
+                         f"{a['winner_lr_on_top_of_rival']:.1f} on top of the rival, held out.")
         for e in s["suspected"]:
             lines.append(f"* suspected: {e['label']} (`{e['candidate']}`): not named because {e['why_not_named']}.")
         for u in s["unexplained"]:

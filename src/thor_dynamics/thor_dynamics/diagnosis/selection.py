@@ -142,6 +142,8 @@ class Selector:
         self.base = setup.base_problem()
         self.block = np.floor(setup.flight.t / settings.block_s).astype(int)
         self.bias_beyond_spec = False
+        #: Rivals within ambiguity_lr that the encompassing test told apart from the winner.
+        self.told_apart: list[dict] = []
         self._cols: dict[Any, tuple[np.ndarray | None, np.ndarray]] = {}
         self.notes: list[str] = []
 
@@ -552,25 +554,30 @@ class Selector:
             same = [e for e in evs if e is not best and e.family == best.family and e.lr > e.bar
                     and e.lr >= best.lr - self.s.ambiguity_lr]
             if best.candidate == "gyro_bias":
-                # not a term: the bias is in the model already; its spec prior is relaxed
+                # not a term: the bias is in the model already; its spec prior is relaxed. The
+                # bias has no held-out test (it is a prior, not a column), so its rivals are the
+                # body-fixed torques within ambiguity_lr that pass the bar and are plausible,
+                # held out or not: for DC-like terms the held-out blocks are a coin flip, and
+                # without this a CoM offset whose held-out check failed was named "gyro bias
+                # beyond its spec" alone (com_sweep, seed 31)
+                rivals = [e for e in evs if e is not best and e.lr > e.bar and e.plausible
+                          and e.lr >= best.lr - self.s.ambiguity_lr]
+                spec_prior = self.base.prior
                 self.base.prior = self._wide_prior()
                 self.bias_beyond_spec = True
                 entry = self._entry(best)
+                amb = self._ambiguous(terms, best, rivals, spec_prior)
+                if amb:
+                    entry["ambiguous_with"] = [r.candidate for r in amb]
+                    entry["ambiguity"] = "ambiguous between gyro_bias, " + ", ".join(r.candidate for r in amb) + \
+                        f" (LR {best.lr:.1f} vs " + ", ".join(f"{r.lr:.1f}" for r in amb) + ")"
+                    for r in amb:
+                        used.add(r.family)
                 named.append(entry)
                 used.add("imu_bias")
                 continue
             new_terms = terms + [best._term]  # type: ignore[attr-defined]
-            amb = []
-            if rivals:
-                rs2 = self.round_state(new_terms)
-                for r in rivals:
-                    if r.candidate == "gyro_bias":
-                        ev2 = self.evaluate_gyro_bias(rs2)
-                    else:
-                        cand = next(c for c in self.candidates() if c.name == r.candidate)
-                        ev2 = self.evaluate(rs2, cand)
-                    if ev2 is None or not ev2.passes:
-                        amb.append(r)
+            amb = self._ambiguous(terms, best, rivals) if rivals else []
             if amb or same:
                 names_amb = [best.candidate] + [r.candidate for r in same + amb]
                 entry["ambiguous_with"] = [r.candidate for r in same + amb]
@@ -596,7 +603,7 @@ class Selector:
         return {"regime": st.regime, "model": st.pred.label, "channels_assessed": [CHANNELS[c] for c in st.channels],
                 "not_assessable": st.not_assessable, "recalibration": self.params_report(self.recal),
                 "final_parameters": self.params_report(est), "tested": tested, "named": named,
-                "suspected": suspected, "unexplained": unexplained,
+                "suspected": suspected, "told_apart": self.told_apart, "unexplained": unexplained,
                 "imu": imu, "noise": {CHANNELS[c]: {"ar_order": n.order, "sigma": n.sigma}
                                       for c, n in self.noise.items()},
                 "fit": self.fit_improvement(final_w), "plausibility": self.plausibility(self.recal),
@@ -658,6 +665,59 @@ class Selector:
         ev = Evidence("gyro_bias", "imu_bias", ["b_x", "b_y", "b_z"], lr, k, bar, float(chi2_dist.sf(max(lr, 0), k)),
                       0.0, 0.0, "-", True, beyond, est, ses, {}, why)
         return ev
+
+    def _ambiguous(self, terms: list[Term], best: Evidence, rivals: list[Evidence],
+                   spec_prior: list | None = None) -> list[Evidence]:
+        """The rivals the data cannot tell from the winner ``best`` (whose model is ``terms`` +
+        the winner; for a gyro bias, the relaxed prior is already in ``self.base``).
+
+        A rival is told apart when it no longer passes once the winner is in **and** the winner
+        still adds evidence once the rival is in instead (an encompassing test: the winner
+        explains what the rival does and more). That second test is at the suspect level
+        (``alpha_suspect``) and held out: the rival is a hypothesis that has already passed, so
+        the question is no longer whether there is an effect but which one. A rival that fails
+        once the winner is in, while the winner adds nothing to it, is the same column: the
+        body-fixed torques at constant spin."""
+        with_best = terms if best.candidate == "gyro_bias" else terms + [best._term]  # type: ignore[attr-defined]
+        rs2 = self.round_state(with_best)
+        amb = []
+        for r in rivals:
+            if r.candidate == "gyro_bias":
+                ev2 = self.evaluate_gyro_bias(rs2)
+            else:
+                ev2 = self.evaluate(rs2, next(c for c in self.candidates() if c.name == r.candidate))
+            if ev2 is not None and ev2.passes:
+                continue  # both pass together: not rivals but two effects (the next round's)
+            lr_on_rival = self._dominates(terms, best, r, spec_prior)
+            if lr_on_rival is not None:
+                self.told_apart.append({"winner": best.candidate, "rival": r.candidate, "rival_lr": round(r.lr, 3),
+                                        "winner_lr_on_top_of_rival": round(lr_on_rival, 3)})
+                continue
+            amb.append(r)
+        return amb
+
+    def _dominates(self, terms: list[Term], best: Evidence, rival: Evidence, spec_prior: list | None) -> float | None:
+        """The LR ``best`` adds on top of ``rival`` when that passes at the suspect level, held out
+        (else None). For a gyro-bias winner: relaxing the bias's spec prior, ``spec_prior``, on
+        top of the rival."""
+        if rival.candidate == "gyro_bias" or not hasattr(rival, "_term"):
+            return None  # the relaxed bias is a prior, not a term a model can hold beside another
+        if best.candidate == "gyro_bias":
+            assert spec_prior is not None
+            saved, flag = self.base.prior, self.bias_beyond_spec
+            self.base.prior, self.bias_beyond_spec = spec_prior, False
+            try:
+                rs_r = self.round_state(terms + [rival._term])  # type: ignore[attr-defined]
+                ev = self.evaluate_gyro_bias(rs_r)
+            finally:
+                self.base.prior, self.bias_beyond_spec = saved, flag
+        else:
+            rs_r = self.round_state(terms + [rival._term])  # type: ignore[attr-defined]
+            ev = self.evaluate(rs_r, next(c for c in self.candidates() if c.name == best.candidate))
+        if ev is None:
+            return None
+        bar = float(chi2_dist.isf(self.s.alpha_suspect, ev.k))
+        return float(ev.lr) if ev.lr > bar and ev.consistent and ev.plausible else None
 
     def _entry(self, e: Evidence) -> dict:
         if e.candidate == "gyro_bias":
@@ -803,6 +863,27 @@ class Selector:
             out["battery_voltage"] = f.battery_v
         return out
 
+    def command_nonlinearity(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Columns of a flap's static nonlinearity (odd powers of each flap's deflection times
+        (omega_z / omega_z target)^2), and the same deflections taken linearly, which it is tested
+        beyond. Empty without flaps or a spin rate (cruise: the flaps are elevons at the airspeed's
+        dynamic pressure, not tested here)."""
+        st = self.setup
+        v = st.vehicle
+        f = st.flight
+        if st.regime != "HOVER" or not v.flaps or not np.isfinite(f.rates[:, 2]).all():
+            return [], []
+        w0 = max(abs(float(np.median(f.rates[st.mask, 2]))), 1.0) if np.any(st.mask) else 1.0
+        q = (f.rates[:, 2] / w0) ** 2
+        nonlin, lin = [], []
+        for fl in v.flaps:
+            d = st.u[:, v.actuator_names.index(fl.actuator)]
+            scale = max(float(np.std(d[st.mask])), 1e-9) if np.any(st.mask) else 1.0
+            z = d / scale
+            nonlin.append(q * z ** 3)
+            lin += [q * z, z]
+        return nonlin, lin
+
     def unexplained(self, final: FitResult, w: Whitened, pr: Problem) -> list[dict]:
         st = self.setup
         out = []
@@ -817,6 +898,11 @@ class Selector:
         # turns with the course, and an orbit's own period is not a revolution of the rotor)
         harm = [np.cos(psi), np.sin(psi), np.cos(2 * psi), np.sin(2 * psi)] if (
             st.flight.has_attitude and st.regime == "HOVER") else []
+        # a static nonlinearity of a flap (a flap whose lift saturates with deflection): the odd
+        # powers of each flap's deflection, at the dynamic pressure of its spin (omega_z^2), tested
+        # beyond the same deflections taken linearly (a changed effectiveness, and the closed
+        # loop's feedback of the gyro noise into the command, are linear in it)
+        nonlin, lin = self.command_nonlinearity()
         res = pr.target - np.einsum("nck,k->nc", pr.columns, final.params)
         variables = self.variables()
         k1 = max(3, int(round(1.0 / st.flight.dt)))
@@ -824,10 +910,12 @@ class Selector:
 
         for c in pr.channels:
             found = []
-            for label, funcs in (("slow", basis), ("once per revolution", harm)):
+            for label, funcs in (("slow", basis), ("once per revolution", harm), ("nonlinear in the flap deflection",
+                                                                                   nonlin)):
                 if not funcs:
                     continue
                 x = np.column_stack(funcs)
+                given = np.column_stack(lin) if label.startswith("nonlinear") else np.zeros((x.shape[0], 0))
                 # the harmonics are tested under a noise model fitted with them taken out: an AR
                 # model fitted with a once-per-revolution sinusoid in the data models it as a
                 # resonance and whitens it away (a world-fixed torque of 6x its detection limit
@@ -837,15 +925,20 @@ class Selector:
                 # the slow basis taken out would miss (seed 3: "unexplained" at LR 62 vs 34)
                 noise = self.noise[c]
                 if label != "slow":
-                    xm = x[m]
-                    coef, *_ = np.linalg.lstsq(np.column_stack([xm, np.ones(xm.shape[0])]), res[m, c], rcond=None)
-                    clean = res[:, c] - np.column_stack([x, np.ones(x.shape[0])]) @ coef
+                    xg = np.column_stack([x, given, np.ones(x.shape[0])])
+                    coef, *_ = np.linalg.lstsq(xg[m], res[m, c], rcond=None)
+                    clean = res[:, c] - xg @ coef
                     noise = ArNoise.fit(clean, m, self.s.ar_order_max)
-                both = np.concatenate([x, res[:, c:c + 1]], axis=1)
+                both = np.concatenate([x, given, res[:, c:c + 1]], axis=1)
                 rows, _idx = noise.whiten(both, m)
-                if rows.shape[0] < 10 * x.shape[1]:
+                if rows.shape[0] < 10 * (x.shape[1] + given.shape[1]):
                     continue
-                a, b = rows[:, :-1], rows[:, -1]
+                a, g_, b = rows[:, :x.shape[1]], rows[:, x.shape[1]:-1], rows[:, -1]
+                if g_.shape[1]:
+                    # beyond the given columns: project them off first
+                    qg, _r = np.linalg.qr(g_)
+                    a = a - qg @ (qg.T @ a)
+                    b = b - qg @ (qg.T @ b)
                 sol, *_ = np.linalg.lstsq(a, b, rcond=None)
                 lr = float(b @ b - (b - a @ sol) @ (b - a @ sol))
                 bar = float(chi2_dist.isf(self.s.alpha_unexplained, x.shape[1]))
@@ -861,6 +954,8 @@ class Selector:
                                      "correlates_with": [{"variable": nm, "eta2": round(float(e), 3)} for e, nm in top]}
             if any(k == "once per revolution" for k, _l, _b in found):
                 entry["correlates_with"].insert(0, {"variable": "heading (once per revolution)", "eta2": None})
+            if any(k.startswith("nonlinear") for k, _l, _b in found):
+                entry["correlates_with"].insert(0, {"variable": "flap deflection (cubed, beyond linear)", "eta2": None})
             if top:
                 lead = top[0][1]
                 together = [(nm, float(np.corrcoef(variables[lead][m], variables[nm][m])[0, 1])) for _e, nm in top[1:]
