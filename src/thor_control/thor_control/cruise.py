@@ -334,6 +334,10 @@ class CruiseController:
         self._q: tuple[float, ...] | None = None
         self._pos: tuple[float, float, float] | None = None
         self._vel = (0.0, 0.0, 0.0)
+        # the velocity is unknown until two poses have been seen (or prime() gives it): a cold
+        # start in cruise moves at the cruise speed, and a filter started from rest told the
+        # speed loop it was 8 m/s too slow for its first 0.3 s
+        self._vel_known = False
         self._i_alt = 0.0
         self._i_speed = 0.0
         self._v_sp: float | None = None
@@ -359,6 +363,7 @@ class CruiseController:
         px, py, pz = pos.tolist()
         vx, vy, vz = vel.tolist()
         self._pos, self._vel, self._q, self._pose_ns = (px, py, pz), (vx, vy, vz), tuple(q.tolist()), int(pose_stamp_ns)
+        self._vel_known = True
 
     def update(self, t: float, sensors: Any, dt_s: float) -> np.ndarray:
         c, st, p = self.config, self.status, self.p
@@ -375,13 +380,18 @@ class CruiseController:
             if self._pos is not None and self._pose_ns is not None:
                 dtp = (pose.stamp_ns - self._pose_ns) * 1e-9
                 if dtp > 0:
-                    a = dtp / (0.08 + dtp)
                     (ox, oy, oz), (wx, wy, wz) = self._pos, self._vel
-                    self._vel = (wx + a * ((pos[0] - ox) / dtp - wx), wy + a * ((pos[1] - oy) / dtp - wy),
-                                 wz + a * ((pos[2] - oz) / dtp - wz))
+                    if self._vel_known:
+                        a = dtp / (0.08 + dtp)
+                        self._vel = (wx + a * ((pos[0] - ox) / dtp - wx), wy + a * ((pos[1] - oy) / dtp - wy),
+                                     wz + a * ((pos[2] - oz) / dtp - wz))
+                    else:
+                        # the filter starts at the first difference (~0.09 m/s of mocap noise), not at rest
+                        self._vel = ((pos[0] - ox) / dtp, (pos[1] - oy) / dtp, (pos[2] - oz) / dtp)
+                        self._vel_known = True
             self._pos, self._pose_ns = pos, pose.stamp_ns
             self._q = tuple(map(float, pose.quaternion_wxyz))
-        if self._q is None or self._pos is None or self._pose_ns is None:
+        if self._q is None or self._pos is None or self._pose_ns is None or not self._vel_known:
             return np.array([0.5, 0.5, 0.0, 0.0, self._wing, self._wing])
         q0 = self._q
         qi = _qintegrate(q0, gyro[0], gyro[1], gyro[2], max(0.0, t - self._pose_ns * 1e-9))
