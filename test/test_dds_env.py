@@ -252,3 +252,18 @@ def test_the_launcher_passes_string_parameters_as_strings_to_rcl():
     assert proc.returncode == 0, proc.stderr[-2000:]
     got = json.loads(proc.stdout.strip().splitlines()[-1])
     assert got == {k: ["STRING", v] for k, v in values.items()}, got
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Linux scheduler")
+def test_the_wakeup_slice_changes_the_slice_only_not_the_policy_nor_the_nice():
+    code = ("import json, os; from thor_msgs_py.env import request_wakeup_slice; os.nice(3); "
+            "os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0)); s = request_wakeup_slice(0.0005); "
+            "slice_ns = [int(l.split(':')[1]) for l in open('/proc/thread-self/sched') if l.startswith('se.slice')]; "
+            "print(json.dumps([s, os.sched_getscheduler(0) == os.SCHED_BATCH, os.getpriority(os.PRIO_PROCESS, 0), slice_ns]))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    got, batch, nice, slice_ns = json.loads(proc.stdout.strip().splitlines()[-1])
+    if got is None:
+        pytest.skip("this kernel has no fair-class slice (Linux < 6.12)")
+    assert got == pytest.approx(0.0005) and batch and nice == 3
+    assert slice_ns in ([], [500_000])  # /proc/<pid>/sched lists the slice where the kernel has it

@@ -50,6 +50,10 @@ def test_flight_has_the_mode_sequence_and_every_published_message(flight):
     # holds the cores (docs/nodes.md, Scheduling); the nodes run in what it chose
     assert summary["sched_policy"] == "batch" or "cores busy" in summary["sched_reason"], summary["sched_reason"]
     assert [n["sched_policy"] for n in (sim, ctl, rec)] == [summary["sched_policy"]] * 3
+    # each node froze its start-up objects out of the collector's passes (node_main.freeze_startup_objects)
+    # and counted the passes of its run
+    assert all(n["gc_frozen"] > 10_000 and n["gc"]["gen0"]["passes"] >= 0 for n in (sim, ctl, rec)), \
+        [(n["gc_frozen"], n["gc"]) for n in (sim, ctl, rec)]
     published = defaultdict(int)
     for node in (sim, ctl):
         for topic, n in node["published"].items():

@@ -18,8 +18,9 @@ from thor_control.controller_node import (
     ControlLoop, ControllerNode, ControllerNodeConfig, build_controller, load_factory,
 )
 from thor_dynamics.scenarios import OmegaLockController, SCENARIOS, run_scenario
+from thor_dynamics import sim_node as sim_node_module
 from thor_dynamics.sim_node import (
-    LOST_AFTER, SimNode, SimNodeConfig, run_flight, wait_for_first_command, wait_for_graph,
+    LOST_AFTER, LagMeter, SimNode, SimNodeConfig, run_flight, run_realtime, wait_for_first_command, wait_for_graph,
 )
 from thor_msgs_py import convert, names, topics_ext
 from thor_msgs_py.convert import SimTick
@@ -303,6 +304,56 @@ def test_realtime_mode_publishes_at_the_sensor_rates(ctx, tmp_path):
     print(f"realtime 0.4 s: flight wall {s['flight_wall_s']:.3f} s, late steps {s['late_steps']}, "
           f"commands computed {ctl.loop.computed}")
 
+
+
+def test_sim_lag_meter_counts_a_stall_once_and_each_step_it_makes_late():
+    m = LagMeter(0.004)
+    lags = [0.0, 0.001, 0.0092, 0.0084, 0.005, 0.0041, 0.004, 0.0, 0.006, 0.0]
+    late = [m.observe(x) for x in lags]
+    assert late == [False, False, True, True, True, True, False, False, True, False]  # 4 ms itself is on time
+    assert (m.late_steps, m.late_episodes) == (5, 2) and m.max_lag_s == 0.0092
+
+
+class _FakeClock:
+    """time.monotonic of a realtime loop whose waits end exactly at their timeout, whose steps
+    cost ``step_s``, and which stalls ``stall_s`` once, in the step after ``stall_at_step``."""
+
+    def __init__(self, node, step_s=0.0002, stall_s=0.010, stall_at_step=50):
+        self.now, self.node, self.step_s, self.stall_s, self.stall_at = 100.0, node, step_s, stall_s, stall_at_step
+
+    def monotonic(self):
+        return self.now
+
+    def spin_once(self, timeout_sec=None):
+        if timeout_sec:  # the loop waits for the next deadline
+            self.now += timeout_sec
+            return
+        self.now += self.step_s  # a step: spin_once(0) then the physics
+        if self.node.core.sim.step_index == self.stall_at:
+            self.now += self.stall_s
+
+
+def test_sim_realtime_steps_against_absolute_deadlines_so_a_stall_does_not_drift(ctx, monkeypatch):
+    sim = SimNode(SimNodeConfig(duration_s=0.2, mode="realtime", min_subscribers=0), context=ctx)
+    try:
+        clock = _FakeClock(sim)
+        monkeypatch.setattr(sim_node_module, "time", clock)
+        asked = []
+        monkeypatch.setattr(sim_node_module, "request_wakeup_slice", lambda s: asked.append(s) or s)
+        t0 = clock.now
+        run_realtime(sim, clock, lambda: False)
+    finally:
+        sim.destroy_node()
+    s = sim.summary()
+    assert s["sim_time_s"] == pytest.approx(0.2) and asked == [sim_node_module.REALTIME_SLICE_S]
+    # 10 ms behind after the stall, 0.8 ms caught up per step: 9.2, 8.4, ..., 4.4 ms: 7 late
+    # steps, one stall; then on time again
+    assert (s["late_steps"], s["late_episodes"]) == (7, 1), s
+    assert s["max_lag_ms"] == pytest.approx(9.2, abs=1e-6)
+    # the last step started at its deadline t0 + 199 ms: the stall was not added to sim time's
+    # schedule (relative sleeps would end 10 ms later)
+    assert clock.now - t0 == pytest.approx(0.1992, abs=1e-9)
+    assert s["wakeup_slice_ms"] == pytest.approx(1e3 * sim_node_module.REALTIME_SLICE_S)
 
 # -- the controller loop (pure) ------------------------------------------------------------
 

@@ -46,7 +46,8 @@ import numpy as np
 import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
 from thor_msgs_py import convert, names, qos, topics_ext
 from thor_msgs_py.convert import SimTick
-from thor_msgs_py.node_main import ProcessUsage, schedule_or_say_why
+from thor_msgs_py.env import REALTIME_SLICE_S, request_wakeup_slice
+from thor_msgs_py.node_main import ProcessUsage, freeze_startup_objects, schedule_or_say_why
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
 from thor_msgs_py.samples import ActuatorSample, ClockSample, Sample
 
@@ -298,6 +299,34 @@ def config_from_values(values: dict[str, Any]) -> SimNodeConfig:
 # =======================================================================================
 # The ROS side
 
+class LagMeter:
+    """How far the realtime steps start behind their wall-clock deadlines.
+
+    The deadline of step ``i`` is ``t0 + i * dt`` (absolute: a late step does not move the
+    ones after it, so lateness never accumulates into drift; the loop catches up). A step
+    that starts more than ``limit_s`` (one control tick) after its deadline is late. One
+    stall makes a run of late steps (the steps caught up back to back after it, each still
+    behind): ``late_steps`` counts the steps, ``late_episodes`` the runs, the stalls.
+    """
+
+    def __init__(self, limit_s: float) -> None:
+        self.limit_s = limit_s
+        self.late_steps = 0
+        self.late_episodes = 0
+        self.max_lag_s = 0.0
+        self._late = False
+
+    def observe(self, lag_s: float) -> bool:
+        """Record that a step starts ``lag_s`` after its deadline (>= 0); whether it is late."""
+        self.max_lag_s = max(self.max_lag_s, lag_s)
+        late = lag_s > self.limit_s
+        if late:
+            self.late_steps += 1
+            self.late_episodes += not self._late
+        self._late = late
+        return late
+
+
 from rclpy.node import Node  # noqa: E402  (after thor_msgs_py.env)
 
 from thor_msgs_py.ros_params import declare_all  # noqa: E402
@@ -325,8 +354,9 @@ class SimNode(Node):
         self.published: Counter[str] = Counter()
         self.timeouts = 0
         self.stale_commands = 0
-        self.late_steps = 0
-        self.max_lag_s = 0.0
+        #: Realtime: the steps' lateness against their deadlines (one control tick allowed).
+        self.lag = LagMeter(self.core.tick_s)
+        self.wakeup_slice_s: float | None = None  # realtime: the main thread's slice (request_wakeup_slice)
         #: Commands rejected, by reason: "foreign" (another flight's id), "ahead" (stamped
         #: after the newest tick published). Never flown.
         self.rejected: Counter[str] = Counter()
@@ -525,8 +555,9 @@ class SimNode(Node):
                 "published": dict(self.published), "command_timeouts": self.timeouts,
                 "commands_received": self.commands_received, "commands_accepted": self.commands_accepted,
                 "rejected_commands": dict(self.rejected),
-                "stale_commands": self.stale_commands, "bad_commands": self.bad_commands, "late_steps": self.late_steps,
-                "max_lag_ms": self.max_lag_s * 1e3, "command_report": self.core.sim.guard.report(),
+                "stale_commands": self.stale_commands, "bad_commands": self.bad_commands, "late_steps": self.lag.late_steps,
+                "late_episodes": self.lag.late_episodes, "max_lag_ms": self.lag.max_lag_s * 1e3,
+                "wakeup_slice_ms": None if self.wakeup_slice_s is None else self.wakeup_slice_s * 1e3, "command_report": self.core.sim.guard.report(),
                 "flight_id": self.cfg.flight_id,
                 "controller_lost_at_s": None if self.lost_at_ns is None else self.lost_at_ns * 1e-9,
                 "controller_lost_reason": self.lost_reason, "failsafe_ticks": self.failsafe_ticks,
@@ -649,14 +680,18 @@ def run_realtime(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
     """Realtime: one physics step per ms of wall time; tick and /clock at the control rate.
 
     Starts after :func:`wait_for_first_command` (tick 0 is out and answered). A step that
-    starts more than one control tick late is counted in ``late_steps``. At each tick the
+    starts more than one control tick after its deadline ``t0 + i * dt`` is late
+    (:class:`LagMeter`: ``late_steps``, ``late_episodes``, ``max_lag_ms``). At each tick the
     controller is lost if the newest accepted command is more than ``controller_lost_s`` of
-    sim time old: the fail-safe command for ``failsafe_s``, then the flight ends.
+    sim time old: the fail-safe command for ``failsafe_s``, then the flight ends. The thread
+    asks for a short scheduler slice first (:func:`thor_msgs_py.env.request_wakeup_slice`).
     """
     core = node.core
     dt = core.dt_s
+    # Woken for a step with both cores busy, this thread would wait for the next scheduler tick
+    # (4 ms: a late step); a short slice lets it preempt at once (docs/nodes.md, "Realtime").
+    node.wakeup_slice_s = request_wakeup_slice(REALTIME_SLICE_S)
     t0 = time.monotonic()
-    lag_limit = core.tick_s
     lost_after_ns = round(node.cfg.controller_lost_s * 1e9)
     ticked = core.sim.step_index if node.last_tick_ns == core.stamp_ns else -1
     while not core.done and not should_stop():
@@ -675,10 +710,7 @@ def run_realtime(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
         if now < target:
             executor.spin_once(timeout_sec=target - now)
             continue
-        lag = now - target
-        node.max_lag_s = max(node.max_lag_s, lag)
-        if lag > lag_limit:
-            node.late_steps += 1
+        node.lag.observe(now - target)
         executor.spin_once(timeout_sec=0.0)
         node.advance(node.latest_command(), 1)
     if core.done or node.failsafe_over:
@@ -740,6 +772,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         try:
             node = SimNode()
+            freeze_startup_objects()
             usage = ProcessUsage()  # imports and start-up excluded
         except (ParameterError, ValueError, FileNotFoundError, ExtraPhysicsError, SimulationError) as exc:
             print(f"thor-sim-node: {exc}", file=sys.stderr)

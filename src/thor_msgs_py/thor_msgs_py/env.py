@@ -93,6 +93,51 @@ def apply_scheduling(environ: MutableMapping[str, str] | None = None) -> str:
     return sched_policy_name()
 
 
+#: The time slice the realtime simulator's thread asks for (:func:`request_wakeup_slice`), s:
+#: about one physics step's CPU (~0.3 ms of each 1 ms).
+REALTIME_SLICE_S = 0.0003
+
+
+def request_wakeup_slice(slice_s: float) -> float | None:
+    """Ask Linux's fair scheduler (EEVDF, kernel 6.12 on) for a short time slice for the
+    calling thread, so that it preempts the thread running when it wakes; return the slice
+    in force, s, or None where the platform has no ``sched_setattr`` slice.
+
+    A thread that sleeps to a deadline every millisecond and wakes to find both cores busy
+    otherwise waits for the running thread's slice to end, in practice the next scheduler
+    tick (4 ms at HZ=250: one control tick, a late step). A short slice gives the woken
+    thread the earlier virtual deadline, so the kernel switches to it at once; its share of
+    the CPU does not change (that is its weight, i.e. nice), and no privilege is needed (no
+    CAP_SYS_NICE, unlike a real-time policy or a lower nice). The thread's policy and nice
+    stay as they are. The kernel clamps the slice to 0.1-100 ms.
+    """
+    import ctypes
+    import struct
+    import sys
+
+    if not sys.platform.startswith("linux") or os.uname().machine not in ("x86_64", "aarch64"):
+        return None
+    nr_setattr, nr_getattr = (314, 315) if os.uname().machine == "x86_64" else (274, 275)
+    fmt = "IIQiIQQQII"  # struct sched_attr (VER1, 56 bytes)
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        policy = os.sched_getscheduler(0)
+        nice = os.getpriority(os.PRIO_PROCESS, 0)  # tid 0: this thread on Linux
+        if policy not in (os.SCHED_OTHER, os.SCHED_BATCH):
+            return None
+        attr = ctypes.create_string_buffer(struct.pack(fmt, 56, policy, 0, nice, 0, round(slice_s * 1e9),
+                                                       0, 0, 0, 0), 56)
+        if libc.syscall(nr_setattr, 0, attr, 0) != 0:
+            return None
+        out = ctypes.create_string_buffer(56)
+        if libc.syscall(nr_getattr, 0, out, 56, 0) != 0:
+            return None
+    except (OSError, AttributeError):
+        return None
+    runtime_ns = struct.unpack(fmt, out.raw)[5]
+    return runtime_ns * 1e-9 if runtime_ns else None
+
+
 def die_with_parent(environ: MutableMapping[str, str] | None = None, grace_s: float = 10.0) -> bool:
     """End this process with the launcher that started it (Linux), if :data:`PARENT_ENV` names it.
 

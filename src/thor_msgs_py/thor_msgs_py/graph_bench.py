@@ -100,6 +100,16 @@ def cpu_line(summary: dict[str, Any]) -> str:
     return "CPU per node after start-up (process CPU, % of the node's wall time): " + ", ".join(parts)
 
 
+def gc_line(summary: dict[str, Any]) -> str:
+    """Each node's garbage-collector passes during its run (after start-up), one line."""
+    parts = []
+    for name, node in summary["nodes"].items():
+        if node and "gc" in node:
+            parts.append(f"{name} " + ", ".join(f"{g} {v['passes']} (max {v['max_ms']:.1f} ms)"
+                                                for g, v in node["gc"].items()) + f", {node['gc_frozen']} frozen")
+    return "garbage-collector passes per node (count, longest): " + "; ".join(parts)
+
+
 def per_tick_line(summary: dict[str, Any]) -> str:
     """CPU and context switches (all threads) per control tick of each node, one line."""
     ticks = summary["nodes"][topics_ext.NODE_SIM]["ticks"] or 1
@@ -318,9 +328,10 @@ def main(argv: list[str] | None = None) -> int:
         pub, got, lost = _lost(rt)
         print(f"realtime {sim['sim_time_s']:.1f} s (wall {sim['flight_wall_s']:.2f} s): {pub} messages published, "
               f"{got} recorded, lost {pub - got} {lost or ''}; late steps {sim['late_steps']} "
-              f"(max lag {sim.get('max_lag_ms', float('nan')):.1f} ms); "
+              f"in {sim.get('late_episodes', '?')} stalls (max lag {sim.get('max_lag_ms', float('nan')):.1f} ms); "
               f"commands {ctl['computed']} for {sim['ticks']} ticks (skipped {ctl['skipped_ticks']})")
         print("realtime " + cpu_line(rt))
+        print("realtime " + gc_line(rt))
         if args.full_flight_s > 0:
             rt = _flight(Path(tmp) / "realtime_full", "realtime", args.full_flight_s, args.domain_id,
                          "auto" if args.sched == "both" else args.sched, vehicle_scenario=FULL_FLIGHT)
@@ -329,8 +340,9 @@ def main(argv: list[str] | None = None) -> int:
             pub, got, lost = _lost(rt)
             print(f"realtime full flight {sim['sim_time_s']:.1f} s (wall {sim['flight_wall_s']:.2f} s): {pub} messages "
                   f"published, {got} recorded, lost {pub - got} {lost or ''}; late steps {sim['late_steps']} "
-                  f"(max lag {sim.get('max_lag_ms', float('nan')):.1f} ms); "
+                  f"in {sim.get('late_episodes', '?')} stalls (max lag {sim.get('max_lag_ms', float('nan')):.1f} ms); "
                   f"commands {ctl['computed']} for {sim['ticks']} ticks (skipped {ctl['skipped_ticks']})")
+            print("realtime full flight " + gc_line(rt))
     rate, mb = sink_throughput()
     print(f"recorder core alone: {rate:.0f} raw messages/s ({mb:.1f} MB/s of IMU payloads)")
     for n, size, us in checkpoint_costs():

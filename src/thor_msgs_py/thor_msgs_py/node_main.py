@@ -1,6 +1,7 @@
 """The ``main()`` shared by the nodes that spin until SIGINT/SIGTERM and print a summary."""
 from __future__ import annotations
 
+import gc
 import json
 import os
 import signal
@@ -26,21 +27,69 @@ def context_switches() -> int:
     return total
 
 
+def freeze_startup_objects() -> int:
+    """Collect once, then move every object alive (imports, the node, its DDS entities) into
+    the collector's permanent generation (:func:`gc.freeze`); return how many.
+
+    Called by each node's ``main()`` once the node is built, before it spins. The start-up
+    leaves some 50 000-75 000 tracked objects; without this, the collector walks all of them
+    again in every full (generation 2) pass of the flight: 20-60 ms in the recorder, 0.1 s into
+    a realtime flight (measured with :class:`GcPauses`, 2 shared cores under load), while the
+    simulator's steps wait for a core. Frozen, a full pass walks only what the flight made.
+    The thresholds stay CPython's: the flight's own young passes take 0.1-1.5 ms.
+    """
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
+
+
+class GcPauses:
+    """The garbage collector's passes from now on, per generation: count, total and longest
+    wall time (:data:`gc.callbacks`; a pass that waits for a core counts that wait too)."""
+
+    def __init__(self) -> None:
+        self._start = 0.0
+        self.passes = [0, 0, 0]
+        self.total_s = [0.0, 0.0, 0.0]
+        self.max_s = [0.0, 0.0, 0.0]
+        gc.callbacks.append(self._on_gc)
+
+    def _on_gc(self, phase: str, info: dict[str, int]) -> None:
+        if phase == "start":
+            self._start = time.perf_counter()
+            return
+        g = info["generation"]
+        dt = time.perf_counter() - self._start
+        self.passes[g] += 1
+        self.total_s[g] += dt
+        self.max_s[g] = max(self.max_s[g], dt)
+
+    def figures(self) -> dict[str, Any]:
+        """``{"gen0": {"passes": n, "total_ms": .., "max_ms": ..}, "gen1": .., "gen2": ..}``."""
+        return {f"gen{g}": {"passes": self.passes[g], "total_ms": 1e3 * self.total_s[g],
+                            "max_ms": 1e3 * self.max_s[g]} for g in range(3)}
+
+
 class ProcessUsage:
-    """CPU and context switches of this process from now on (after a node's start-up)."""
+    """CPU, context switches and garbage-collector passes of this process from now on (after a
+    node's start-up)."""
 
     def __init__(self) -> None:
         self.cpu0 = time.process_time()
         self.switches0 = context_switches()
+        self.gc = GcPauses()
 
     def figures(self) -> dict[str, Any]:
-        """``cpu_s`` (process CPU, every thread) and ``context_switches`` since creation, and
-        ``sched_policy``, the main thread's scheduling policy."""
+        """``cpu_s`` (process CPU, every thread) and ``context_switches`` since creation,
+        ``sched_policy``, the main thread's scheduling policy, ``gc_frozen``, the objects in
+        the collector's permanent generation (:func:`freeze_startup_objects`), and ``gc``,
+        the collector's passes since creation (:class:`GcPauses`)."""
         from thor_msgs_py.env import sched_policy_name
 
         return {"cpu_s": time.process_time() - self.cpu0,
                 "context_switches": context_switches() - self.switches0,
-                "sched_policy": sched_policy_name()}
+                "sched_policy": sched_policy_name(),
+                "gc_frozen": gc.get_freeze_count(), "gc": self.gc.figures()}
 
 
 def schedule_or_say_why(prog: str) -> bool:
@@ -87,6 +136,7 @@ def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], A
     try:
         try:
             node = make_node()
+            freeze_startup_objects()
             usage = ProcessUsage()  # imports and start-up excluded
         except startup_errors as exc:
             print(f"{prog}: {exc}", file=sys.stderr)

@@ -44,7 +44,7 @@ from typing import Any, Final
 import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
 from thor_msgs_py import names, qos, topics_ext
 from thor_msgs_py.convert import decode_tick, message_class
-from thor_msgs_py.node_main import ProcessUsage, schedule_or_say_why
+from thor_msgs_py.node_main import ProcessUsage, freeze_startup_objects, schedule_or_say_why
 from thor_msgs_py.recording import RecordingError, RecordingWriter, recover
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
 
@@ -304,6 +304,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         try:
             node = RecorderNode()
+            freeze_startup_objects()
             usage = ProcessUsage()  # imports and start-up excluded
         except (ParameterError, FileExistsError, OSError, ValueError) as exc:
             print(f"thor-record: {exc}", file=sys.stderr)
