@@ -296,9 +296,6 @@ def config_from_values(values: dict[str, Any]) -> SimNodeConfig:
     return SimNodeConfig(**values)
 
 
-# =======================================================================================
-# The ROS side
-
 class LagMeter:
     """How far the realtime steps start behind their wall-clock deadlines.
 
@@ -326,6 +323,9 @@ class LagMeter:
         self._late = late
         return late
 
+
+# =======================================================================================
+# The ROS side
 
 from rclpy.node import Node  # noqa: E402  (after thor_msgs_py.env)
 
