@@ -20,7 +20,8 @@ What "concealed" means here, measurably:
   about half the time and at 3x almost always;
 * nulls are realistic: every flight, null twin included, has small imperfections within a
   manufacturing spec (CoM offset, thrust asymmetry, rotor-speed mismatch, k_wl and k_wd off
-  by a few percent) and the simulated sensors' turn-on biases within spec.
+  by a few percent; for THOR-Mini also its wing section's profile drag and flap coefficients)
+  and the simulated sensors' turn-on biases within spec.
 
 Seeds are split: :data:`TUNING_SEEDS` (the thresholds of :class:`.selection.Settings` were
 chosen on them) and :data:`HELDOUT_SEEDS` (frozen, run once at the end, never used to change
@@ -60,10 +61,11 @@ TUNING_SEEDS = tuple(range(101, 113))
 #: in docs/diagnosis.md are this estimator's on them. A set is spent once an estimator has been
 #: run on it: 9001-9012 measured the estimator before the consider-parameter gyro bias, the
 #: FGLS values and the smoothed hover velocity; 9101-9112 were run once on an estimator that
-#: was not kept (its figures are in the commit that reverted it). A changed estimator needs a
-#: fresh set.
-HELDOUT_SEEDS = tuple(range(9201, 9213))
-SPENT_HELDOUT_SEEDS = tuple(range(9001, 9013)) + tuple(range(9101, 9113))
+#: was not kept (its figures are in the commit that reverted it); 9201-9212 measured the
+#: estimator before the encompassing test and the cruise law's measured start. A changed
+#: estimator needs a fresh set.
+HELDOUT_SEEDS = tuple(range(9301, 9313))
+SPENT_HELDOUT_SEEDS = tuple(range(9001, 9013)) + tuple(range(9101, 9113)) + tuple(range(9201, 9213))
 DURATION_S = 20.0
 #: Magnitudes in detection-limit units, log-uniform over this range.
 MAGNITUDE_RANGE = (1.0, 10.0)
@@ -221,6 +223,20 @@ def imperfections(p: VehicleParams, rng: np.random.Generator) -> tuple[VehiclePa
              te.MotorMismatch(p, eps), te.RotorSpeedMismatch(p, dw)]
     return truth_p, plugs, {"com_offset_m": d.tolist(), "thrust_asymmetry": eps, "rotor_speed_mismatch_rad_s": dw,
                             "k_wl_factor": kwl, "k_wd_factor": kwd, "mocap_misalignment_rad": mis}
+
+
+def section_imperfections(p: VehicleParams, rng: np.random.Generator) -> tuple[VehicleParams, dict]:
+    """A transforming vehicle's wing section data a few percent off (profile drag, flap lift and
+    pitching moment: what a built wing differs by from its table, and what the cruise
+    recalibration fits). Without them the cruise orbit's null flights are all but identical
+    (throttle trim spread 2e-5, height 1 mm: sensor noise averaged over 20 s), so every cruise
+    effect's trim shift counted as visible, however far below what a fleet of real airframes
+    spreads by. Drawn from their own generator, so the hover vehicle's draws are unchanged."""
+    s = p.section
+    f = {k: float(rng.uniform(0.97, 1.03)) for k in ("cd0", "cl_delta", "cm_delta")}
+    out = replace(p, section=replace(s, cd0=s.cd0 * f["cd0"], cl_delta=s.cl_delta * f["cl_delta"],
+                                     cm_delta=s.cm_delta * f["cm_delta"]))
+    return out, {f"section_{k}_factor": v for k, v in f.items()}
 
 
 # ----------------------------------------------------------------------------- detection limits
@@ -395,6 +411,9 @@ def run_seed(seed: int, scenario: str, families: tuple[str, ...], workdir: str, 
     p0 = load_vehicle(VEHICLE_OF[scenario])
     rng = np.random.default_rng(seed)
     truth_p, base_plugs, imperf = imperfections(p0, rng)
+    if p0.actuators.has_collective_servo:
+        truth_p, sec = section_imperfections(truth_p, np.random.default_rng([seed, 0x5EC]))
+        imperf.update(sec)
     wd = Path(workdir)
     out: list[dict] = []
     # the null twin
