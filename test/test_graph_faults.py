@@ -263,12 +263,15 @@ def _assert_nothing_from_outside_is_read(pids, domain_id):
     for name, pid in pids.items():
         socks = _udp_sockets(pid)
         assert socks, name
+        assert any(port in rtps_ports and addr == "127.0.0.1" for addr, port, _rx in socks), (name, socks)
         with open(f"/proc/{pid}/maps") as f:  # each maps its own segment and those it reads from
             segments |= {line.split()[-1] for line in f if "/dev/shm/fastrtps_" in line and "port" not in line}
         for addr, port, _rx in socks:
-            if port in rtps_ports:
-                assert addr == "127.0.0.1", (name, addr, port)  # a receiving port
-            elif addr != "127.0.0.1":
+            # a socket on another address is probed below, whatever its port: a send socket's
+            # ephemeral port can fall inside the domain's RTPS port range (with a random domain id
+            # above ~100 that range lies within the kernel's ephemeral ports), and a receiving
+            # socket, RTPS port or not, would read the probe
+            if addr != "127.0.0.1":
                 others.append((name, pid, addr, port))
     # one shared-memory transport per process (a second one sent every sample twice)
     assert len(segments) == len(pids), segments
