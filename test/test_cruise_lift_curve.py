@@ -78,11 +78,11 @@ def test_the_model_under_test_on_its_own_cruise_names_nothing(null_cruise):
     assert list(t["values"]) == ["cruise_lift_curve.k_L [-]"], t
 
 
-def test_a_concealed_lift_curve_mismatch_in_cruise_is_named(tmp_path, mini, null_cruise):
-    """A cruise wing with 1 % less lift per angle of attack than the model's section data: the
-    orbit looks normal (height within 1 m of the model's own flight, no divergence), and the
-    diagnosis names ``cruise_lift_curve`` with k_L within ERR of the truth."""
-    k = K_TRUE
+@pytest.mark.parametrize("k", [K_TRUE, -K_TRUE])
+def test_a_concealed_lift_curve_mismatch_in_cruise_is_named(tmp_path, mini, null_cruise, k):
+    """A cruise wing with 1 % less (or more) lift per angle of attack than the model's section
+    data: the orbit looks normal (height within 1 m of the model's own flight, no divergence),
+    and the diagnosis names ``cruise_lift_curve`` with k_L within ERR of the truth."""
     rec = _fly(tmp_path / "rec", mini, [te.CruiseSectionMismatch(mini, k, 0.0)])
     imp, imp0 = imprint_metrics(rec, mini), imprint_metrics(null_cruise[0], mini)
     assert abs(imp["height"] - imp0["height"]) < 1.0, (imp, imp0)

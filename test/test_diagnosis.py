@@ -607,3 +607,7 @@ def test_the_wind_sweep_refuses_bad_speeds(capsys):
     assert wind_sweep.main(["--speeds", "-1"]) == 2
     err = capsys.readouterr().err
     assert "--speeds" in err and "Traceback" not in err
+    assert wind_sweep.main(["--lift-curve=-0.01,steep"]) == 2
+    assert wind_sweep.main(["--lift-curve", "0.7"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("--lift-curve") == 2 and "Traceback" not in err

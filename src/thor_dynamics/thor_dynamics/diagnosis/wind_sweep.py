@@ -3,8 +3,12 @@ winds of the given speeds (through the model's own aerodynamics, ``truth_effects
 each diagnosed with the model that leaves the wind out; prints the verdict and the estimate.
 
     python -m thor_dynamics.diagnosis.wind_sweep --speeds 0.05,0.2,0.4,0.8 [--seed 20]
+    python -m thor_dynamics.diagnosis.wind_sweep --lift-curve=-0.01,-0.02,0.01,0.02 [--seed 20]
 
 The wind blows from the direction (0.8, 0.6, 0) of the world frame; the flights last 20 s.
+``--lift-curve`` flies the same orbit with the wing section's lift scaled by (1 + k_L)
+(``truth_effects.CruiseSectionMismatch``, no stall shift) instead, and prints the fitted
+``cruise_lift_curve.k_L``.
 """
 from __future__ import annotations
 
@@ -48,11 +52,52 @@ def sweep(speeds: list[float], seed: int, duration_s: float = 20.0) -> list[dict
     return rows
 
 
+def lift_curve_sweep(ks: list[float], seed: int, duration_s: float = 20.0) -> list[dict]:
+    mini = load_vehicle("mini")
+    rows = []
+    key = "cruise_lift_curve.k_L [-]"
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in ks:
+            out = Path(tmp) / f"kl_{k:g}"
+            s = run_scenario(mini, "cruise_orbit", seed, out, duration_s=duration_s,
+                             extra_physics=(("truth", te.CruiseSectionMismatch(mini, k, 0.0)),))
+            row: dict = {"k": k, "error": s.error}
+            if s.error is None:
+                res = diagnose(out, mini, "full", rollouts=False)
+                seg = next(x for x in res.findings["segments"] if x["regime"] == "CRUISE")
+                e = next((e for e in seg["named"] if e["candidate"] == "cruise_lift_curve"), None)
+                row["verdict"] = res.verdict
+                if e is not None:
+                    row["estimate"], row["se"] = e["values"][key], e["se"][key]
+            rows.append(row)
+            shutil.rmtree(out, ignore_errors=True)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m thor_dynamics.diagnosis.wind_sweep", description=__doc__.split("\n")[0])
     ap.add_argument("--speeds", default="0.05,0.2,0.4,0.8", help="comma list of wind speeds, m/s")
     ap.add_argument("--seed", type=int, default=20)
+    ap.add_argument("--lift-curve", default=None, metavar="K_LIST",
+                    help="comma list of lift-curve scales k_L to fly instead of winds")
     a = ap.parse_args(argv)
+    if a.lift_curve is not None:
+        try:
+            ks = [float(v) for v in a.lift_curve.split(",") if v.strip()]
+        except ValueError:
+            ks = []
+        if not ks or any(not math.isfinite(k) or abs(k) >= 0.5 for k in ks):
+            print(f"--lift-curve: {a.lift_curve!r}: give one or more scales k_L with |k_L| < 0.5", file=sys.stderr)
+            return 2
+        print("k_L | fitted k_L +- se | verdict")
+        for r in lift_curve_sweep(ks, a.seed):
+            if r["error"]:
+                print(f"{r['k']:g} | flight failed: {r['error']}")
+            elif "estimate" in r:
+                print(f"{r['k']:g} | {r['estimate']:.4f} +- {r['se']:.4f} | {r['verdict']}")
+            else:
+                print(f"{r['k']:g} | - | {r['verdict']}")
+        return 0
     try:
         speeds = [float(v) for v in a.speeds.split(",") if v.strip()]
     except ValueError:
