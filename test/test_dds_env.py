@@ -263,7 +263,11 @@ def test_the_wakeup_slice_changes_the_slice_only_not_the_policy_nor_the_nice():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     got, batch, nice, slice_ns = json.loads(proc.stdout.strip().splitlines()[-1])
+    # policy and nice stay as they were on every kernel, whether it takes the slice or not
+    assert batch and nice == 3
     if got is None:
-        pytest.skip("this kernel has no fair-class slice (Linux < 6.12)")
-    assert got == pytest.approx(0.0005) and batch and nice == 3
-    assert slice_ns in ([], [500_000])  # /proc/<pid>/sched lists the slice where the kernel has it
+        # a kernel without the fair-class slice (Linux < 6.12) refuses it, and says so: nothing was set
+        assert 500_000 not in slice_ns, slice_ns
+    else:
+        assert got == pytest.approx(0.0005)
+        assert slice_ns in ([], [500_000])  # /proc/<pid>/sched lists the slice where the kernel has it

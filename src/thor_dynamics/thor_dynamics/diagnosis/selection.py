@@ -577,7 +577,7 @@ class Selector:
                 used.add("imu_bias")
                 continue
             new_terms = terms + [best._term]  # type: ignore[attr-defined]
-            amb = self._ambiguous(terms, best, rivals) if rivals else []
+            amb = self._ambiguous(terms, best, rivals)
             if amb or same:
                 names_amb = [best.candidate] + [r.candidate for r in same + amb]
                 entry["ambiguous_with"] = [r.candidate for r in same + amb]
@@ -678,6 +678,8 @@ class Selector:
         the question is no longer whether there is an effect but which one. A rival that fails
         once the winner is in, while the winner adds nothing to it, is the same column: the
         body-fixed torques at constant spin."""
+        if not rivals:
+            return []
         with_best = terms if best.candidate == "gyro_bias" else terms + [best._term]  # type: ignore[attr-defined]
         rs2 = self.round_state(with_best)
         amb = []

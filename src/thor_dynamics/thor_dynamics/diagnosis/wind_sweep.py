@@ -18,6 +18,7 @@ import shutil
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from ..model import ModelOptions
 from ..params import load_vehicle
@@ -28,49 +29,48 @@ from .tool import diagnose
 DIRECTION = (0.8, 0.6)
 
 
+def _orbit(mini: Any, out: Path, seed: int, duration_s: float, plug: Any, candidate: str,
+           keys: tuple[str, ...]) -> dict:
+    """Fly the cruise orbit with ``plug``, diagnose it with the full model; the verdict and, if
+    ``candidate`` is named in CRUISE, its values and standard errors at ``keys``."""
+    s = run_scenario(mini, "cruise_orbit", seed, out, duration_s=duration_s, extra_physics=(("truth", plug),))
+    row: dict = {"error": s.error}
+    if s.error is None:
+        res = diagnose(out, mini, "full", rollouts=False)
+        seg = next(x for x in res.findings["segments"] if x["regime"] == "CRUISE")
+        e = next((e for e in seg["named"] if e["candidate"] == candidate), None)
+        row["verdict"] = res.verdict
+        if e is not None:
+            row["estimate"] = tuple(e["values"][k] for k in keys)
+            row["se"] = tuple(e["se"][k] for k in keys)
+    shutil.rmtree(out, ignore_errors=True)
+    return row
+
+
 def sweep(speeds: list[float], seed: int, duration_s: float = 20.0) -> list[dict]:
     mini = load_vehicle("mini")
+    keys = ("cruise_wind.w_x [m/s]", "cruise_wind.w_y [m/s]")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for w in speeds:
             truth = (DIRECTION[0] * w, DIRECTION[1] * w)
-            out = Path(tmp) / f"wind_{w:g}"
             plug = te.ModelWind(mini, ModelOptions(), (truth[0], truth[1], 0.0))
-            s = run_scenario(mini, "cruise_orbit", seed, out, duration_s=duration_s,
-                             extra_physics=(("truth", plug),))
-            row: dict = {"speed": w, "truth": truth, "error": s.error}
-            if s.error is None:
-                res = diagnose(out, mini, "full", rollouts=False)
-                seg = next(x for x in res.findings["segments"] if x["regime"] == "CRUISE")
-                e = next((e for e in seg["named"] if e["candidate"] == "cruise_wind"), None)
-                row["verdict"] = res.verdict
-                if e is not None:
-                    row["estimate"] = (e["values"]["cruise_wind.w_x [m/s]"], e["values"]["cruise_wind.w_y [m/s]"])
-                    row["se"] = (e["se"]["cruise_wind.w_x [m/s]"], e["se"]["cruise_wind.w_y [m/s]"])
-            rows.append(row)
-            shutil.rmtree(out, ignore_errors=True)
+            rows.append({"speed": w, "truth": truth,
+                         **_orbit(mini, Path(tmp) / f"wind_{w:g}", seed, duration_s, plug, "cruise_wind", keys)})
     return rows
 
 
 def lift_curve_sweep(ks: list[float], seed: int, duration_s: float = 20.0) -> list[dict]:
     mini = load_vehicle("mini")
     rows = []
-    key = "cruise_lift_curve.k_L [-]"
     with tempfile.TemporaryDirectory() as tmp:
         for k in ks:
-            out = Path(tmp) / f"kl_{k:g}"
-            s = run_scenario(mini, "cruise_orbit", seed, out, duration_s=duration_s,
-                             extra_physics=(("truth", te.CruiseSectionMismatch(mini, k, 0.0)),))
-            row: dict = {"k": k, "error": s.error}
-            if s.error is None:
-                res = diagnose(out, mini, "full", rollouts=False)
-                seg = next(x for x in res.findings["segments"] if x["regime"] == "CRUISE")
-                e = next((e for e in seg["named"] if e["candidate"] == "cruise_lift_curve"), None)
-                row["verdict"] = res.verdict
-                if e is not None:
-                    row["estimate"], row["se"] = e["values"][key], e["se"][key]
-            rows.append(row)
-            shutil.rmtree(out, ignore_errors=True)
+            plug = te.CruiseSectionMismatch(mini, k, 0.0)
+            row = _orbit(mini, Path(tmp) / f"kl_{k:g}", seed, duration_s, plug, "cruise_lift_curve",
+                         ("cruise_lift_curve.k_L [-]",))
+            if "estimate" in row:
+                row["estimate"], row["se"] = row["estimate"][0], row["se"][0]
+            rows.append({"k": k, **row})
     return rows
 
 
