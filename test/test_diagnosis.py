@@ -611,3 +611,39 @@ def test_the_wind_sweep_refuses_bad_speeds(capsys):
     assert wind_sweep.main(["--lift-curve", "0.7"]) == 2
     err = capsys.readouterr().err
     assert err.count("--lift-curve") == 2 and "Traceback" not in err
+
+
+def test_the_null_ablation_variants_take_away_what_they_say():
+    """``all`` is the benchmark's null (same draws); a single variant keeps one imperfection."""
+    from dataclasses import asdict
+
+    from thor_dynamics.diagnosis import blind_benchmark as bb
+    from thor_dynamics.diagnosis import null_ablation as na
+    from thor_dynamics.params import load_vehicle
+
+    p0 = load_vehicle("spartan")
+    truth_p, plugs, imp = bb.imperfections(p0, np.random.default_rng(9302))
+    p, pl, edit, noise = na.variant_inputs(p0, 9302, "all")
+    assert asdict(p) == asdict(truth_p) and len(pl) == 3 and noise
+    assert edit == {"mocap_misalignment": tuple(imp["mocap_misalignment_rad"])}
+    p, pl, edit, noise = na.variant_inputs(p0, 9302, "none-ideal-sensors")
+    assert asdict(p) == asdict(p0) and pl == [] and edit == {} and not noise
+    p, pl, edit, _ = na.variant_inputs(p0, 9302, "k_wd")
+    assert p.hover_aero.k_wd == pytest.approx(p0.hover_aero.k_wd * imp["k_wd_factor"]) and p.hover_aero.k_wd != p0.hover_aero.k_wd
+    assert p.hover_aero.k_wl == p0.hover_aero.k_wl and pl == [] and edit == {}
+    _, pl, edit, _ = na.variant_inputs(p0, 9302, "rotor")
+    assert len(pl) == 1 and pl[0] is not plugs[2] and type(pl[0]) is type(plugs[2]) and edit == {}
+    _, pl, edit, _ = na.variant_inputs(p0, 9302, "align")
+    assert pl == [] and edit == {"mocap_misalignment": tuple(imp["mocap_misalignment_rad"])}
+    with pytest.raises(ValueError, match="unknown variant"):
+        na.variant_inputs(p0, 9302, "k_xx")
+
+
+def test_the_null_ablation_refuses_bad_input(capsys):
+    from thor_dynamics.diagnosis import null_ablation
+
+    assert null_ablation.main(["--seed", "1", "--variants", "all,bogus"]) == 2
+    assert null_ablation.main(["--seed", "1", "--scenario", "cruise_orbit"]) == 2
+    assert null_ablation.main(["--seed", "1", "--candidate", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "bogus" in err and "--scenario" in err and "--candidate" in err and "Traceback" not in err

@@ -1,0 +1,129 @@
+"""Where a null flight's finding comes from: the blind benchmark's null twin of one seed flown
+again with parts of its imperfections taken away, each diagnosed with the full model; prints
+per variant the verdict, how far the craft drifted, and one candidate's likelihood ratio and
+estimate (whatever its level).
+
+    python -m thor_dynamics.diagnosis.null_ablation --seed 9302 [--scenario lift_test] [--candidate constant_wind]
+        [--variants all,none,com,asym,rotor,k_wl,k_wd,align,all-ideal-sensors,com-ideal-sensors]
+
+Variants: ``all`` is the benchmark's null (every imperfection of the seed, ``blind_benchmark.
+imperfections``); ``none`` a perfect craft; ``com``, ``asym``, ``rotor``, ``k_wl``, ``k_wd``,
+``align`` one imperfection alone (CoM shift, thrust asymmetry, rotor-speed mismatch, the two
+hover-aero factors, the mocap misalignment); a suffix ``-ideal-sensors`` flies that variant
+with noise- and bias-free sensors. The flights use the seed's own generator, so ``all`` is
+the benchmark's null flight bit for bit. A finding that appears only when the craft drifts,
+only with noise, or only with one imperfection says which of those it is made of.
+"""
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..params import VehicleParams, load_vehicle
+from ..scenarios import run_scenario
+from . import blind_benchmark as bb
+from . import truth_effects as te
+from .tool import diagnose
+
+SINGLE = ("com", "asym", "rotor", "k_wl", "k_wd", "align")
+VARIANTS = ("all", "none") + SINGLE
+SCENARIOS = ("hover_box", "lift_test")
+SUFFIX = "-ideal-sensors"
+
+
+def variant_inputs(p0: VehicleParams, seed: int, variant: str) -> tuple[VehicleParams, list[Any], dict, bool]:
+    """(truth vehicle, plug-ins, recording edit, sensor noise) of one variant of ``seed``'s null."""
+    ideal = variant.endswith(SUFFIX)
+    base = variant[:-len(SUFFIX)] if ideal else variant
+    if base not in VARIANTS:
+        raise ValueError(f"unknown variant {variant!r} (known: {', '.join(VARIANTS)}, each with or without {SUFFIX})")
+    truth_p, plugs, imp = bb.imperfections(p0, np.random.default_rng(seed))
+    edit = {"mocap_misalignment": tuple(imp["mocap_misalignment_rad"])}
+    if base == "all":
+        return truth_p, plugs, edit, not ideal
+    h = p0.hover_aero
+    keep_p = {"k_wl": replace(p0, hover_aero=replace(h, k_wl=truth_p.hover_aero.k_wl)),
+              "k_wd": replace(p0, hover_aero=replace(h, k_wd=truth_p.hover_aero.k_wd))}
+    plug = {"com": plugs[0], "asym": plugs[1], "rotor": plugs[2]}
+    return (keep_p.get(base, p0), [plug[base]] if base in plug else [],
+            edit if base == "align" else {}, not ideal)
+
+
+def fly(seed: int, scenario: str, variant: str, out: Path, duration_s: float) -> tuple[Path, str | None]:
+    p0 = load_vehicle(bb.VEHICLE_OF[scenario])
+    truth_p, plugs, edit, noise = variant_inputs(p0, seed, variant)
+    extra = (("truth", te.Sum(plugs)),) if plugs else ()
+    s = run_scenario(truth_p, scenario, seed, out, duration_s=duration_s, extra_physics=extra, sensor_noise=noise)
+    if s.error or not edit:
+        return out, s.error
+    out2 = out.parent / (out.name + "_edited")
+    te.rewrite_recording(out, out2, **edit)
+    shutil.rmtree(out, ignore_errors=True)
+    return out2, None
+
+
+def run(seed: int, scenario: str, variants: list[str], candidate: str, duration_s: float = bb.DURATION_S) -> list[dict]:
+    p0 = load_vehicle(bb.VEHICLE_OF[scenario])
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for v in variants:
+            rec, err = fly(seed, scenario, v, Path(tmp) / v, duration_s)
+            row: dict = {"variant": v, "error": err}
+            if err is None:
+                row["drift_m"] = bb.imprint_metrics(rec, p0)["box"]
+                res = diagnose(rec, p0, "full", rollouts=False)
+                seg = next(s for s in res.segments if s.selector is not None)
+                row["verdict"] = res.verdict
+                ev = next((e for e in seg.findings["tested"] if e["candidate"] == candidate and "lr" in e), None)
+                if ev is not None:
+                    row.update(lr=ev["lr"], bar=ev["bar"], values=ev["values"], se=ev["se"])
+            rows.append(row)
+            shutil.rmtree(rec, ignore_errors=True)
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m thor_dynamics.diagnosis.null_ablation",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seed", type=int, required=True, help="benchmark seed whose null is flown")
+    ap.add_argument("--scenario", default="lift_test", help=f"one of {', '.join(SCENARIOS)} (default lift_test)")
+    ap.add_argument("--candidate", default="constant_wind", help="library candidate to report (default constant_wind)")
+    ap.add_argument("--variants", default="all,none," + ",".join(SINGLE) + f",all{SUFFIX},com{SUFFIX}")
+    a = ap.parse_args(argv)
+    from .library import LIBRARY
+
+    variants = [v.strip() for v in a.variants.split(",") if v.strip()]
+    try:
+        if a.scenario not in SCENARIOS:
+            raise ValueError(f"--scenario {a.scenario!r}: must be one of {', '.join(SCENARIOS)}")
+        if a.candidate not in {c.name for c in LIBRARY}:
+            raise ValueError(f"--candidate {a.candidate!r}: not in the library ({', '.join(c.name for c in LIBRARY)})")
+        if not variants:
+            raise ValueError("--variants: empty")
+        for v in variants:
+            variant_inputs(load_vehicle("spartan"), 0, v)
+    except ValueError as exc:
+        print(f"null_ablation: {exc}", file=sys.stderr)
+        return 2
+    print(f"seed {a.seed}, {a.scenario}, candidate {a.candidate}")
+    for r in run(a.seed, a.scenario, variants, a.candidate):
+        if r["error"]:
+            print(f"  {r['variant']:24s} flight stopped: {r['error']}")
+            continue
+        ev = ""
+        if "lr" in r:
+            vals = ", ".join(f"{k.split('.', 1)[1]} {r['values'][k]:+.4g} +- {r['se'][k]:.2g}" for k in r["values"])
+            ev = f" | LR {r['lr']:.1f} (bar {r['bar']:.1f}): {vals}"
+        print(f"  {r['variant']:24s} drift {r['drift_m']:.3f} m | {r['verdict']}{ev}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
