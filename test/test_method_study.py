@@ -107,6 +107,6 @@ def test_cli_bad_seeds_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
     assert ms.main(["--seeds", "1", "--no-flights"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--seeds" in err[0]
-    assert ms.main(["--wind", "nan", "--no-flights"]) == 2
+    assert ms.main(["--force-mn", "nan", "--no-flights"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--wind" in err[0]
+    assert len(err) == 1 and "--force-mn" in err[0]

@@ -1,7 +1,7 @@
 """Equation error against the Cramér-Rao bound: how close the diagnosis's estimator comes to
 what output-error and filter-error estimators can reach.
 
-    python -m thor_dynamics.diagnosis.method_study [--seeds 200] [--flights 10] [--no-flights]
+    python -m thor_dynamics.diagnosis.method_study [--seeds 1000] [--flights 12] [--force-mn 50] [--no-flights]
 
 Two parts, both printed as tables (docs/diagnosis.md, "Equation error against the Cramér-Rao
 bound").
@@ -37,13 +37,19 @@ sensitivity matrix S = [1, t, t^2 / 2m] (CRLB^2 = sigma^2 [(S'S)^-1]_ff, for lar
 720 m^2 sigma^2 / (n T^4)), and of the process-noise problem from the filter's Fisher
 information. Efficiency = CRLB^2 / empirical variance.
 
-**The project's own flights.** Spartan's position-hold hover (``hover_box``) in a steady
-wind through the bluff-body drag of :class:`.truth_effects.SteadyWind`, with the blind
-benchmark's imperfections and mocap misalignment drawn per seed (:func:`.blind_benchmark.imperfections`),
-diagnosed with the full model; the named ``constant_wind.f_x``/``f_y`` against the force the
-wind exerts at rest. The empirical spread over seeds is compared with the reported standard
-error and with the Cramér-Rao one of the final fit (before the jackknife and the refitted
-noise model raise it).
+**The project's own flights.** Spartan's position-hold hover (``hover_box``, 20 s) with a
+constant horizontal world force (:class:`ConstantWorldForce`: the ``constant_wind`` candidate's
+f with no velocity dependence, so its value is known), the blind benchmark's imperfections and
+mocap misalignment drawn per seed (:func:`.blind_benchmark.imperfections`), diagnosed with the
+full model; the named ``constant_wind.f_x``/``f_y`` against the force. The truth is the force as
+the simulator applies it: a plug-in is evaluated at the start of each 1 ms step and held in the
+spinning body frame, so its mean world direction is turned by spin x step / 2 (0.89 deg at
+31 rad/s, 0.8 mN of 50 mN, :func:`held_force`); against the plug-in's own force the estimate
+looks biased by that much. The empirical spread over seeds is compared with the reported
+standard error and with the Cramér-Rao one of the final fit (before the jackknife and the
+refitted noise model can raise it). A steady wind (:class:`.truth_effects.SteadyWind`) would
+add the drag's velocity dependence, which the candidate's D term only approximates to first
+order: the known answer would no longer be exact.
 
 The output-error bound of a closed-loop flight is not the double integrator's: the
 controller feeds the measurements back, and an output-error model driven by the recorded
@@ -52,9 +58,10 @@ printed for the flights are therefore of the translational channel along the fli
 sample runs, with the thrust direction taken as an input, two ways:
 
 * *OE, position noise only*: the double integrator's CRLB over multiple-shooting segments of
-  1 s (free initial position and velocity on each), thrust direction known exactly. No
-  estimator that uses the position can do better; one that must estimate the thrust
-  direction does worse;
+  1 s (free initial position and velocity on each), thrust direction known exactly: the
+  bound of an output-error fit that restarts its open-loop model every second, as a model
+  that diverges in open loop must. Longer segments would lower it (single shooting over a
+  whole run: to ~0.3 % of it), but the model does not hold that long without feedback;
 * *FEM, attitude as input*: the measured attitude's noise (sd ``sigma_att`` per axis) tilts
   the thrust m g of a hover, a white horizontal force of sd m g sigma_att per sample: as
   process noise q = (g sigma_att)^2 dt, the filter-error CRLB of the double integrator over
@@ -63,7 +70,8 @@ sample runs, with the thrust direction taken as an input, two ways:
   integrates the rotational dynamics could go below it.
 
 Both bounds are for f alone (with the initial states); the diagnosis fits f jointly with the
-recalibration, the nuisance biases and the drag term D, which can only raise its bound. The
+recalibration, the nuisance biases and (where named) the drag term D, which can only raise
+its bound. The
 flights' spread also holds the per-seed imperfections, which the bound does not.
 """
 from __future__ import annotations
@@ -76,7 +84,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -483,10 +491,34 @@ def hover_q(g: float, sigma_att_rad: float, dt: float) -> float:
 # ----------------------------------------------------------------------------- the flights
 
 
+class ConstantWorldForce:
+    """A constant horizontal force in the world frame (N): the constant_wind candidate's f with
+    no dependence on the craft's velocity, so that its value is known exactly."""
+
+    def __init__(self, force_n: tuple[float, float]) -> None:
+        self.force = np.array([force_n[0], force_n[1], 0.0])
+
+    def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        from .truth_effects import _body_from_world
+
+        return _body_from_world(np.array(state.quaternion), self.force), np.zeros(3)
+
+
+def held_force(force_n: tuple[float, float], spin_rad_s: float, step_s: float) -> tuple[float, float]:
+    """The mean world force a plug-in applies: the simulator evaluates it at the start of each
+    step and holds it in the body frame, which turns by spin x step over the step, so the mean
+    is the force turned by spin x step / 2 and scaled by sinc (at 31 rad/s and 1 ms: 0.89 deg)."""
+    a = 0.5 * spin_rad_s * step_s
+    k = math.sin(a) / a if a else 1.0
+    c, s = math.cos(a), math.sin(a)
+    return (k * (c * force_n[0] - s * force_n[1]), k * (s * force_n[0] + c * force_n[1]))
+
+
 @dataclass
 class FlightRow:
     seed: int
-    truth: tuple[float, float]
+    truth: tuple[float, float]      # the force held as the simulator applies it
+    nominal: tuple[float, float]    # the plug-in's force
     named: bool
     form: list[str]
     value: tuple[float, float]
@@ -498,23 +530,23 @@ class FlightRow:
     error: str | None = None
 
 
-def fly(seed: int, speed_m_s: float, workdir: Path, duration_s: float = 20.0) -> FlightRow:
-    """One hover_box flight in a steady wind (benchmark imperfections of ``seed``), diagnosed."""
+def fly(seed: int, force_n: float, workdir: Path, duration_s: float = 20.0) -> FlightRow:
+    """One hover_box flight with a constant world force of ``force_n`` along :data:`DIRECTION`
+    (and the benchmark's imperfections and mocap misalignment of ``seed``), diagnosed."""
     from ..model import ModelOptions
     from ..params import load_vehicle
+    from ..simulator import SimConfig
     from . import blind_benchmark as bb
-    from . import truth_effects as te
     from .flight import DiagnosisInputError
     from .tool import diagnose
 
     p0 = load_vehicle("spartan")
     truth_p, plugs, imp = bb.imperfections(p0, np.random.default_rng(seed))
-    wind = te.SteadyWind((DIRECTION[0] * speed_m_s, DIRECTION[1] * speed_m_s))
-    f_rest = wind.force_at_rest()
+    nominal = (DIRECTION[0] * force_n, DIRECTION[1] * force_n)
     nan2 = (math.nan, math.nan)
-    row = FlightRow(seed, (float(f_rest[0]), float(f_rest[1])), False, [], nan2, nan2, nan2, math.nan, math.nan, 0.0)
-    rec, err = bb._fly(truth_p, "hover_box", seed, workdir / f"s{seed}", plugs + [wind], ModelOptions(),
-                       {"mocap_misalignment": tuple(imp["mocap_misalignment_rad"])}, duration_s)
+    row = FlightRow(seed, nan2, nominal, False, [], nan2, nan2, nan2, math.nan, math.nan, 0.0)
+    rec, err = bb._fly(truth_p, "hover_box", seed, workdir / f"s{seed}", plugs + [ConstantWorldForce(nominal)],
+                       ModelOptions(), {"mocap_misalignment": tuple(imp["mocap_misalignment_rad"])}, duration_s)
     if err:
         row.error = err
         return row
@@ -530,6 +562,9 @@ def fly(seed: int, speed_m_s: float, workdir: Path, duration_s: float = 20.0) ->
         row.error = "no analysed segment"
         return row
     sel = seg.selector
+    fl = res.flight
+    mask = sel.base.mask
+    row.truth = held_force(nominal, float(np.mean(fl.rates[mask, 2])), SimConfig().dt_s)
     keys = ("constant_wind.f_x [N]", "constant_wind.f_y [N]")
     e = next((e for e in seg.findings["named"] if e["candidate"] == "constant_wind"), None)
     if e is not None:
@@ -539,8 +574,6 @@ def fly(seed: int, speed_m_s: float, workdir: Path, duration_s: float = 20.0) ->
         row.se_reported = (float(e["se"][keys[0]]), float(e["se"][keys[1]]))
         fit = sel.fit(sel.terms)[0]
         row.se_crlb = (fit.se(keys[0]), fit.se(keys[1]))
-    fl = res.flight
-    mask = sel.base.mask
     lengths = [b - a for a, b in runs(mask)]
     row.usable_s = float(np.count_nonzero(mask) * fl.dt)
     sn = p0.sensors
@@ -576,12 +609,32 @@ def known_answer_table(ch: Channel, seeds: int, label: str) -> list[str]:
     return lines
 
 
-def flights_table(rows: list[FlightRow], speed: float) -> list[str]:
+def q_sweep_table(ch: Channel, qs: tuple[float, ...], seeds: int) -> list[str]:
+    """Equation error against the bound as the process noise grows from none to the hover's."""
+    lines = [f"equation error as the process noise grows ({seeds} seeds each; sigma = {ch.sigma_m * 1e3:g} mm, "
+             f"{ch.duration_s:g} s)",
+             f"  {'q (m^2/s^3)':>12} {'CRLB (N)':>10} {'EE exact cov':>13} {'EE emp. std':>12} {'EE mean se':>11} "
+             f"{'std/CRLB':>9} {'se/std':>7}"]
+    for i, q in enumerate(qs):
+        c = replace(ch, q_m2_s3=q)
+        y = measurements(c, np.random.default_rng(1000 + i), seeds)
+        es = ee_setup(c)
+        rr = [equation_error(c, y[:, k], es) for k in range(seeds)]
+        est = np.array([r.value for r in rr])
+        se = float(np.mean([r.se_reported for r in rr]))
+        sd = float(np.std(est, ddof=1))
+        bound = crlb_fem(c)
+        lines.append(f"  {q:>12.3g} {_fmt(bound):>10} {_fmt(ee_exact_gls_sd(c, es)):>13} {_fmt(sd):>12} {_fmt(se):>11} "
+                     f"{sd / bound:>9.2f} {se / sd:>7.2f}")
+    return lines
+
+
+def flights_table(rows: list[FlightRow], force_n: float) -> list[str]:
     ok = [r for r in rows if r.error is None and r.named]
-    lines = [f"hover_box, Spartan, steady wind {speed:g} m/s from (0.8, 0.6): {len(rows)} flights, "
+    lines = [f"hover_box, Spartan, constant world force {1e3 * force_n:g} mN along (0.8, 0.6): {len(rows)} flights, "
              f"{len(ok)} named constant_wind"]
-    lines.append(f"  {'seed':>5} {'truth f_x,f_y (mN)':>20} {'estimate (mN)':>18} {'reported se':>14} "
-                 f"{'CRLB se (mN)':>14} {'form':>6}")
+    lines.append(f"  {'seed':>5} {'truth held (mN)':>17} {'estimate (mN)':>17} {'reported se':>13} {'CRLB se':>13} "
+                 f"{'form':>5}")
     for r in rows:
         if r.error is not None:
             lines.append(f"  {r.seed:>5} flight failed: {r.error}")
@@ -589,23 +642,26 @@ def flights_table(rows: list[FlightRow], speed: float) -> list[str]:
         if not r.named:
             lines.append(f"  {r.seed:>5} constant_wind not named")
             continue
-        lines.append(f"  {r.seed:>5} {1e3 * r.truth[0]:>9.2f},{1e3 * r.truth[1]:>9.2f} {1e3 * r.value[0]:>8.3f},"
+        lines.append(f"  {r.seed:>5} {1e3 * r.truth[0]:>8.3f},{1e3 * r.truth[1]:>8.3f} {1e3 * r.value[0]:>8.3f},"
                      f"{1e3 * r.value[1]:>8.3f} {1e3 * r.se_reported[0]:>6.3f},{1e3 * r.se_reported[1]:>6.3f} "
-                     f"{1e3 * r.se_crlb[0]:>6.3f},{1e3 * r.se_crlb[1]:>6.3f} {len(r.form):>6}")
+                     f"{1e3 * r.se_crlb[0]:>6.3f},{1e3 * r.se_crlb[1]:>6.3f} {len(r.form):>5}")
     if len(ok) >= 3:
         err = np.array([[r.value[j] - r.truth[j] for j in range(2)] for r in ok])
+        nom = np.array([[r.value[j] - r.nominal[j] for j in range(2)] for r in ok])
         rep = np.array([r.se_reported for r in ok])
         cr = np.array([r.se_crlb for r in ok])
+        fem = float(np.mean([r.fem_floor for r in ok]))
+        oe = float(np.mean([r.oe_floor for r in ok]))
         for j, ax in enumerate(("f_x", "f_y")):
             z = err[:, j] / rep[:, j]
-            lines.append(f"  {ax}: bias {1e3 * err[:, j].mean():+.3f} mN, empirical std {1e3 * err[:, j].std(ddof=1):.3f} mN, "
-                         f"rms error {1e3 * math.sqrt(float(np.mean(err[:, j] ** 2))):.3f} mN, mean reported se "
+            sd = float(err[:, j].std(ddof=1))
+            lines.append(f"  {ax}: bias {1e3 * err[:, j].mean():+.3f} mN (against the plug-in's force "
+                         f"{1e3 * nom[:, j].mean():+.3f}), empirical std {1e3 * sd:.3f} mN, mean reported se "
                          f"{1e3 * rep[:, j].mean():.3f} mN, mean CRLB se {1e3 * cr[:, j].mean():.3f} mN, "
-                         f"|error| <= 2 se {int(np.sum(np.abs(z) <= 2))} of {len(ok)}")
-        oe = float(np.mean([r.oe_floor for r in ok]))
-        fem = float(np.mean([r.fem_floor for r in ok]))
-        lines.append(f"  bounds of f (one axis, f alone), mean over flights: OE position noise only, 1 s multiple shooting "
-                     f"{1e3 * oe:.3f} mN; FEM with the attitude as input {1e3 * fem:.3f} mN; "
+                         f"std/FEM floor {sd / fem:.2f}, |error| <= 2 reported se {int(np.sum(np.abs(z) <= 2))} "
+                         f"of {len(ok)}")
+        lines.append(f"  bounds of f (one axis, f alone), mean over flights: FEM with the attitude as input "
+                     f"{1e3 * fem:.3f} mN; OE position noise only, 1 s multiple shooting {1e3 * oe:.3f} mN; "
                      f"mean usable {np.mean([r.usable_s for r in ok]):.1f} s")
     return lines
 
@@ -613,9 +669,9 @@ def flights_table(rows: list[FlightRow], speed: float) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m thor_dynamics.diagnosis.method_study",
                                  description=__doc__.split("\n\n")[0] if __doc__ else None)
-    ap.add_argument("--seeds", type=int, default=200, help="Monte Carlo seeds of the known-answer part (default 200)")
-    ap.add_argument("--flights", type=int, default=10, help="hover_box flights (default 10; seeds 101, 102, ...)")
-    ap.add_argument("--wind", type=float, default=1.0, help="wind speed of the flights, m/s (default 1.0)")
+    ap.add_argument("--seeds", type=int, default=1000, help="Monte Carlo seeds of the known-answer part (default 1000)")
+    ap.add_argument("--flights", type=int, default=12, help="hover_box flights (default 12: seeds 101-112)")
+    ap.add_argument("--force-mn", type=float, default=50.0, help="the flights' constant force, mN (default 50)")
     ap.add_argument("--no-flights", action="store_true", help="only the known-answer part")
     a = ap.parse_args(argv)
     if not 3 <= a.seeds <= 5000:
@@ -624,8 +680,8 @@ def main(argv: list[str] | None = None) -> int:
     if not a.no_flights and not 3 <= a.flights <= 100:
         print(f"--flights {a.flights}: give 3 to 100 flights (or --no-flights)", file=sys.stderr)
         return 2
-    if not (math.isfinite(a.wind) and 0 < a.wind <= 3):
-        print(f"--wind {a.wind}: give a wind speed in (0, 3] m/s", file=sys.stderr)
+    if not (math.isfinite(a.force_mn) and 0 < a.force_mn <= 200):
+        print(f"--force-mn {a.force_mn}: give a force in (0, 200] mN", file=sys.stderr)
         return 2
     base = Channel()
     for line in known_answer_table(base, a.seeds, "measurement noise only"):
@@ -634,14 +690,16 @@ def main(argv: list[str] | None = None) -> int:
     for line in known_answer_table(replace(base, q_m2_s3=q), a.seeds,
                                    "with process noise (the hover thrust tilted by 2 mrad of attitude noise)"):
         print(line, flush=True)
+    for line in q_sweep_table(base, (0.0, 3.2e-10, 3.2e-9, 3.2e-8, 3.2e-7, q), min(a.seeds, 200)):
+        print(line, flush=True)
     if a.no_flights:
         return 0
     rows = []
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(a.flights):
-            rows.append(fly(101 + i, a.wind, Path(tmp)))
-    for line in flights_table(rows, a.wind):
+            rows.append(fly(101 + i, 1e-3 * a.force_mn, Path(tmp)))
+    for line in flights_table(rows, 1e-3 * a.force_mn):
         print(line)
     print(f"  ({time.perf_counter() - t0:.0f} s of flights)")
     return 0
