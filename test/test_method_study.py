@@ -110,3 +110,13 @@ def test_cli_bad_seeds_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
     assert ms.main(["--force-mn", "nan", "--no-flights"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--force-mn" in err[0]
+
+
+def test_held_force_is_the_mean_over_a_step_of_the_body_held_force() -> None:
+    f, spin, step = (0.04, 0.03), 31.0, 1e-3
+    s = (np.arange(2000) + 0.5) / 2000 * step
+    mean = np.mean([[math.cos(spin * x) * f[0] - math.sin(spin * x) * f[1],
+                     math.sin(spin * x) * f[0] + math.cos(spin * x) * f[1]] for x in s], axis=0)
+    assert np.allclose(ms.held_force(f, spin, step), mean, rtol=0, atol=1e-9)
+    assert math.degrees(math.atan2(*ms.held_force((0.0, 1.0), spin, step)[::-1]) - math.pi / 2) == pytest.approx(
+        math.degrees(spin * step / 2), rel=1e-9)
