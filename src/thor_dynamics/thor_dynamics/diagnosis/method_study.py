@@ -336,8 +336,6 @@ def crlb_fem_runs(lengths: list[int], dt: float, mass_kg: float, sigma_m: float,
             if m < 3:
                 continue
             ch = Channel(mass_kg=mass_kg, rate_hz=1.0 / dt, duration_s=(m - 1) * dt, sigma_m=sigma_m, q_m2_s3=q_m2_s3)
-            if ch.n != m:
-                ch = replace(ch, duration_s=(m - 1) * dt)
             info += crlb_fem(ch) ** -2
     return math.inf if info <= 0 else 1.0 / math.sqrt(info)
 
