@@ -261,6 +261,30 @@ def test_spin_rate_steps_name_a_com_offset_outright(tmp_path, spartan):
     assert abs(d["value"] - 3e-4) < 0.25 * 3e-4, d
 
 
+def test_a_held_force_at_offset_is_reevaluated_once_per_period(spartan):
+    """``every_s`` holds the torque for that long after an evaluation, then evaluates again."""
+    from types import SimpleNamespace
+
+    from thor_dynamics.model import initial_state
+
+    x = np.asarray(initial_state(spartan), dtype=float)
+    x[12] = 31.0
+
+    def state(wz: float) -> SimpleNamespace:
+        return SimpleNamespace(position=x[0:3], velocity=x[3:6], quaternion=x[6:10],
+                               angular_velocity=np.array([0.0, 0.0, wz]), wing_angles=x[13:15])
+
+    cmd = {n: v for n, v in zip(te.names.ACTUATOR_NAMES, (0.45, 0.45, 0.0, 0.0, 0.0, 0.0))}
+    exact = te.ForceAtOffset(spartan, ModelOptions(), (4e-4, 3e-4))
+    held = te.ForceAtOffset(spartan, ModelOptions(), (4e-4, 3e-4), every_s=0.004)
+    t0 = held(0.0, state(31.0), cmd)[1]
+    assert np.allclose(t0, exact(0.0, state(31.0), cmd)[1]) and np.linalg.norm(t0) > 0
+    # within the period the state changed (the spin rate, hence the lift) but the torque is held
+    assert np.array_equal(held(0.003, state(33.0), cmd)[1], t0)
+    t1 = held(0.004, state(33.0), cmd)[1]
+    assert np.allclose(t1, exact(0.004, state(33.0), cmd)[1]) and not np.allclose(t1, t0)
+
+
 def test_a_motor_lag_is_named_on_the_spin_steps_and_not_on_a_null(tmp_path, spartan):
     res = diagnose(_fly(tmp_path, spartan, "lift_test", 14, [te.LaggingMotors(spartan, 0.03)], name="lag"),
                    spartan, "full", rollouts=False)

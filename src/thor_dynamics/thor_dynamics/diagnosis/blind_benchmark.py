@@ -104,9 +104,11 @@ def _mk_wind(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
 
 
 def _mk_com(p: VehicleParams, m: float, rng: np.random.Generator) -> dict:
+    # the model's own forces (wings, flaps, motors) acting at d from the CoM: the torque follows
+    # the thrust through spin-rate steps and the ground effect, as a built craft's does (the
+    # nulls' small CoM shift scales its lift as omega_z^2, a product of inertia's signature)
     d = _unit(rng) * m
-    plug = te.CentreOfMassShift((d[0], d[1]), p.rigid_body.mass_kg * p.environment.gravity_m_s2,
-                                p.control.omega_z_target_rad_s)
+    plug = te.ForceAtOffset(p, ModelOptions(), (float(d[0]), float(d[1])), every_s=0.004)
     return {"plugin": plug, "truth": {"com_offset.d_x [m]": d[0], "com_offset.d_y [m]": d[1]}}
 
 

@@ -79,9 +79,14 @@ class ForceAtOffset:
     """A CoM offset in the model's own forces: the forces of the model (wings, flaps, motors;
     not gravity) act at d = (d_x, d_y, 0) from the CoM in the body frame, so the body torque
     gains d x F_body(x, u) (the library's com_offset convention). Unlike :class:`CentreOfMassShift` (lift ~ omega_z^2) this
-    follows the thrust and the ground effect through spin-rate steps."""
+    follows the thrust and the ground effect through spin-rate steps.
 
-    def __init__(self, p: VehicleParams, opts: Any, offset_m: tuple[float, float]) -> None:
+    ``every_s`` > 0 evaluates the model's force at most that often and holds it in between
+    (the force is nearly constant in the body frame of a spinning craft and its command
+    changes at the control rate; one evaluation costs ~0.2 ms, five times a 1 kHz physics
+    step): the benchmark's flights use the 4 ms control period."""
+
+    def __init__(self, p: VehicleParams, opts: Any, offset_m: tuple[float, float], every_s: float = 0.0) -> None:
         import casadi as ca
 
         from ..model import NU, NX, wrench
@@ -93,12 +98,19 @@ class ForceAtOffset:
         self.f = ca.Function("force_body", [x, u], [ca.vertcat(*w.force_body)])
         self.d = np.array([offset_m[0], offset_m[1], 0.0])
         self.names = names.ACTUATOR_NAMES
+        self.every_s = float(every_s)
+        self._last: tuple[float, np.ndarray] | None = None
 
     def __call__(self, t: float, state: Any, command: dict) -> tuple[np.ndarray, np.ndarray]:
+        held = self._last
+        if held is not None and 0.0 <= t - held[0] < self.every_s - 1e-9:
+            return np.zeros(3), held[1]
         x = np.concatenate([state.position, state.velocity, state.quaternion, state.angular_velocity, state.wing_angles])
         u = np.array([float(command[k]) for k in self.names])
         f = np.array(self.f(x, u)).ravel()
-        return np.zeros(3), np.cross(self.d, f)
+        tau = np.cross(self.d, f)
+        self._last = (float(t), tau)
+        return np.zeros(3), tau
 
 
 class MotorMismatch:
