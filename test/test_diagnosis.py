@@ -160,9 +160,23 @@ def test_a_null_hover_names_nothing_and_says_so(hover_null_result):
     seg = _seg(res)
     assert seg["named"] == [] and seg["unexplained"] == []
     assert res.verdict.startswith("nothing beyond the noise")
+    assert seg["plausibility"]["far"] == [] and "recalibrated far" not in res.verdict
     # the recalibration stays at the vehicle's values within a few standard errors
     kwl = _value(res, "hover_aero.k_wl")
     assert abs(kwl["value"] - kwl["nominal"]) < 5 * kwl["sigma"]
+
+
+def test_a_saturating_flap_is_not_hidden_behind_its_recalibrated_effectiveness(tmp_path, spartan):
+    """Flap lift that saturates (delta - kappa delta^3 / 3, kappa 25 /rad^2) in a position hold:
+    the swashplate's nearly sinusoidal deflection makes the loss look like a smaller flap
+    effectiveness, which the recalibration takes (no library family is it). The verdict must
+    not then say only "nothing beyond the noise": the flap effectiveness far from the
+    vehicle's is given beside it."""
+    res = diagnose(_fly(tmp_path, spartan, "hover_box", 21, [te.FlapSaturation(spartan, 25.0)]), spartan, "full",
+                   rollouts=False)
+    far = {r["name"]: r["ratio"] for r in _seg(res)["plausibility"]["far"]}
+    assert set(far) == {"hover_aero.k_fl"} and far["hover_aero.k_fl"] < 0.6, far
+    assert "recalibrated far from the vehicle's values: hover_aero.k_fl" in res.verdict, res.verdict
 
 
 def test_the_gyro_bias_is_pinned_by_the_attitude_kinematics(hover_null_result, spartan):
@@ -577,6 +591,9 @@ def test_the_benchmark_runs_a_seed_and_scores_it(tmp_path):
     assert null["style"] == "null" and "named_any" in null
     assert case["family"] == "constant_wind" and case["dl"] > 0 and 1.0 <= case["dl_units"] <= 10.0
     assert case["named"] is True and case["param_error"] is not None and case["param_error"] < 0.5
+    # what the recalibration took, beside the null twin's: the same parameters, near the vehicle's
+    assert set(null["recalibration"]) == set(case["recalibration"]) and "hover_aero.k_wl" in null["recalibration"]
+    assert abs(null["recalibration"]["hover_aero.k_wl"] / 0.0017 - 1) < 0.05
     assert bb.TUNING_SEEDS and bb.HELDOUT_SEEDS and not set(bb.TUNING_SEEDS) & set(bb.HELDOUT_SEEDS)
     assert not set(bb.SPENT_HELDOUT_SEEDS) & (set(bb.HELDOUT_SEEDS) | set(bb.TUNING_SEEDS))
 

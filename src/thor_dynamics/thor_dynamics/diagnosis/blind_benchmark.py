@@ -367,6 +367,16 @@ def imprint_metrics(rec: Path, p: VehicleParams) -> dict:
 IMPRINT_KEYS = ("pos_x", "pos_y", "height", "tilt_x", "tilt_y", "throttle", "omega_z")
 
 
+def recalibrated(res: Any) -> dict[str, float]:
+    """The analysed segment's recalibrated model parameters (fitted ones, no nuisances): what
+    the recalibration absorbed of an effect shows against the null twin's."""
+    seg = next((s for s in res.findings["segments"] if s.get("analysed")), None)
+    if seg is None:
+        return {}
+    return {r["name"]: float(r["value"]) for r in seg["recalibration"]
+            if r.get("fitted") and not r["name"].startswith("nuisance.")}
+
+
 def score(res: Any, fam: Family, truth: dict) -> dict:
     """Named / outright / within an ambiguity / suspected / located, parameter error, calibration."""
     seg = next((s for s in res.findings["segments"] if s.get("analysed")), None)
@@ -431,7 +441,8 @@ def run_seed(seed: int, scenario: str, families: tuple[str, ...], workdir: str, 
     out.append({"seed": seed, "scenario": scenario, "family": None, "style": "null", "imperfections": imperf,
                 "named_any": null_named, "suspected": [e["candidate"] for e in seg.findings["suspected"]],
                 "located": [u["channel"] for u in seg.findings["unexplained"]], "verdict": res.verdict,
-                "imprint": imprint_metrics(null_rec, truth_p), "time_s": round(time.perf_counter() - t0, 2)})
+                "imprint": imprint_metrics(null_rec, truth_p), "recalibration": recalibrated(res),
+                "time_s": round(time.perf_counter() - t0, 2)})
     for name in families:
         fam = FAMILIES[name]
         t1 = time.perf_counter()
@@ -472,6 +483,7 @@ def run_seed(seed: int, scenario: str, families: tuple[str, ...], workdir: str, 
 
             truth["own_bias"] = SensorSuite(truth_p, np.random.default_rng(seed)).gyro_bias
         case.update(score(r, fam, truth))
+        case["recalibration"] = recalibrated(r)
         case["imprint"] = imprint_metrics(rec, truth_p)
         case["null_height"] = out[0]["imprint"]["height"]
         case["time_s"] = round(time.perf_counter() - t1, 2)

@@ -73,6 +73,11 @@ class Settings:
     unexplained_period_s: float = 2.0
     #: Recalibrated values outside 1/x .. x of the vehicle's: "may be another vehicle".
     implausible_ratio: float = 2.5
+    #: Recalibrated values outside 1/x .. x of the vehicle's (and 4 standard errors from it) are
+    #: given beside the verdict: a 25 % change of a calibrated coefficient is not calibration
+    #: but a wrong description or physics the recalibration absorbed (a saturating flap reads
+    #: as a smaller flap effectiveness).
+    recalibration_note_ratio: float = 1.25
     imu_bias_sigmas: float = 4.0
 
 
@@ -763,16 +768,26 @@ class Selector:
         return out
 
     def plausibility(self, f: FitResult) -> dict:
+        """Recalibrated values against the vehicle's: beyond ``implausible_ratio`` the fit is
+        implausible (another vehicle?); beyond ``recalibration_note_ratio`` and 4 standard
+        errors they are listed as ``far`` (the verdict gives them)."""
         st = self.setup
         bad = []
+        far = []
         for i, spec in enumerate(st.calib):
             if f.fixed[i] or spec.nominal == 0:
                 continue
             ratio = (spec.nominal + f.params[i]) / spec.nominal
             if not (1 / self.s.implausible_ratio <= ratio <= self.s.implausible_ratio):
                 bad.append(f"{spec.name} = {spec.nominal + f.params[i]:.4g} is {ratio:.2f}x the vehicle's {spec.nominal:.4g}")
-        return {"implausible": bad, "message": ("fit implausible for this vehicle (" + "; ".join(bad) + "): the recording "
-                                                "may be of another vehicle than the one given") if bad else ""}
+            se = float(f.bse[i]) if np.isfinite(f.bse[i]) else 0.0
+            r = self.s.recalibration_note_ratio
+            if not (1 / r <= ratio <= r) and abs(f.params[i]) > 4.0 * se:
+                far.append({"name": spec.name, "ratio": round(float(ratio), 3),
+                            "sigma_ratio": round(se / abs(spec.nominal), 4)})
+        return {"implausible": bad, "far": far,
+                "message": ("fit implausible for this vehicle (" + "; ".join(bad) + "): the recording "
+                            "may be of another vehicle than the one given") if bad else ""}
 
     def bias_beside_torque(self, terms: list[Term], final: FitResult) -> FitResult:
         """The fit the gyro bias is reported from: the final model with an unknown constant

@@ -238,6 +238,11 @@ def verdict(f: dict) -> str:
             une.append(f"unexplained {u['channel']} residual {what}: no family in the library explains it")
         bits = [b for b in (text, ("suspected: " + "; ".join(sus)) if sus else "", "; ".join(une)) if b]
         line = "; ".join(bits) if bits else "nothing beyond the noise"
+        far = s.get("plausibility", {}).get("far", [])
+        if far:
+            line += (" (recalibrated far from the vehicle's values: "
+                     + ", ".join(f"{r['name']} {r['ratio']:.2f}x" for r in far)
+                     + ": a wrong value in its description, or physics the recalibration absorbed)")
         if s.get("not_assessable"):
             line += f" (not assessed: {', '.join(s['not_assessable'])})"
         lines.append(f"{s['regime']}: {line}" if len(analysed) > 1 else line)
