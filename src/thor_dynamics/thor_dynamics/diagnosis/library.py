@@ -284,11 +284,76 @@ def _time_offset_cmd(u: np.ndarray, delta: float, dt: float, ctx: Any) -> np.nda
 
 # ----------------------------------------------------------------------------- cruise
 
+#: Gauss-Newton steps of the cruise wind's linearisation point and the change (m/s) that ends them.
+WIND_ITERATIONS = 8
+WIND_TOLERANCE_M_S = 1e-3
+
+
+def cruise_wind_point(ctx: Any, iterations: int = WIND_ITERATIONS, tol: float = WIND_TOLERANCE_M_S) -> np.ndarray:
+    """The horizontal wind (w_x, w_y), m/s, the cruise wind is linearised at: the equation-error
+    estimate of the wind through the model itself, W(v - w) - W(v), on top of the segment's
+    recalibration and nuisance columns, by Gauss-Newton from zero (each step linearised at the
+    last estimate, the nonlinear remainder an offset). The rows are weighted by each channel's
+    robust spread about its 1 s mean (white: the point need only be near the estimate; the
+    selection's own fit around it, under its noise model, gives the value).
+
+    Why not at zero: the cruise trim's angle of attack (11.4-12.7 deg on THOR-Mini's orbit) sits
+    on the section table's nodes, and the table is piecewise linear: at 12 deg the drag slope
+    falls from 0.058 to 0.018 per deg, at 11 deg the lift slope turns from -0.02 to +0.04 per deg.
+    A wind of 0.4 m/s moves the angle of attack by +-0.7 deg once per orbit, across a node on
+    most samples, so the tangent at zero wind is not the wind's wrench: at the measured states
+    of the 0.4 m/s orbit (seed 20) it is 0.11 N rms off in force_y_world (of 0.36) and 0.005 N m
+    in torque_y (of 0.004), and fitted to the exact wind wrench, noise-free, it returns
+    (0.31, 0.17) for (0.32, 0.24); linearised at the wind, (0.320, 0.240)."""
+    from .estimation import ArNoise, solve, whiten_problem
+    from .flight import smooth
+
+    pr = ctx.base_problem()
+    k = max(3, int(round(1.0 / ctx.flight.dt)))
+    noise: dict[int, ArNoise] = {}
+    for c in pr.channels:
+        hf = (pr.target[:, c] - smooth(pr.target[:, c:c + 1], np.ones(k) / k)[:, 0])[pr.mask]
+        noise[c] = ArNoise(np.zeros(0), max(float(1.4826 * np.median(np.abs(hf - np.median(hf)))), 1e-9))
+    bound = np.array(by_name("cruise_wind").bound_values(ctx)[:2], dtype=float)
+    still, j_still = ctx.pred.wind_response(ctx.x, ctx.u, np.zeros(3))
+    w = np.zeros(2)
+    wk, jk = still, j_still
+    for _ in range(max(iterations, 1)):
+        off = wk - still - np.einsum("nij,j->ni", jk[:, :, 0:2], w)
+        p2 = pr.with_columns(ctx.observe(off), ctx.observe(jk[:, :, 0:2]), ["w_x", "w_y"])
+        wh = whiten_problem(p2, noise)
+        # columns the segment does not move (the hover-only calibration parameters in cruise)
+        fixed = np.linalg.norm(wh.x, axis=0) <= 1e-12 * max(float(np.max(np.linalg.norm(wh.x, axis=0))), 1e-300)
+        new = np.clip(solve(wh, p2.names, fixed=fixed, prior=p2.prior).params[-2:], -bound, bound)
+        done = float(np.max(np.abs(new - w))) < tol
+        w = new
+        if done:
+            break
+        wk, jk = ctx.pred.wind_response(ctx.x, ctx.u, np.array([w[0], w[1], 0.0]))
+    return w
+
+
 def _cruise_wind(ctx: Any, _nl: float) -> Columns:
-    # a steady wind in the world frame, through the model's own wind Jacobian (airspeed)
+    # a steady wind in the world frame through the model's own aerodynamics, W(v - w) - W(v),
+    # as columns exact at the flight's wind w0 (cruise_wind_point) with no offset (the selection
+    # tests a candidate's columns alone): along w0 the secant (W(v - w0) - W(v)) / |w0|, across
+    # it the tangent there. At zero wind (w0 = 0) both are the tangent, the model's d_wind.
     cols = _zero(ctx.n, 2)
-    cols[:, :, 0] = ctx.lin.d_wind[:, :, 0]
-    cols[:, :, 1] = ctx.lin.d_wind[:, :, 1]
+    if not hasattr(ctx.pred, "wind_response"):
+        cols[:, :, 0:2] = ctx.lin.d_wind[:, :, 0:2]
+        return None, cols
+    w0 = cruise_wind_point(ctx)
+    speed = float(np.hypot(w0[0], w0[1]))
+    if speed == 0.0:
+        cols[:, :, 0:2] = ctx.lin.d_wind[:, :, 0:2]
+        return None, cols
+    along = w0 / speed
+    across = np.array([-along[1], along[0]])
+    wz, _j = ctx.pred.wind_response(ctx.x, ctx.u, np.zeros(3))
+    ww, jw = ctx.pred.wind_response(ctx.x, ctx.u, np.array([w0[0], w0[1], 0.0]))
+    secant = (ww - wz) / speed
+    tangent = np.einsum("nij,j->ni", jw[:, :, 0:2], across)
+    cols[:, :, 0:2] = secant[:, :, None] * along[None, None, :] + tangent[:, :, None] * across[None, None, :]
     return None, cols
 
 

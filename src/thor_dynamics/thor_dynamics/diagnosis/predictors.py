@@ -215,6 +215,32 @@ class ThorPredictor:
         g, _, k = name.partition(".")
         return float(getattr(getattr(self.p, g), k))
 
+    def wind_response(self, x: np.ndarray, u: np.ndarray, wind: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """The model's body wrench (N, 6) at states ``x`` (N, 15) and commands ``u`` (N, 6) in a
+        steady world wind ``wind`` (3,), m/s, every aerodynamic term at the airspeed v - w, and
+        its Jacobian by the wind there (N, 6, 3). At zero wind the Jacobian is
+        :meth:`linearise`'s ``d_wind``; away from it, it is the tangent where the wind puts the
+        angle of attack (the section table is piecewise linear: across one of its nodes the
+        slope changes, at 12 deg the drag's by a factor of three)."""
+        import casadi as ca
+
+        from ..model import NU, NX, wrench
+        from ..symbolic import CASADI
+
+        if "wind_response" not in self._fun:
+            xs = ca.SX.sym("x", NX)
+            us = ca.SX.sym("u", NU)
+            ws = ca.SX.sym("wind", 3)
+            wr = wrench([xs[i] for i in range(NX)], [us[i] for i in range(NU)], self.p, self.opts, CASADI,
+                        [ws[i] for i in range(3)])
+            w = ca.vertcat(*wr.force_body, *wr.torque_body)
+            self._fun["wind_response"] = ca.Function("wind_response", [xs, us, ws], [w, ca.jacobian(w, ws)])
+        n = x.shape[0]
+        f = self._fun["wind_response"].map(n, "thread", 2)
+        wv = np.tile(np.asarray(wind, dtype=float).reshape(3, 1), (1, n))
+        w, jw = f(x.T, u.T, wv)
+        return np.array(w).T, np.array(jw).T.reshape(n, 3, 6).transpose(0, 2, 1)
+
     # -- the cruise wings' section data (Eqs. 30-40)
     def cruise_section(self, x: np.ndarray, u: np.ndarray) -> "CruiseSection":
         """Per cruise wing (port, starboard): its angle of attack (Eq. 31) and the body wrench
