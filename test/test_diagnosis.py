@@ -18,6 +18,7 @@ from thor_dynamics.diagnosis import DiagnosisInputError, diagnose
 from thor_dynamics.diagnosis import truth_effects as te
 from thor_dynamics.diagnosis.estimation import ArNoise, Basis, Problem, identifiable, levinson, solve, whiten_problem
 from thor_dynamics.diagnosis.flight import load
+from thor_dynamics.diagnosis.library import by_name
 from thor_dynamics.model import ModelOptions
 from thor_dynamics.monocopter import from_thor, load_description
 from thor_dynamics.scenarios import run_scenario
@@ -316,17 +317,73 @@ def test_a_thrust_asymmetry_is_named_outright(tmp_path, spartan):
     assert abs(e["value"] - 0.02) < 3 * e["sigma"] + 0.002, e
 
 
-def test_a_wind_in_cruise_is_named(tmp_path, mini):
+#: The cruise wind of the tests: 0.4 m/s from the direction (0.8, 0.6) (as ``wind_sweep``).
+CRUISE_WIND = (0.32, 0.24)
+
+
+@pytest.fixture(scope="module")
+def windy_cruise(tmp_path_factory, mini):
+    """THOR-Mini's cruise orbit (seed 20, 20 s) in a 0.4 m/s wind flown through the model's own
+    aerodynamics, and its diagnosis by the model that leaves the wind out."""
+    plug = te.ModelWind(mini, ModelOptions(), (*CRUISE_WIND, 0.0))
+    rec = _fly(tmp_path_factory.mktemp("windy_cruise"), mini, "cruise_orbit", 20, [plug], duration=20.0)
+    return plug, diagnose(rec, mini, "full", rollouts=False)
+
+
+def test_the_cruise_wind_columns_are_the_wind_wrench(windy_cruise):
+    """The candidate's columns times the true wind against the wind's exact wrench through the
+    model, W(v - w) - W(v), at the same states. The trim's angle of attack sits on the section
+    table's nodes (11, 12 deg) and the wind moves it across them, so the tangent at zero wind
+    is not that wrench (was 0.11 N rms off of 0.36 in force_y_world and a noise-free fit of it
+    gave w_y 0.17 for 0.24); the columns are exact at the flight's wind."""
+    plug, res = windy_cruise
+    sel = next(s.selector for s in res.segments if s.regime == "CRUISE")
+    st = sel.setup
+    m = st.mask
+    truth = np.array([*CRUISE_WIND, 0.0])
+    exact = np.array([np.array(plug.f(st.x[i], st.u[i], truth)).ravel() for i in range(st.n)])
+    _off, cols = sel.candidate_columns(by_name("cruise_wind"), None)
+    sig = st.observe(exact)[m]
+    fit = np.einsum("nck,k->nc", cols, truth[:2])[m]
+    for c in range(6):
+        rms = float(np.sqrt(np.mean(sig[:, c] ** 2)))
+        assert rms > 0, c
+        assert float(np.sqrt(np.mean((fit[:, c] - sig[:, c]) ** 2))) < 0.02 * rms, c
+    # and the exact wrench, noise-free, fitted on the columns alone gives the wind back
+    a = cols[m][:, :3, :].reshape(-1, 2)
+    w = np.linalg.lstsq(a, sig[:, :3].ravel(), rcond=None)[0]
+    assert np.allclose(w, CRUISE_WIND, atol=0.005), w
+
+
+def test_a_wind_in_cruise_is_named_with_its_value(windy_cruise):
     """THOR-Mini's cruise orbit (a measured start, no transient) in a 0.4 m/s wind the model
-    leaves out: named in CRUISE as the wind in cruise, and nothing else is named. Its value is
-    not asserted: in a steady orbit of 20 s the estimate is poor (measured 0.28 +- 0.05,
-    0.06 +- 0.02 for 0.32, 0.24), and below 0.4 m/s it is not named at all (docs/diagnosis.md,
-    known limits; `wind_sweep`)."""
-    plug = te.ModelWind(mini, ModelOptions(), (0.32, 0.24, 0.0))
-    res = diagnose(_fly(tmp_path, mini, "cruise_orbit", 20, [plug], duration=20.0), mini, "full", rollouts=False)
+    leaves out: named in CRUISE as the wind in cruise, nothing else named, the value within
+    2 standard errors and 5 % of the truth (was 0.282 +- 0.049, 0.055 +- 0.021 for 0.32, 0.24:
+    the tangent at zero wind; docs/diagnosis.md, `wind_sweep`)."""
+    _plug, res = windy_cruise
     seg = _seg(res, "CRUISE")
     assert seg.get("analysed"), seg
     assert [e["candidate"] for e in seg["named"]] == ["cruise_wind"], res.verdict
+    e = seg["named"][0]
+    est = [e["values"][f"cruise_wind.w_{a} [m/s]"] for a in "xy"]
+    se = [e["se"][f"cruise_wind.w_{a} [m/s]"] for a in "xy"]
+    for v, s, t in zip(est, se, CRUISE_WIND):
+        assert abs(v - t) < 2 * s, (est, se)
+    assert math.hypot(est[0] - CRUISE_WIND[0], est[1] - CRUISE_WIND[1]) < 0.05 * math.hypot(*CRUISE_WIND), est
+
+
+@pytest.mark.parametrize("speed", [0.1, 0.8])
+def test_a_weak_and_a_strong_wind_in_cruise_are_named(tmp_path, mini, speed):
+    """0.1 and 0.8 m/s on the same orbit: both named with their value (were "nothing beyond the
+    noise" and "unexplained force_y_world residual" with the tangent at zero wind)."""
+    truth = (0.8 * speed, 0.6 * speed)
+    plug = te.ModelWind(mini, ModelOptions(), (*truth, 0.0))
+    res = diagnose(_fly(tmp_path, mini, "cruise_orbit", 20, [plug], duration=20.0), mini, "full", rollouts=False)
+    seg = _seg(res, "CRUISE")
+    assert [e["candidate"] for e in seg["named"]] == ["cruise_wind"], res.verdict
+    e = seg["named"][0]
+    est = [e["values"][f"cruise_wind.w_{a} [m/s]"] for a in "xy"]
+    assert math.hypot(est[0] - truth[0], est[1] - truth[1]) < 0.1 * speed, est
 
 
 def test_physics_outside_the_library_is_located_not_named(tmp_path, spartan):
