@@ -62,10 +62,12 @@ TUNING_SEEDS = tuple(range(101, 113))
 #: run on it: 9001-9012 measured the estimator before the consider-parameter gyro bias, the
 #: FGLS values and the smoothed hover velocity; 9101-9112 were run once on an estimator that
 #: was not kept (its figures are in the commit that reverted it); 9201-9212 measured the
-#: estimator before the encompassing test and the cruise law's measured start. A changed
-#: estimator needs a fresh set.
-HELDOUT_SEEDS = tuple(range(9301, 9313))
-SPENT_HELDOUT_SEEDS = tuple(range(9001, 9013)) + tuple(range(9101, 9113)) + tuple(range(9201, 9213))
+#: estimator before the encompassing test and the cruise law's measured start; 9301-9312 the
+#: one before the cruise wind's own-wind columns, the recalibration note and the CoM-offset
+#: family's ForceAtOffset truth. A changed estimator needs a fresh set.
+HELDOUT_SEEDS = tuple(range(9401, 9413))
+SPENT_HELDOUT_SEEDS = (tuple(range(9001, 9013)) + tuple(range(9101, 9113)) + tuple(range(9201, 9213))
+                       + tuple(range(9301, 9313)))
 DURATION_S = 20.0
 #: Magnitudes in detection-limit units, log-uniform over this range.
 MAGNITUDE_RANGE = (1.0, 10.0)
