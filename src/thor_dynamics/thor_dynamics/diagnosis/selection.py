@@ -611,7 +611,7 @@ class Selector:
                 "suspected": suspected, "told_apart": self.told_apart, "unexplained": unexplained,
                 "imu": imu, "noise": {CHANNELS[c]: {"ar_order": n.order, "sigma": n.sigma}
                                       for c, n in self.noise.items()},
-                "fit": self.fit_improvement(final_w), "plausibility": self.plausibility(self.recal),
+                "fit": self.fit_improvement(final_w), "plausibility": self.plausibility(self.recal, est),
                 "notes": list(self.notes)}
 
     def final_estimate(self, final: FitResult, pr: Problem, fixed: np.ndarray, iterations: int = 2) -> FitResult:
@@ -767,22 +767,30 @@ class Selector:
                             "nominal": None, "fitted": True})
         return out
 
-    def plausibility(self, f: FitResult) -> dict:
-        """Recalibrated values against the vehicle's: beyond ``implausible_ratio`` the fit is
-        implausible (another vehicle?); beyond ``recalibration_note_ratio`` and 4 standard
-        errors they are listed as ``far`` (the verdict gives them)."""
+    def plausibility(self, f: FitResult, final: FitResult | None = None) -> dict:
+        """Recalibrated values ``f`` against the vehicle's: beyond ``implausible_ratio`` the
+        fit is implausible (another vehicle?). The calibration parameters of the ``final``
+        model (with what was named) beyond ``recalibration_note_ratio`` and 4 standard errors
+        are listed as ``far`` (the verdict gives them): a named effect takes back what the
+        recalibration had absorbed of it (a climb inflow missing from the model moves k_dd or
+        k_wd by 30-90 % until it is named)."""
         st = self.setup
         bad = []
-        far = []
         for i, spec in enumerate(st.calib):
             if f.fixed[i] or spec.nominal == 0:
                 continue
             ratio = (spec.nominal + f.params[i]) / spec.nominal
             if not (1 / self.s.implausible_ratio <= ratio <= self.s.implausible_ratio):
                 bad.append(f"{spec.name} = {spec.nominal + f.params[i]:.4g} is {ratio:.2f}x the vehicle's {spec.nominal:.4g}")
-            se = float(f.bse[i]) if np.isfinite(f.bse[i]) else 0.0
+        far = []
+        g = f if final is None else final
+        for i, spec in enumerate(st.calib):
+            if g.fixed[i] or spec.nominal == 0 or g.names[i] != spec.name:
+                continue
+            ratio = (spec.nominal + g.params[i]) / spec.nominal
+            se = float(g.bse[i]) if np.isfinite(g.bse[i]) else 0.0
             r = self.s.recalibration_note_ratio
-            if not (1 / r <= ratio <= r) and abs(f.params[i]) > 4.0 * se:
+            if not (1 / r <= ratio <= r) and abs(g.params[i]) > 4.0 * se:
                 far.append({"name": spec.name, "ratio": round(float(ratio), 3),
                             "sigma_ratio": round(se / abs(spec.nominal), 4)})
         return {"implausible": bad, "far": far,
