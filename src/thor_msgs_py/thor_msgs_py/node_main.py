@@ -108,6 +108,27 @@ def schedule_or_say_why(prog: str) -> bool:
     return True
 
 
+#: Wall time of one :func:`spin_batch`, s: how soon a node's main loop sees a stop request.
+SPIN_BATCH_S = 0.02
+
+
+def spin_batch(executor: Any, period_s: float = SPIN_BATCH_S, never: Any = None) -> None:
+    """Run the executor's callbacks for ``period_s`` of wall time in one call.
+
+    ``spin_once`` runs one callback and returns: per message one call into the executor, its
+    set-up and tear-down and a ``context.ok()`` round trip to Python. Here the executor runs
+    every event that comes within ``period_s`` (``spin_until_future_complete`` on a future
+    that never completes), in the same order. A SIGINT/SIGTERM handler that sets a flag is
+    seen by the caller within ``period_s`` (the handler does not complete a future: it may
+    run while the main thread holds that future's lock).
+    """
+    if never is None:
+        from rclpy.task import Future
+
+        never = Future()
+    executor.spin_until_future_complete(never, timeout_sec=period_s)
+
+
 def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], Any],
                          startup_errors: tuple[type[BaseException], ...], argv: Sequence[str] | None = None) -> int:
     """Init rclpy, build the node, spin it on an EventsExecutor until SIGINT/SIGTERM.
@@ -143,8 +164,11 @@ def spin_until_signalled(prog: str, summary_name: str, make_node: Callable[[], A
             return 2
         executor = EventsExecutor()
         executor.add_node(node)
+        from rclpy.task import Future
+
+        never = Future()
         while not stop["flag"]:
-            executor.spin_once(timeout_sec=0.1)
+            spin_batch(executor, SPIN_BATCH_S, never)
         summary = {**node.summary(), **usage.figures()}
         print(f"{summary_name} summary " + json.dumps(summary), flush=True)
         if node.cfg.summary_file:

@@ -44,7 +44,7 @@ from typing import Any, Final
 import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
 from thor_msgs_py import names, qos, topics_ext
 from thor_msgs_py.convert import decode_tick, message_class
-from thor_msgs_py.node_main import ProcessUsage, freeze_startup_objects, schedule_or_say_why
+from thor_msgs_py.node_main import SPIN_BATCH_S, ProcessUsage, freeze_startup_objects, schedule_or_say_why, spin_batch
 from thor_msgs_py.recording import RecordingError, RecordingWriter, recover
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
 
@@ -288,6 +288,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
+    from rclpy.task import Future
 
     args = list(sys.argv if argv is None else ["thor-record", *argv])
     stop = {"flag": False}
@@ -313,8 +314,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         executor.add_node(node)
         node.get_logger().info(f"recording {sorted(node.cfg.topics)} to {node.cfg.out}")
         next_discovery = 0.0
+        never = Future()
         while not stop["flag"]:
-            executor.spin_once(timeout_sec=0.02)
+            spin_batch(executor, SPIN_BATCH_S, never)  # every message of 20 ms in one call
             # Also from here: under a steady stream of messages the executor may not get
             # round to the discovery timer.
             if time.monotonic() >= next_discovery:
