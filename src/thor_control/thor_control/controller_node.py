@@ -442,6 +442,7 @@ class ControllerNode(Node):
         self._pubs = {t: self.create_publisher(convert.topic_class(t), t, qos.publisher_qos(t))
                       for t in (names.TOPIC_ACTUATORS, names.TOPIC_MODE,
                                 topics_ext.TOPIC_SETPOINT_BODY_RATE, topics_ext.TOPIC_DIAGNOSTICS)}
+        self._send_command = convert.raw_publish(self._pubs[names.TOPIC_ACTUATORS])  # once a tick
         sensor_qos = qos.SENSOR_SUB_RELIABLE if cfg.sensor_qos == "reliable" else qos.SENSOR_SUB
         sub = self.create_subscription
         # Sensors and the tick arrive raw and are decoded by the project's codec
@@ -513,8 +514,10 @@ class ControllerNode(Node):
             t: need + (1 if t == names.TOPIC_ACTUATORS else 0) for t in self._pubs if t != names.TOPIC_MODE})
 
     def _publish(self, topic: str, sample: Any) -> None:
-        wire = self.command_codec.encode(sample) if topic == names.TOPIC_ACTUATORS else convert.to_wire(sample)
-        self._pubs[topic].publish(wire)
+        if topic == names.TOPIC_ACTUATORS:
+            self._send_command(self.command_codec.encode(sample))
+        else:
+            self._pubs[topic].publish(convert.to_wire(sample))
         self.published[topic] = self.published.get(topic, 0) + 1
 
     def _on_tick(self, tick: SimTick) -> None:

@@ -273,20 +273,24 @@ class SimCore:
         xs, sfs = sim.step(command, n_steps)
         out: list[tuple[str, Sample]] = []
         su = self.sensors
+        dt_s = self.dt_s
+        last = self.last_stamp
+        imu_due, mag_due, mocap_due = self._clocks["imu"].due, self._clocks["mag"].due, self._clocks["mocap"].due
+        gt_clock = self.ground_truth_clock
         for k in range(n_steps):
             idx = i0 + k
-            stamp = int(round(idx * self.dt_s * 1e9))
+            stamp = int(round(idx * dt_s * 1e9))
             x = x_before if k == 0 else xs[k - 1]
-            if self._clocks["imu"].due(idx):
+            if imu_due(idx):
                 out.append((names.TOPIC_IMU, su.imu(stamp, x, sfs[k])))
-                self.last_stamp["imu"] = stamp
-            if self._clocks["mag"].due(idx):
+                last["imu"] = stamp
+            if mag_due(idx):
                 out.append((names.TOPIC_MAG, su.mag(stamp, x)))
-                self.last_stamp["mag"] = stamp
-            if self._clocks["mocap"].due(idx):
+                last["mag"] = stamp
+            if mocap_due(idx):
                 out.append((names.TOPIC_MOCAP_POSE, su.mocap(stamp, x)))
-                self.last_stamp["pose"] = stamp
-            if self.ground_truth_clock is not None and self.ground_truth_clock.due(idx):
+                last["pose"] = stamp
+            if gt_clock is not None and gt_clock.due(idx):
                 out.append((names.TOPIC_GROUND_TRUTH, su.ground_truth(stamp, x)))
         return out
 
@@ -373,6 +377,8 @@ class SimNode(Node):
                       names.TOPIC_CLOCK, topics_ext.TOPIC_SIM_TICK, topics_ext.TOPIC_DIAGNOSTICS):
             self._pubs[topic] = self.create_publisher(convert.topic_class(topic), topic,
                                                       qos.publisher_qos(topic))
+        # publish(bytes) without rclpy's per-call checks: ~7 messages per lockstep tick
+        self._send = {topic: convert.raw_publish(pub) for topic, pub in self._pubs.items()}
         self._command: np.ndarray | None = None
         self._command_stamp_ns = -1
         self.commands_received = 0
@@ -435,7 +441,11 @@ class SimNode(Node):
 
     def publish(self, topic: str, sample: Any) -> None:
         """Publish a sample (or project type) on ``topic`` and count it."""
-        self._pubs[topic].publish(convert.to_wire(sample))
+        wire = convert.to_wire(sample)
+        if type(wire) is bytes:
+            self._send[topic](wire)
+        else:  # an rclpy message (diagnostics)
+            self._pubs[topic].publish(wire)
         self.published[topic] += 1
 
     def publish_tick(self) -> SimTick:
@@ -501,11 +511,14 @@ class SimNode(Node):
 
     def advance(self, command: np.ndarray, n_steps: int) -> None:
         """Step the core and publish what it sampled."""
+        ground_truth = names.TOPIC_GROUND_TRUTH
+        send, published, to_wire = self._send, self.published, convert.to_wire
         for topic, sample in self.core.step(command, n_steps):
-            if topic == names.TOPIC_GROUND_TRUTH:
+            if topic == ground_truth:
                 self._publish_after_tick(topic, sample)
-            else:
-                self.publish(topic, sample)
+            else:  # self.publish(topic, sample): the sensor samples' wire form is CDR bytes
+                send[topic](to_wire(sample))
+                published[topic] += 1
         self._maybe_diagnose()
 
     def graph_ready(self) -> bool:

@@ -606,6 +606,20 @@ def to_wire(obj: Sample | SimTick | BodyRateSetpoint | Diagnostic | PhaseSetpoin
 
 _WIRE_ENCODED: Final = frozenset({ImuSample, MagSample, PoseSample, ActuatorSample, OdomSample, ClockSample})
 
+
+def raw_publish(publisher: Any) -> Callable[[bytes], None]:
+    """What ``publisher.publish(payload)`` does for CDR bytes (only bytes), as one bound call.
+
+    For an rclpy ``Publisher``: its handle's ``publish_raw``, the call ``Publisher.publish``
+    makes for bytes after its ``isinstance`` checks and inside its handle's use guard (the
+    guard keeps the handle from being destroyed while another thread publishes; a node's
+    main thread publishes and destroys its publishers itself). Anything else (a test's
+    stand-in): its ``publish``. The nodes publish ~7 messages a lockstep tick this way.
+    """
+    handle = getattr(publisher, "handle", None)
+    publish_raw = getattr(handle, "publish_raw", None)
+    return publish_raw if callable(publish_raw) else publisher.publish  # type: ignore[no-any-return]
+
 #: Decoders of the raw subscriptions, by topic: payload bytes -> sample.
 WIRE_DECODERS: Final[dict[str, Any]] = {
     names.TOPIC_IMU: cdr.decode_imu,
