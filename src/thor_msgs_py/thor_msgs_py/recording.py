@@ -46,7 +46,9 @@ import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.records import Channel as McapChannel
 from mcap.records import ChunkIndex as McapChunkIndex
+from mcap.opcode import Opcode as McapOpcode
 from mcap.records import DataEnd as McapDataEnd
+from mcap.records import MessageIndex as McapMessageIndex
 from mcap.records import Schema as McapSchema
 from mcap.records import Statistics as McapStatistics
 from mcap.records import SummaryOffset as McapSummaryOffset
@@ -619,7 +621,7 @@ class RecordingWriter:
             _check_log_time(log_time_ns)
         if self._chunk_opened is None:
             self._chunk_opened = time.monotonic()
-        writer.add_message(entry.channel_id, log_time_ns, payload, log_time_ns, entry.count)
+        add_message(writer, entry.channel_id, log_time_ns, payload, log_time_ns, entry.count)
         if self._sink.holding:  # the writer finished a chunk
             self._checkpoint()
         elif self._chunk_max_age_s is not None and time.monotonic() - self._chunk_opened > self._chunk_max_age_s:
@@ -632,6 +634,62 @@ class RecordingWriter:
             entry.last_ns = log_time_ns
         entry.count += 1
         self._count += 1
+
+
+_MESSAGE_RECORD_HEAD = struct.Struct("<BQHIQQ")  # MCAP Message record: opcode, length, channel, sequence, 2 times
+_MCAP_MESSAGE = 0x05
+
+
+def add_message(writer: McapWriter, channel_id: int, log_time: int, data: bytes, publish_time: int,
+                sequence: int) -> None:
+    """``writer.add_message(channel_id, log_time, data, publish_time, sequence)`` in fewer steps.
+
+    The mcap library (1.6.0) builds a ``Message`` record object and writes its fields one
+    ``struct.pack`` and ``BytesIO.write`` at a time, then seeks back for the length: ~7 times a
+    lockstep tick in the recorder. Here, for a chunked writer, the same statistics, chunk
+    index entry and record bytes (one header pack and the payload) are written directly
+    (tested byte for byte against ``add_message``); a writer without those internals (another
+    mcap version, no chunking) goes through ``add_message`` itself.
+    """
+    chunk = getattr(writer, "_Writer__chunk_builder", None)
+    stats = getattr(writer, "_Writer__statistics", None)
+    buf = getattr(getattr(chunk, "record_writer", None), "_buffer", None)
+    if chunk is None or stats is None or buf is None or not _FAST_MCAP:
+        writer.add_message(channel_id, log_time, data, publish_time, sequence)
+        return
+    # McapWriter.add_message: the file's statistics
+    if stats.message_count == 0:
+        stats.message_start_time = log_time
+    else:
+        stats.message_start_time = min(log_time, stats.message_start_time)
+    stats.message_end_time = max(log_time, stats.message_end_time)
+    stats.channel_message_counts[channel_id] += 1
+    stats.message_count += 1
+    # ChunkBuilder.add_message: the chunk's times and message index, then Message.write
+    if chunk.num_messages == 0:
+        chunk.message_start_time = log_time
+    else:
+        chunk.message_start_time = min(chunk.message_start_time, log_time)
+    chunk.message_end_time = max(chunk.message_end_time, log_time)
+    index = chunk.message_indices.get(channel_id)
+    if not index:
+        index = chunk.message_indices[channel_id] = McapMessageIndex(channel_id=channel_id, records=[])
+    index.records.append((log_time, buf.tell()))
+    chunk.num_messages += 1
+    buf.write(_MESSAGE_RECORD_HEAD.pack(_MCAP_MESSAGE, 22 + len(data), channel_id, sequence, log_time, publish_time))
+    buf.write(data)
+    writer._Writer__maybe_finalize_chunk()  # type: ignore[attr-defined]  # (mcap's McapWriter is class Writer)
+
+
+def _fast_mcap_supported() -> bool:
+    """Whether this mcap library is the one :func:`add_message` mirrors (its internals checked)."""
+    import mcap
+
+    return (getattr(mcap, "__version__", "") == "1.6.0" and hasattr(McapWriter, "_Writer__maybe_finalize_chunk")
+            and int(McapOpcode.MESSAGE) == _MCAP_MESSAGE)
+
+
+_FAST_MCAP = _fast_mcap_supported()
 
 
 @dataclass
