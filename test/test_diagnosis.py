@@ -410,6 +410,18 @@ def test_a_wind_in_cruise_is_named_with_its_value(windy_cruise):
     assert math.hypot(est[0] - CRUISE_WIND[0], est[1] - CRUISE_WIND[1]) < 0.05 * math.hypot(*CRUISE_WIND), est
 
 
+def test_a_thrust_asymmetry_in_cruise_is_named_for_what_it_is(tmp_path, mini):
+    """In cruise the motors are the propulsion: a 0.04 % thrust asymmetry (held-out seed 9410's
+    null carried -3.9e-4) was named "cruise wing section data off" when the cruise library had
+    no thrust asymmetry. It is named as a thrust asymmetry, with its sign."""
+    res = diagnose(_fly(tmp_path, mini, "cruise_orbit", 20, [te.MotorMismatch(mini, -4e-4)], duration=20.0), mini,
+                   "full", rollouts=False)
+    seg = _seg(res, "CRUISE")
+    assert [e["candidate"] for e in seg["named"]] == ["thrust_asymmetry"], res.verdict
+    eps = seg["named"][0]["values"]["thrust_asymmetry.eps [-]"]
+    assert -6e-4 < eps < -2e-4, eps
+
+
 @pytest.mark.parametrize("speed", [0.1, 0.8])
 def test_a_weak_and_a_strong_wind_in_cruise_are_named(tmp_path, mini, speed):
     """0.1 and 0.8 m/s on the same orbit: both named with their value (were "nothing beyond the
@@ -741,7 +753,28 @@ def test_the_null_ablation_refuses_bad_input(capsys):
     from thor_dynamics.diagnosis import null_ablation
 
     assert null_ablation.main(["--seed", "1", "--variants", "all,bogus"]) == 2
-    assert null_ablation.main(["--seed", "1", "--scenario", "cruise_orbit"]) == 2
+    assert null_ablation.main(["--seed", "1", "--scenario", "orbit"]) == 2
     assert null_ablation.main(["--seed", "1", "--candidate", "nope"]) == 2
+    assert null_ablation.main(["--seed", "1", "--scenario", "hover_box", "--variants", "cd0"]) == 2
     err = capsys.readouterr().err
-    assert "bogus" in err and "--scenario" in err and "--candidate" in err and "Traceback" not in err
+    assert "bogus" in err and "--scenario" in err and "--candidate" in err and "section imperfections" in err
+    assert "Traceback" not in err
+
+
+def test_the_null_ablation_takes_the_cruise_section_apart():
+    """On THOR-Mini ``all`` carries the benchmark's section factors (same generator); ``cd0``
+    keeps that one alone."""
+    from dataclasses import asdict
+
+    from thor_dynamics.diagnosis import blind_benchmark as bb
+    from thor_dynamics.diagnosis import null_ablation as na
+    from thor_dynamics.params import load_vehicle
+
+    mini = load_vehicle("mini")
+    truth_p, _plugs, _imp = bb.imperfections(mini, np.random.default_rng(9410))
+    truth_p, sec = bb.section_imperfections(truth_p, np.random.default_rng([9410, 0x5EC]))
+    p, pl, _edit, _noise = na.variant_inputs(mini, 9410, "all")
+    assert asdict(p) == asdict(truth_p) and len(pl) == 3
+    p, pl, edit, _ = na.variant_inputs(mini, 9410, "cd0")
+    assert p.section.cd0 == pytest.approx(mini.section.cd0 * sec["section_cd0_factor"]) and p.section.cd0 != mini.section.cd0
+    assert p.section.cl_delta == mini.section.cl_delta and p.hover_aero == mini.hover_aero and pl == [] and edit == {}

@@ -446,7 +446,7 @@ LIBRARY: tuple[Candidate, ...] = (
               "thrust and torque per unit command of the first motor x (1 - eps), the second x (1 + eps), same speed "
               "(Eqs. 12-15)",
               "body torque and in-plane force growing with throttle", "wrench", ("eps [-]",), (0.2,),
-              _thrust_asymmetry, needs=("torque_x_body", "torque_y_body", "two_motors")),
+              _thrust_asymmetry, regimes=("HOVER", "CRUISE"), needs=("torque_x_body", "torque_y_body", "two_motors")),
     Candidate("ground_effect", "ground_effect", "ground effect (Cheeseman-Bennett form)",
               "L = L_inf / (1 - (R / 4z)^2), capped at 2 (Eq. 25 variant); strength s",
               "extra lift growing as the craft nears the ground", "wrench", ("s [-]",), (2.0,), _ground_effect_lumped,

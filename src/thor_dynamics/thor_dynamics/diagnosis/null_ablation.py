@@ -5,12 +5,16 @@ estimate (whatever its level).
 
     python -m thor_dynamics.diagnosis.null_ablation --seed 9302 [--scenario lift_test] [--candidate constant_wind]
         [--variants all,none,com,asym,rotor,k_wl,k_wd,align,all-ideal-sensors,com-ideal-sensors]
+    python -m thor_dynamics.diagnosis.null_ablation --seed 9410 --scenario cruise_orbit --candidate cruise_lift_curve
+        --variants all,none,section,cd0,cl_delta,cm_delta,all-ideal-sensors
 
 Variants: ``all`` is the benchmark's null (every imperfection of the seed, ``blind_benchmark.
-imperfections``); ``none`` a perfect craft; ``com``, ``asym``, ``rotor``, ``k_wl``, ``k_wd``,
-``align`` one imperfection alone (CoM shift, thrust asymmetry, rotor-speed mismatch, the two
-hover-aero factors, the mocap misalignment); a suffix ``-ideal-sensors`` flies that variant
-with noise- and bias-free sensors. The flights use the seed's own generator, so ``all`` is
+imperfections``, and on THOR-Mini's cruise orbit ``section_imperfections``); ``none`` a
+perfect craft; ``com``, ``asym``, ``rotor``, ``k_wl``, ``k_wd``, ``align`` one imperfection
+alone (CoM shift, thrust asymmetry, rotor-speed mismatch, the two hover-aero factors, the
+mocap misalignment); ``section`` the wing section's three factors together, ``cd0``,
+``cl_delta``, ``cm_delta`` one of them (cruise only); a suffix ``-ideal-sensors`` flies that
+variant with noise- and bias-free sensors. The flights use the seed's own generator, so ``all`` is
 the benchmark's null flight bit for bit. A finding that appears only when the craft drifts,
 only with noise, or only with one imperfection says which of those it is made of.
 """
@@ -33,8 +37,9 @@ from . import truth_effects as te
 from .tool import diagnose
 
 SINGLE = ("com", "asym", "rotor", "k_wl", "k_wd", "align")
-VARIANTS = ("all", "none") + SINGLE
-SCENARIOS = ("hover_box", "lift_test")
+SECTION = ("section", "cd0", "cl_delta", "cm_delta")
+VARIANTS = ("all", "none") + SINGLE + SECTION
+SCENARIOS = ("hover_box", "lift_test", "cruise_orbit")
 SUFFIX = "-ideal-sensors"
 
 
@@ -46,8 +51,18 @@ def variant_inputs(p0: VehicleParams, seed: int, variant: str) -> tuple[VehicleP
         raise ValueError(f"unknown variant {variant!r} (known: {', '.join(VARIANTS)}, each with or without {SUFFIX})")
     truth_p, plugs, imp = bb.imperfections(p0, np.random.default_rng(seed))
     edit = {"mocap_misalignment": tuple(imp["mocap_misalignment_rad"])}
+    transforms = p0.actuators.has_collective_servo
+    if base in SECTION and not transforms:
+        raise ValueError(f"variant {variant!r}: only a transforming vehicle (the cruise orbit) has section imperfections")
+    sec_p = bb.section_imperfections(p0, np.random.default_rng([seed, 0x5EC]))[0] if transforms else p0
     if base == "all":
+        if transforms:
+            truth_p = replace(truth_p, section=sec_p.section)
         return truth_p, plugs, edit, not ideal
+    if base in SECTION:
+        s0, s1 = p0.section, sec_p.section
+        keep = ("cd0", "cl_delta", "cm_delta") if base == "section" else (base,)
+        return replace(p0, section=replace(s0, **{k: getattr(s1, k) for k in keep})), [], {}, not ideal
     h = p0.hover_aero
     keep_p = {"k_wl": replace(p0, hover_aero=replace(h, k_wl=truth_p.hover_aero.k_wl)),
               "k_wd": replace(p0, hover_aero=replace(h, k_wd=truth_p.hover_aero.k_wd))}
@@ -108,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         if not variants:
             raise ValueError("--variants: empty")
         for v in variants:
-            variant_inputs(load_vehicle("spartan"), 0, v)
+            variant_inputs(load_vehicle(bb.VEHICLE_OF[a.scenario]), 0, v)
     except ValueError as exc:
         print(f"null_ablation: {exc}", file=sys.stderr)
         return 2
