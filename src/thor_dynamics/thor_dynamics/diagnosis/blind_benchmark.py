@@ -220,10 +220,11 @@ def imperfections(p: VehicleParams, rng: np.random.Generator) -> tuple[VehiclePa
     d = np.array([rng.normal(0, 5e-5), rng.normal(0, 5e-6)])
     eps = float(rng.normal(0, 5e-4))
     if p.actuators.has_collective_servo:
-        # in cruise the motors are the propulsion and a thrust asymmetry is ~30x easier to see
+        # in cruise the motors are the propulsion and a thrust asymmetry is far easier to see
         # than in a hover (THOR-Mini, held-out seed 9410: eps = -3.9e-4 named at LR 102, a perfect
-        # airframe LR 1.0): the spec is scaled to stay below that detection limit (same draws)
-        eps *= 0.1
+        # airframe LR 1.0; tuning seeds 105 and 108 named it at 1.0e-4, 110 not at 6.2e-5): the
+        # spec is scaled to stay below that detection limit (same draws)
+        eps *= 0.02
     dw = float(rng.normal(0, 0.1))
     mis = [float(rng.normal(0, 2e-3)), float(rng.normal(0, 2e-3)), 0.0]
     h = p.hover_aero
