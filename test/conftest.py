@@ -25,6 +25,18 @@ def mini():
     return load_vehicle("mini")
 
 
+@pytest.fixture()
+def ctx():
+    """An rclpy context of its own for in-process node tests, shut down after the test."""
+    import thor_msgs_py.env  # noqa: F401  (before rclpy)
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.shutdown(context=context)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _fast_dds_files_of_this_run():
     """At the end of the run, remove the Fast DDS shared-memory and port files this run's

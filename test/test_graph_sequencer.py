@@ -283,14 +283,6 @@ def test_controller_config_builds_the_follower_and_rejects_a_foreign_one():
 
 # -- the node with stubs, in one executor -------------------------------------------------------
 
-@pytest.fixture()
-def ctx():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.shutdown(context=context)
-
-
 class Bench:
     """A stub simulator (tick, gyro, pose) and a listener (setpoint, mode, diagnostics)."""
 

@@ -15,14 +15,6 @@ from thor_msgs_py.node_main import spin_batch
 from thor_msgs_py.samples import ImuSample
 
 
-@pytest.fixture()
-def ctx():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.shutdown(context=context)
-
-
 def _pub_sub(ctx, topic):
     node = rclpy.create_node("thor_test_fastpath", context=ctx)
     got: list[bytes] = []

@@ -33,14 +33,6 @@ from thor_msgs_py.samples import ImuSample, MagSample, PoseSample
 pytestmark = pytest.mark.filterwarnings("ignore:.*no decoder for it")
 
 
-@pytest.fixture()
-def ctx():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.shutdown(context=context)
-
-
 def _fly(ctx, out, sim_cfg, ctl_cfg=ControllerNodeConfig(sensor_qos="reliable"), record=True):
     """Sim + controller (+ recorder) in one EventsExecutor until the sim's duration."""
     ex = EventsExecutor(context=ctx)

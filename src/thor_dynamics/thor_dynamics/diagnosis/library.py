@@ -289,8 +289,10 @@ WIND_ITERATIONS = 8
 WIND_TOLERANCE_M_S = 1e-3
 
 
-def cruise_wind_point(ctx: Any, iterations: int = WIND_ITERATIONS, tol: float = WIND_TOLERANCE_M_S) -> np.ndarray:
-    """The horizontal wind (w_x, w_y), m/s, the cruise wind is linearised at: the equation-error
+def cruise_wind_point(ctx: Any, iterations: int = WIND_ITERATIONS,
+                      tol: float = WIND_TOLERANCE_M_S) -> tuple[np.ndarray, np.ndarray]:
+    """The horizontal wind (w_x, w_y), m/s, the cruise wind is linearised at, and the model's
+    body wrench at zero wind (N, 6) the estimate started from: the equation-error
     estimate of the wind through the model itself, W(v - w) - W(v), on top of the segment's
     recalibration and nuisance columns, by Gauss-Newton from zero (each step linearised at the
     last estimate, the nonlinear remainder an offset). The rows are weighted by each channel's
@@ -330,7 +332,7 @@ def cruise_wind_point(ctx: Any, iterations: int = WIND_ITERATIONS, tol: float = 
         if done:
             break
         wk, jk = ctx.pred.wind_response(ctx.x, ctx.u, np.array([w[0], w[1], 0.0]))
-    return w
+    return w, still
 
 
 def _cruise_wind(ctx: Any, _nl: float) -> Columns:
@@ -342,14 +344,13 @@ def _cruise_wind(ctx: Any, _nl: float) -> Columns:
     if not hasattr(ctx.pred, "wind_response"):
         cols[:, :, 0:2] = ctx.lin.d_wind[:, :, 0:2]
         return None, cols
-    w0 = cruise_wind_point(ctx)
+    w0, wz = cruise_wind_point(ctx)
     speed = float(np.hypot(w0[0], w0[1]))
     if speed == 0.0:
         cols[:, :, 0:2] = ctx.lin.d_wind[:, :, 0:2]
         return None, cols
     along = w0 / speed
     across = np.array([-along[1], along[0]])
-    wz, _j = ctx.pred.wind_response(ctx.x, ctx.u, np.zeros(3))
     ww, jw = ctx.pred.wind_response(ctx.x, ctx.u, np.array([w0[0], w0[1], 0.0]))
     secant = (ww - wz) / speed
     tangent = np.einsum("nij,j->ni", jw[:, :, 0:2], across)

@@ -74,6 +74,14 @@ def lift_curve_sweep(ks: list[float], seed: int, duration_s: float = 20.0) -> li
     return rows
 
 
+def _numbers(text: str) -> list[float] | None:
+    """A comma list of numbers (empty items skipped); None if an item is not a number."""
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        return None
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m thor_dynamics.diagnosis.wind_sweep", description=__doc__.split("\n")[0])
     ap.add_argument("--speeds", default="0.05,0.2,0.4,0.8", help="comma list of wind speeds, m/s")
@@ -82,10 +90,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma list of lift-curve scales k_L to fly instead of winds")
     a = ap.parse_args(argv)
     if a.lift_curve is not None:
-        try:
-            ks = [float(v) for v in a.lift_curve.split(",") if v.strip()]
-        except ValueError:
-            ks = []
+        ks = _numbers(a.lift_curve)
         if not ks or any(not math.isfinite(k) or abs(k) >= 0.5 for k in ks):
             print(f"--lift-curve: {a.lift_curve!r}: give one or more scales k_L with |k_L| < 0.5", file=sys.stderr)
             return 2
@@ -98,9 +103,8 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 print(f"{r['k']:g} | - | {r['verdict']}")
         return 0
-    try:
-        speeds = [float(v) for v in a.speeds.split(",") if v.strip()]
-    except ValueError:
+    speeds = _numbers(a.speeds)
+    if speeds is None:
         print(f"--speeds: {a.speeds!r} is not a comma list of numbers", file=sys.stderr)
         return 2
     if not speeds or any(not math.isfinite(v) or v < 0 for v in speeds):
