@@ -367,6 +367,53 @@ def test_in_realtime_a_killed_recorder_loses_one_chunk_and_a_killed_controller_e
     assert -0.05 < loss_s < 0.25 + 0.2 + lag_s
 
 
+def test_a_recorder_stopped_for_4_s_in_a_lockstep_flight_slows_it_and_loses_nothing(tmp_path):
+    # Without the simulator's flow control (ack_timeout_s:=0) the IMU writer's history (8000
+    # samples, ~2.7 s of wall at 6x) wraps while the recorder cannot acknowledge: the same
+    # stop lost 640 of 10000 IMU samples (the recorder's `lost` counted all 640).
+    out = tmp_path / "bag"
+    before = shm_files()
+    proc = launch(out, "--duration", 20.0, "--timeout", 120)
+    try:
+        pids = _pids(out)
+        wait_for_text(Path(str(out) + ".logs") / "sim.log", "lockstep run of")
+        time.sleep(0.3)
+        kill(pids[topics_ext.NODE_RECORDER], signal.SIGSTOP)
+        time.sleep(4.0)
+        kill(pids[topics_ext.NODE_RECORDER], signal.SIGCONT)
+        stdout, stderr = proc.communicate(timeout=180)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        cleanup_shm(before)
+    assert proc.returncode == 0, stderr
+    summary = summary_line(stdout, "thor-launch")
+    sim = summary["nodes"][topics_ext.NODE_SIM]
+    ctl = summary["nodes"][topics_ext.NODE_CONTROLLER]
+    gate = sim["ack_gate"]
+    print(f"recorder stopped 4 s: the simulator waited {gate['wait_s']:.2f} s in {gate['waits']} waits "
+          f"(longest {gate['max_wait_s']:.2f} s), sim-time factor {sim['sim_time_factor']:.2f}")
+    assert summary["faults"] == [] and gate["timeouts"] == {}
+    assert gate["max_wait_s"] > 1.0  # it did wait for the stopped recorder
+    assert summary["nodes"][topics_ext.NODE_RECORDER]["lost"] == {}
+    recorded = {t: n for t, (_ty, n) in read_recording(out).topics.items()}
+    for topic, n in sim["published"].items():
+        if topic != topics_ext.TOPIC_DIAGNOSTICS:
+            assert recorded.get(topic) == n, topic
+    assert recorded[names.TOPIC_ACTUATORS] == ctl["published"][names.TOPIC_ACTUATORS] == 5000
+
+
+def test_a_reader_the_simulator_cannot_wait_for_is_a_fault_and_the_recorder_counts_what_it_lost():
+    from thor_msgs_py.launch import faults
+
+    found = faults({topics_ext.NODE_SIM: {"ack_gate": {"timeouts": {"/thor/imu": 2}}},
+                    topics_ext.NODE_RECORDER: {"lost": {"/thor/imu": 4753, "/clock": 0}}})
+    assert found == ["a reliable reader did not catch up within ack_timeout_s (/thor/imu 2x): the simulator "
+                     "ran on, messages may be missing from it",
+                     "the recorder lost 4753 /thor/imu messages before they reached it (not in the recording)"]
+    assert faults({topics_ext.NODE_SIM: {"ack_gate": {"timeouts": {}}}, topics_ext.NODE_RECORDER: {"lost": {}}}) == []
+
+
 def test_two_launchers_two_seconds_apart_fly_on_two_domains_without_crosstalk(tmp_path):
     before = shm_files()
     procs = {}

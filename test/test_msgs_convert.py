@@ -197,3 +197,32 @@ def test_commands_carry_the_flight_id_in_the_frame_id_and_decode_with_it():
     for bad in ("has space", "x" * 65, "semi;colon"):
         with pytest.raises(ValueError, match="flight id"):
             convert.CommandCodec(bad)
+
+
+class _FakePub:
+    """A publisher whose readers acknowledge (or, stopped, never do)."""
+
+    def __init__(self, acks: bool = True) -> None:
+        self.acks, self.calls = acks, []
+
+    def wait_for_all_acked(self, timeout):
+        self.calls.append(timeout.nanoseconds)
+        return self.acks
+
+
+def test_ack_gate_waits_per_topic_every_half_depth_and_counts_a_reader_that_never_catches_up():
+    imu, clock = _FakePub(), _FakePub(acks=False)
+    gate = qos.AckGate({names.TOPIC_IMU: imu, names.TOPIC_CLOCK: clock}, timeout_s=2.0)
+    half = qos.PUB_DEPTH // 2
+    published = {names.TOPIC_IMU: half - 1, names.TOPIC_CLOCK: half // 2}
+    assert not gate.due(published)
+    published[names.TOPIC_IMU] = half
+    assert gate.due(published)
+    gate.wait(published)
+    # only the topic that reached half its depth waited, for the whole timeout
+    assert len(imu.calls) == 1 and 1.9e9 < imu.calls[0] <= 2e9 and clock.calls == [] and gate.timeouts == {}
+    assert not gate.due(published)
+    published = {names.TOPIC_IMU: 2 * half, names.TOPIC_CLOCK: half}
+    gate.wait(published)
+    assert len(imu.calls) == 2 and len(clock.calls) == 1
+    assert gate.timeouts == {names.TOPIC_CLOCK: 1} and gate.figures()["waits"] == 2

@@ -92,6 +92,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               "controller is lost (fail-safe), s", 0.01, 60.0),
     ParamSpec("failsafe_s", 1.0, "sim time flown with the motors cut after the controller is lost, then the "
               "flight ends (exit 5), s", 0.0, 60.0),
+    ParamSpec("ack_timeout_s", 5.0, "lockstep: wall time to wait for slow reliable readers (the recorder) to "
+              "acknowledge before the simulator runs on (qos.AckGate; 0: do not wait), s", 0.0, 600.0),
 )
 
 
@@ -122,6 +124,7 @@ class SimNodeConfig:
     flight_id: str = ""
     controller_lost_s: float = 0.25
     failsafe_s: float = 1.0
+    ack_timeout_s: float = 5.0
 
     def __post_init__(self) -> None:
         for spec in PARAMS:
@@ -379,6 +382,10 @@ class SimNode(Node):
                                                       qos.publisher_qos(topic))
         # publish(bytes) without rclpy's per-call checks: ~7 messages per lockstep tick
         self._send = {topic: convert.raw_publish(pub) for topic, pub in self._pubs.items()}
+        #: Lockstep: flow control, so that a reliable reader that falls behind (the recorder
+        #: on a loaded machine) slows the flight down instead of losing messages.
+        self.ack_gate = (qos.AckGate(self._pubs, cfg.ack_timeout_s)
+                         if self.lockstep and cfg.ack_timeout_s > 0 else None)
         self._command: np.ndarray | None = None
         self._command_stamp_ns = -1
         self.commands_received = 0
@@ -576,7 +583,8 @@ class SimNode(Node):
                 "controller_lost_reason": self.lost_reason, "failsafe_ticks": self.failsafe_ticks,
                 "graph_wait_s": self.graph_wait_s, "first_command_wait_s": self.first_command_wait_s,
                 "newest_command_s": self._command_stamp_ns * 1e-9 if self._command_stamp_ns >= 0 else None,
-                "extra_physics": self.core.sim.plugin_report(), "warnings": list(self.core.sim.warnings)}
+                "extra_physics": self.core.sim.plugin_report(), "warnings": list(self.core.sim.warnings),
+                "ack_gate": None if self.ack_gate is None else self.ack_gate.figures()}
 
     def _maybe_diagnose(self) -> None:
         if self.core.stamp_ns < self._next_diag_ns:
@@ -644,13 +652,17 @@ def run_lockstep(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
     flown at real time (nothing else paces it: the nodes still up, a sequencer, the
     recorder, see every tick); then the flight ends. Only an accepted command
     (:meth:`SimNode.judge_command`) answers a tick: rejected ones neither count as an answer
-    nor reset the count of timeouts.
+    nor reset the count of timeouts. Before a tick the simulator may wait for its reliable
+    readers to catch up (:class:`thor_msgs_py.qos.AckGate`, ``ack_timeout_s``).
     """
     core = node.core
     timeout = node.cfg.command_timeout_s
     in_a_row = 0
     lost_wall = 0.0
+    gate, published = node.ack_gate, node.published
     while not core.done and not should_stop() and not node.failsafe_over:
+        if gate is not None and gate.due(published):
+            gate.wait(published)
         tick = node.publish_tick()
         if node.lost_at_ns is not None:
             due = lost_wall + (tick.stamp_ns - node.lost_at_ns) * 1e-9

@@ -312,7 +312,8 @@ def _fly(args: argparse.Namespace, out: Path, env: dict[str, str], claim: Any) -
 
 def faults(nodes: dict[str, Any]) -> list[str]:
     """One sentence per fault the nodes' summaries hold: a lost controller and its fail-safe,
-    rejected commands, command timeouts, a slow plug-in, another flight's messages."""
+    rejected commands, command timeouts, a slow plug-in, another flight's messages, a reader
+    the simulator could not wait for, messages lost before they reached the recorder."""
     out: list[str] = []
     sim = nodes.get(NODE_SIM) or {}
     if sim.get("controller_lost_at_s") is not None:
@@ -326,6 +327,15 @@ def faults(nodes: dict[str, Any]) -> list[str]:
     if sim.get("command_timeouts"):
         out.append(f"{sim['command_timeouts']} command timeouts (ticks flown on the previous command)")
     out += [f"simulator: {w}" for w in sim.get("warnings") or []]
+    gate_timeouts = (sim.get("ack_gate") or {}).get("timeouts") or {}
+    if gate_timeouts:
+        out.append("a reliable reader did not catch up within ack_timeout_s ("
+                   + ", ".join(f"{t} {n}x" for t, n in sorted(gate_timeouts.items()))
+                   + "): the simulator ran on, messages may be missing from it")
+    lost = (nodes.get(NODE_RECORDER) or {}).get("lost") or {}
+    if any(lost.values()):
+        out.append("the recorder lost " + ", ".join(f"{n} {t}" for t, n in sorted(lost.items()) if n)
+                   + " messages before they reached it (not in the recording)")
     for name in (NODE_CONTROLLER, NODE_SEQUENCER):
         foreign = (nodes.get(name) or {}).get("foreign") or {}
         if foreign:

@@ -49,8 +49,9 @@ SENSOR_SUB_RELIABLE: Final = QoSProfile(history=_KEEP_LAST, depth=100,
 #: History of every reliable THOR writer. A reliable KEEP_LAST writer overwrites its oldest
 #: sample when the history is full, acknowledged or not: the depth is how far a reader
 #: (the recorder, descheduled on a loaded machine) may fall behind before it loses
-#: messages. 2000 is 4 s of IMU, 8 s of ticks in sim time; at 5x real time, 0.8 s of wall.
-PUB_DEPTH: Final = 2000
+#: messages. 8000 is 16 s of IMU, 32 s of ticks in sim time; at 6x real time, 2.7 s of wall.
+#: The lockstep simulator waits for its readers (:class:`AckGate`) every half depth.
+PUB_DEPTH: Final = 8000
 
 SENSOR_PUB: Final = QoSProfile(history=_KEEP_LAST, depth=PUB_DEPTH,
                                reliability=QoSReliabilityPolicy.RELIABLE,
@@ -113,3 +114,64 @@ def describe(profile: QoSProfile) -> str:
     """One-line summary of a profile, e.g. ``'reliable, volatile, keep last 10'``."""
     return (f"{profile.reliability.name.lower()}, {profile.durability.name.lower()}, "
             f"keep last {profile.depth}")
+
+
+class AckGate:
+    """Flow control for a producer that the wall clock does not pace (the lockstep simulator).
+
+    A reliable KEEP_LAST writer overwrites its oldest sample when its history is full,
+    acknowledged or not. A producer that runs faster than a reliable reader (the recorder on
+    a loaded machine, descheduled for longer than ``depth`` messages take) therefore loses
+    that reader's messages for good: a recorder stopped for 2 s in a lockstep flight at 6x
+    lost 4753 of 10000 IMU samples. Here the producer, each time one topic has had half its
+    history depth published since the last wait, waits until every matched reliable reader
+    has acknowledged everything it published on that topic (``Publisher.wait_for_all_acked``).
+    The unacked part of a history then never exceeds its depth, so nothing is overwritten
+    unread; a reader that keeps up costs one round trip per wait. Best-effort readers are not waited
+    for (they acknowledge nothing).
+
+    A reader that has not caught up after ``timeout_s`` of wall time (stopped, dead) is
+    counted in ``timeouts`` and the producer carries on: its messages may be lost from there.
+    """
+
+    def __init__(self, pubs: Mapping[str, Any], timeout_s: float) -> None:
+        self._pubs = dict(pubs)
+        self._every = {t: max(1, publisher_qos(t).depth // 2) for t in self._pubs}
+        self._mark = dict.fromkeys(self._pubs, 0)
+        self._timeout_ns = int(timeout_s * 1e9)
+        self.waits = 0
+        self.wait_s = 0.0
+        self.max_wait_s = 0.0
+        self.timeouts: dict[str, int] = {}
+
+    def due(self, published: Mapping[str, int]) -> bool:
+        """Whether a topic has had half its depth published since its last wait."""
+        mark, every = self._mark, self._every
+        return any(published.get(t, 0) - mark[t] >= n for t, n in every.items())
+
+    def wait(self, published: Mapping[str, int]) -> None:
+        """For each topic that is :meth:`due`, wait until every reliable reader acknowledged
+        all of it (at most ``timeout_s`` in all). The other topics are not near their depth."""
+        import time
+
+        from rclpy.duration import Duration
+
+        t0 = time.monotonic()
+        deadline = t0 + self._timeout_ns * 1e-9
+        for topic, pub in self._pubs.items():
+            n = published.get(topic, 0)
+            if n - self._mark[topic] < self._every[topic]:
+                continue
+            left = max(0.0, deadline - time.monotonic())
+            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                self.timeouts[topic] = self.timeouts.get(topic, 0) + 1
+            self._mark[topic] = n
+        took = time.monotonic() - t0
+        self.waits += 1
+        self.wait_s += took
+        self.max_wait_s = max(self.max_wait_s, took)
+
+    def figures(self) -> dict[str, Any]:
+        """Waits, their wall time (total and longest, s) and timeouts per topic."""
+        return {"waits": self.waits, "wait_s": self.wait_s, "max_wait_s": self.max_wait_s,
+                "timeouts": dict(self.timeouts)}

@@ -207,6 +207,7 @@ class RecordingSink:
 
 
 from rclpy.node import Node  # noqa: E402  (after thor_msgs_py.env)
+from rclpy.event_handler import SubscriptionEventCallbacks  # noqa: E402
 
 from thor_msgs_py.ros_params import declare_all  # noqa: E402
 
@@ -230,6 +231,9 @@ class RecorderNode(Node):
         self.sink = RecordingSink(cfg)
         self.subscribed: dict[str, str] = {}
         self.skipped: dict[str, str] = {}
+        #: Messages DDS reports lost per topic (a writer that dropped them before this reader
+        #: had them: its history overwritten, the writer gone): never in the recording.
+        self.lost: dict[str, int] = {}
         self._subs: list[Any] = []
         self._wall0 = time.monotonic()
         self.create_timer(cfg.discovery_period_s, self.discover)
@@ -258,7 +262,14 @@ class RecorderNode(Node):
                            kind: str = kind) -> None:
                 sink.write(topic, type_name, kind, payload)
 
-            sub = self.create_subscription(cls, topic, on_message, qos.RECORD_SUB, raw=True)
+            def on_lost(info: Any, topic: str = topic) -> None:
+                self.lost[topic] = int(info.total_count)
+                if info.total_count_change > 0:
+                    self.get_logger().error(f"{topic}: {info.total_count_change} messages lost before they reached "
+                                            f"the recorder ({info.total_count} in all)")
+
+            sub = self.create_subscription(cls, topic, on_message, qos.RECORD_SUB, raw=True,
+                                           event_callbacks=SubscriptionEventCallbacks(message_lost=on_lost))
             self._subs.append(sub)
             self.subscribed[topic] = type_name
             self.get_logger().info(f"recording {topic} ({type_name})")
@@ -268,7 +279,7 @@ class RecorderNode(Node):
         return {"node": topics_ext.NODE_RECORDER, "out": str(self.sink.writer.path),
                 "recorded": dict(self.sink.counts), "messages": sum(self.sink.counts.values()),
                 "bytes": self.sink.bytes, "wall_time_s": time.monotonic() - self._wall0,
-                "skipped": dict(self.skipped)}
+                "skipped": dict(self.skipped), "lost": dict(self.lost)}
 
 
 def drain(node: RecorderNode, executor: Any, quiet_s: float = 0.2) -> None:
