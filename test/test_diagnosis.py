@@ -312,6 +312,30 @@ def test_a_motor_lag_is_named_on_the_spin_steps_and_not_on_a_null(tmp_path, spar
     assert _seg(null)["named"] == []
 
 
+def test_a_lag_that_equation_error_takes_for_a_delay_is_named_a_lag_by_output_error(tmp_path, spartan):
+    """Tuning seed 103's lift test of the blind benchmark (its null imperfections: a CoM offset,
+    thrust asymmetry, rotor-speed mismatch, aero factors, a mocap misalignment) with a 41.9 ms
+    motor lag: equation error gives the time offset the larger LR (the closed loop's noise in
+    the command), and without output error the verdict was "actuator topic time offset". The
+    1 s rollouts tell the lag apart (Selector._actuators_by_output_error)."""
+    from thor_dynamics.diagnosis import blind_benchmark as bb
+
+    rng = np.random.default_rng(103)
+    truth_p, plugs, imperf = bb.imperfections(spartan, rng)
+    rec, err = bb._fly(truth_p, "lift_test", 103, tmp_path / "lag", list(plugs) + [te.LaggingMotors(spartan, 0.04189)],
+                       ModelOptions(), {"mocap_misalignment": tuple(imperf["mocap_misalignment_rad"])}, bb.DURATION_S)
+    assert err is None
+    seg = _seg(diagnose(rec, spartan, "full", rollouts=False))
+    tested = {t["candidate"]: t for t in seg["tested"]}
+    assert tested["time_offset"]["lr"] > tested["motor_lag"]["lr"] > tested["motor_lag"]["bar"]
+    assert [(e["candidate"], e.get("ambiguous_with", [])) for e in seg["named"]] == [("motor_lag", [])]
+    apart = [t for t in seg["told_apart"] if t.get("by") == "output error"]
+    assert [(t["winner"], t["rival"]) for t in apart] == [("motor_lag", "time_offset")]
+    assert apart[0]["output_error_lr"] > 9.2
+    values = {r["name"]: r for r in seg["final_parameters"]}
+    assert abs(values["motor_lag.tau_motor [s]"]["value"] - 0.0419) < 0.008
+
+
 def test_missing_climb_inflow_is_named_with_its_strength(tmp_path, spartan):
     off = replace(ModelOptions(), blade_inflow=False)
     plug = te.ScaledSwitch(spartan, off, ModelOptions(), 0.3)

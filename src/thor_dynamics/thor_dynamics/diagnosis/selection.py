@@ -35,7 +35,7 @@ For one segment (:class:`.setup.Setup`):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -78,6 +78,9 @@ class Settings:
     #: but a wrong description or physics the recalibration absorbed (a saturating flap reads
     #: as a smaller flap effectiveness).
     recalibration_note_ratio: float = 1.25
+    #: Rollouts per actuator candidate when output error profiles its time constant or delay:
+    #: factors of the equation-error value, log-spaced (:meth:`Selector._actuators_by_output_error`).
+    oe_profile_factors: tuple[float, ...] = (0.4, 0.55, 0.75, 1.0, 1.35, 1.8, 2.5)
     imu_bias_sigmas: float = 4.0
 
 
@@ -554,8 +557,29 @@ class Selector:
                 suspected = self._suspects(evs)
                 break
             best = passing[0]
+            oe_apart: set[str] = set()
+            oe_amb: list[Evidence] = []
+            acts = [e for e in passing if self._is_actuator(e)]
+            if best in acts and len(acts) > 1:
+                decided = self._actuators_by_output_error(terms, acts)
+                if decided is not None:
+                    win, verdicts = decided
+                    lr_oe = {r.candidate: v for r, v in verdicts}
+                    # output error overrides equation error only where it tells them apart
+                    if win is best or lr_oe.get(best.candidate, 0.0) >= self.s.ambiguity_lr:
+                        best = win
+                        for r, v in verdicts:
+                            if v >= self.s.ambiguity_lr:
+                                self.told_apart.append({"winner": best.candidate, "rival": r.candidate,
+                                                        "by": "output error", "rival_lr": round(r.lr, 3),
+                                                        "output_error_lr": round(v, 2)})
+                                oe_apart.add(r.candidate)
+                                used.add(r.family)
+                    else:  # the two methods disagree and output error does not decide: not told apart
+                        oe_amb.append(win)
             entry = self._entry(best)
-            rivals = [e for e in passing[1:] if e.family != best.family and e.lr >= best.lr - self.s.ambiguity_lr]
+            rivals = [e for e in passing if e is not best and e.family != best.family
+                      and e.lr >= best.lr - self.s.ambiguity_lr and e.candidate not in oe_apart]
             same = [e for e in evs if e is not best and e.family == best.family and e.lr > e.bar
                     and e.lr >= best.lr - self.s.ambiguity_lr]
             if best.candidate == "gyro_bias":
@@ -582,7 +606,7 @@ class Selector:
                 used.add("imu_bias")
                 continue
             new_terms = terms + [best._term]  # type: ignore[attr-defined]
-            amb = self._ambiguous(terms, best, rivals)
+            amb = self._ambiguous(terms, best, [r for r in rivals if r not in oe_amb]) + oe_amb
             if amb or same:
                 names_amb = [best.candidate] + [r.candidate for r in same + amb]
                 entry["ambiguous_with"] = [r.candidate for r in same + amb]
@@ -670,6 +694,100 @@ class Selector:
         ev = Evidence("gyro_bias", "imu_bias", ["b_x", "b_y", "b_z"], lr, k, bar, float(chi2_dist.sf(max(lr, 0), k)),
                       0.0, 0.0, "-", True, beyond, est, ses, {}, why)
         return ev
+
+    def _is_actuator(self, e: Evidence) -> bool:
+        c = next((x for x in self.library if x.name == e.candidate), None)
+        return c is not None and c.kind == "actuator" and c.command_transform is not None
+
+    def _actuators_by_output_error(self, terms: list[Term], acts: list[Evidence]
+                                   ) -> tuple[Evidence, list[tuple[Evidence, float]]] | None:
+        """Which of the passing actuator candidates ``acts`` (a motor lag, a servo lag, a time
+        offset) the flight supports, by output error: the winner and, for each other one, the
+        output-error likelihood ratio against it; None where THOR's compiled model cannot roll
+        out (another vehicle, no attitude) or too few 1 s segments are in the mask.
+
+        Equation error cannot always decide between them: the closed loop puts the gyro noise
+        into the command, and the smoothed derivative of that noise is in the measured wrench,
+        so a shifted command correlates with the equation-error noise (the reason
+        :meth:`_evaluate_actuator` holds the strength at 1). A 42 ms motor lag on the lift test
+        (tuning seed 103) gave a time offset LR 174 against the lag's 99, and named the offset.
+        Rolled out, the model driven by the transformed command predicts the measured spin,
+        climb and height, and the command's noise is an input, not a regressor error.
+
+        Each candidate's time constant (delay) is profiled again under output error, over
+        ``Settings.oe_profile_factors`` of its equation-error value: 1 s rollouts from the
+        measured states (:func:`.output_error.short_horizon`, every segment in the mask), the
+        score the sum over channels of the mean square error over the model's without it (the
+        named actuator terms in, the recalibrated values). The lowest score wins. Against each
+        other candidate the likelihood ratio is ``n log(S_rival / S_winner)`` in the channel
+        where it is largest, S a channel's summed square error over the n segments: one
+        independent sample a segment (the error of a 1 s rollout is one drift), and one
+        channel (spin, climb and height carry the same information more than once).
+        """
+        st = self.setup
+        if st.vehicle.thor is None or st.flight.quaternion is None:
+            return None
+        from .output_error import CHANNELS as OE_CHANNELS
+        from .output_error import ModelView, bias_of, short_horizon
+
+        recal = self.recal
+        names_ = tuple(st.calib_names)
+        values = np.array([st.theta0[j] + recal.params[j] for j in range(len(names_))])
+        tf, uf = st.fine_command()
+        dt = float(tf[1] - tf[0])
+        opts = st.pred.opts
+        for t in terms:
+            c = t.cand
+            if c.kind == "switch":
+                sw = next(x for x in st.pred.switches() if x.name == c.switch)
+                opts = replace(opts, **dict(sw.changes))
+            elif c.kind == "actuator" and c.command_transform is not None:
+                uf = c.command_transform(uf, float(t.nl or 0.0), dt, st)
+        bias = bias_of(recal.names, recal.params)
+
+        def per_segment(u: np.ndarray) -> dict[str, np.ndarray] | None:
+            try:
+                r = short_horizon(st, ModelView(opts, names_, values, None, (tf, u), bias), st.mask)
+            except (RuntimeError, ValueError, OSError):
+                return None
+            if r.get("segments", 0) < 3:
+                return None
+            return {ch: np.square(np.asarray(r["per_segment"][ch])) for ch in OE_CHANNELS}
+
+        ref = per_segment(uf)
+        if ref is None:
+            return None
+        scale = {ch: max(float(np.mean(ref[ch])), 1e-300) for ch in OE_CHANNELS}
+        best_of: dict[str, tuple[float, float, dict[str, np.ndarray]]] = {}
+        for e in acts:
+            c = next(x for x in self.library if x.name == e.candidate)
+            assert c.command_transform is not None and c.nonlinear is not None
+            _n, lo, hi = c.nonlinear
+            nl0 = float(next(iter(e.nonlinear.values()))) if e.nonlinear else 0.0
+            for fct in self.s.oe_profile_factors:
+                nl = min(max(nl0 * fct, lo), hi)
+                seg = per_segment(c.command_transform(uf, nl, dt, st))
+                if seg is None:
+                    return None
+                score = float(sum(np.sum(seg[ch]) / scale[ch] for ch in OE_CHANNELS))
+                if e.candidate not in best_of or score < best_of[e.candidate][0]:
+                    best_of[e.candidate] = (score, nl, seg)
+        order = sorted(acts, key=lambda e: best_of[e.candidate][0])
+        win = order[0]
+        w_seg = best_of[win.candidate][2]
+        out = []
+        for r in order[1:]:
+            r_seg = best_of[r.candidate][2]
+            n = r_seg[OE_CHANNELS[0]].size
+            lr = max(n * math.log(max(float(np.sum(r_seg[ch])), 1e-300) / max(float(np.sum(w_seg[ch])), 1e-300))
+                     for ch in OE_CHANNELS)
+            out.append((r, float(lr)))
+        self.notes.append("actuator candidates by output error (1 s rollouts, mean score over the model's without "
+                          "them; output-error LR against the winner): " + ", ".join(
+                              f"{e.candidate} at {best_of[e.candidate][1]:.4g} s: "
+                              f"{best_of[e.candidate][0] / w_seg[OE_CHANNELS[0]].size:.3f}" for e in order)
+                          + "; " + ", ".join(f"{r.candidate} LR {v:.1f}" for r, v in out))
+        return win, out
 
     def _ambiguous(self, terms: list[Term], best: Evidence, rivals: list[Evidence],
                    spec_prior: list | None = None) -> list[Evidence]:
