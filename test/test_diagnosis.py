@@ -757,11 +757,14 @@ def test_the_null_ablation_variants_take_away_what_they_say():
 
     p0 = load_vehicle("spartan")
     truth_p, plugs, imp = bb.imperfections(p0, np.random.default_rng(9302))
-    p, pl, edit, noise = na.variant_inputs(p0, 9302, "all")
-    assert asdict(p) == asdict(truth_p) and len(pl) == 3 and noise
+    p, pl, edit, sensors = na.variant_inputs(p0, 9302, "all")
+    assert asdict(p) == asdict(truth_p) and len(pl) == 3 and sensors == (True, True)
     assert edit == {"mocap_misalignment": tuple(imp["mocap_misalignment_rad"])}
-    p, pl, edit, noise = na.variant_inputs(p0, 9302, "none-ideal-sensors")
-    assert asdict(p) == asdict(p0) and pl == [] and edit == {} and not noise
+    p, pl, edit, sensors = na.variant_inputs(p0, 9302, "none-ideal-sensors")
+    assert asdict(p) == asdict(p0) and pl == [] and edit == {} and sensors == (False, False)
+    p, pl, _, sensors = na.variant_inputs(p0, 9302, "all-no-sensor-noise")
+    assert asdict(p) == asdict(truth_p) and len(pl) == 3 and sensors == (False, True)
+    assert na.variant_inputs(p0, 9302, "com-no-sensor-biases")[3] == (True, False)
     p, pl, edit, _ = na.variant_inputs(p0, 9302, "k_wd")
     assert p.hover_aero.k_wd == pytest.approx(p0.hover_aero.k_wd * imp["k_wd_factor"]) and p.hover_aero.k_wd != p0.hover_aero.k_wd
     assert p.hover_aero.k_wl == p0.hover_aero.k_wl and pl == [] and edit == {}
@@ -771,6 +774,21 @@ def test_the_null_ablation_variants_take_away_what_they_say():
     assert pl == [] and edit == {"mocap_misalignment": tuple(imp["mocap_misalignment_rad"])}
     with pytest.raises(ValueError, match="unknown variant"):
         na.variant_inputs(p0, 9302, "k_xx")
+
+
+def test_sensor_biases_and_noise_switch_off_separately_with_the_same_draws(spartan):
+    from thor_dynamics.model import initial_state
+
+    x = np.asarray(initial_state(spartan), dtype=float)
+    f = np.array([0.0, 0.0, 9.81])
+    full = SensorSuite(spartan, np.random.default_rng(5))
+    biases_only = SensorSuite(spartan, np.random.default_rng(5), noise=False, biases=True)
+    noise_only = SensorSuite(spartan, np.random.default_rng(5), biases=False)
+    assert np.array_equal(biases_only.gyro_bias, full.gyro_bias) and np.any(full.gyro_bias != 0)
+    assert not np.any(noise_only.gyro_bias) and not np.any(noise_only.accel_bias)
+    a, b, c = (s.imu(0, x, f).gyro_rad_s for s in (full, biases_only, noise_only))
+    # full = truth + bias + noise; biases only = truth + bias; noise only = truth + the same noise
+    assert np.allclose(np.subtract(a, b), np.subtract(c, x[10:13])) and np.allclose(np.subtract(b, x[10:13]), full.gyro_bias)
 
 
 def test_the_null_ablation_refuses_bad_input(capsys):

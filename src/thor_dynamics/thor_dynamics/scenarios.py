@@ -293,7 +293,7 @@ def run_scenario(p: VehicleParams, scenario: str | Scenario, seed: int, out: str
                  duration_s: float | None = None, options: ModelOptions = ModelOptions(),
                  sim_config: SimConfig = SimConfig(), extra_physics: tuple = (), control_rate_hz: float = 250.0,
                  sensor_noise: bool = True, ground_truth_rate_hz: float = 250.0,
-                 controller: Controller | None = None) -> RunSummary:
+                 controller: Controller | None = None, sensor_biases: bool | None = None) -> RunSummary:
     """Run ``scenario`` and record it to ``out``; returns a summary (``error`` set if it stopped early).
 
     ``controller`` overrides the scenario's own. The controller sees only the latest sensor
@@ -323,7 +323,7 @@ def run_scenario(p: VehicleParams, scenario: str | Scenario, seed: int, out: str
         controller = (sc.controller(p, options, x0) if sc.controller is not None
                       else OmegaLockController(p, sc.schedule, preload))
     sim = Simulator(p, options, sim_config, extra_physics, x0=x0)
-    sensors = SensorSuite(p, rng, noise=sensor_noise)
+    sensors = SensorSuite(p, rng, noise=sensor_noise, biases=sensor_biases)
     clocks = {
         "imu": SampleClock(p.sensors.imu_rate_hz, dt),
         "mag": SampleClock(p.sensors.mag_rate_hz, dt),

@@ -40,14 +40,18 @@ class SensorSuite:
         Source of every random draw.
     noise : bool
         False gives ideal sensors (biases and noise zero), for tests.
+    biases : bool, optional
+        The turn-on biases on or off by themselves (default: as ``noise``). They are drawn
+        either way, so the noise that follows is the same draw with or without them.
     """
 
-    def __init__(self, params: VehicleParams, rng: np.random.Generator, noise: bool = True) -> None:
+    def __init__(self, params: VehicleParams, rng: np.random.Generator, noise: bool = True,
+                 biases: bool | None = None) -> None:
         self.p = params
         self.rng = rng
         self.noise = noise
         s = params.sensors
-        k = 1.0 if noise else 0.0
+        k = 1.0 if (noise if biases is None else biases) else 0.0
         self.gyro_bias = k * rng.normal(0.0, s.gyro_bias_sigma_rad_s, 3)
         self.accel_bias = k * rng.normal(0.0, s.accel_bias_sigma_m_s2, 3)
         self.field_world = np.array(params.environment.magnetic_field_world_t)

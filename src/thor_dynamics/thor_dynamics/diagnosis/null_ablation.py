@@ -14,7 +14,8 @@ perfect craft; ``com``, ``asym``, ``rotor``, ``k_wl``, ``k_wd``, ``align`` one i
 alone (CoM shift, thrust asymmetry, rotor-speed mismatch, the two hover-aero factors, the
 mocap misalignment); ``section`` the wing section's three factors together, ``cd0``,
 ``cl_delta``, ``cm_delta`` one of them (cruise only); a suffix ``-ideal-sensors`` flies that
-variant with noise- and bias-free sensors. The flights use the seed's own generator, so ``all`` is
+variant with noise- and bias-free sensors, ``-no-sensor-noise`` with the sensors' turn-on
+biases only, ``-no-sensor-biases`` with their noise only (the same draw). The flights use the seed's own generator, so ``all`` is
 the benchmark's null flight bit for bit. A finding that appears only when the craft drifts,
 only with noise, or only with one imperfection says which of those it is made of.
 """
@@ -40,15 +41,22 @@ SINGLE = ("com", "asym", "rotor", "k_wl", "k_wd", "align")
 SECTION = ("section", "cd0", "cl_delta", "cm_delta")
 VARIANTS = ("all", "none") + SINGLE + SECTION
 SCENARIOS = ("hover_box", "lift_test", "cruise_orbit")
-SUFFIX = "-ideal-sensors"
+#: Variant suffix -> (sensor noise, sensor biases).
+SENSOR_SUFFIXES = {"-ideal-sensors": (False, False), "-no-sensor-noise": (False, True),
+                   "-no-sensor-biases": (True, False)}
 
 
-def variant_inputs(p0: VehicleParams, seed: int, variant: str) -> tuple[VehicleParams, list[Any], dict, bool]:
-    """(truth vehicle, plug-ins, recording edit, sensor noise) of one variant of ``seed``'s null."""
-    ideal = variant.endswith(SUFFIX)
-    base = variant[:-len(SUFFIX)] if ideal else variant
+def variant_inputs(p0: VehicleParams, seed: int, variant: str
+                   ) -> tuple[VehicleParams, list[Any], dict, tuple[bool, bool]]:
+    """(truth vehicle, plug-ins, recording edit, (sensor noise, sensor biases)) of one variant
+    of ``seed``'s null."""
+    sensors, base = (True, True), variant
+    for suffix, flags in SENSOR_SUFFIXES.items():
+        if variant.endswith(suffix):
+            sensors, base = flags, variant[:-len(suffix)]
     if base not in VARIANTS:
-        raise ValueError(f"unknown variant {variant!r} (known: {', '.join(VARIANTS)}, each with or without {SUFFIX})")
+        raise ValueError(f"unknown variant {variant!r} (known: {', '.join(VARIANTS)}, each with or without "
+                         f"one of {', '.join(SENSOR_SUFFIXES)})")
     truth_p, plugs, imp = bb.imperfections(p0, np.random.default_rng(seed))
     edit = {"mocap_misalignment": tuple(imp["mocap_misalignment_rad"])}
     transforms = p0.actuators.has_collective_servo
@@ -58,24 +66,25 @@ def variant_inputs(p0: VehicleParams, seed: int, variant: str) -> tuple[VehicleP
     if base == "all":
         if transforms:
             truth_p = replace(truth_p, section=sec_p.section)
-        return truth_p, plugs, edit, not ideal
+        return truth_p, plugs, edit, sensors
     if base in SECTION:
         s0, s1 = p0.section, sec_p.section
         keep = ("cd0", "cl_delta", "cm_delta") if base == "section" else (base,)
-        return replace(p0, section=replace(s0, **{k: getattr(s1, k) for k in keep})), [], {}, not ideal
+        return replace(p0, section=replace(s0, **{k: getattr(s1, k) for k in keep})), [], {}, sensors
     h = p0.hover_aero
     keep_p = {"k_wl": replace(p0, hover_aero=replace(h, k_wl=truth_p.hover_aero.k_wl)),
               "k_wd": replace(p0, hover_aero=replace(h, k_wd=truth_p.hover_aero.k_wd))}
     plug = {"com": plugs[0], "asym": plugs[1], "rotor": plugs[2]}
     return (keep_p.get(base, p0), [plug[base]] if base in plug else [],
-            edit if base == "align" else {}, not ideal)
+            edit if base == "align" else {}, sensors)
 
 
 def fly(seed: int, scenario: str, variant: str, out: Path, duration_s: float) -> tuple[Path, str | None]:
     p0 = load_vehicle(bb.VEHICLE_OF[scenario])
-    truth_p, plugs, edit, noise = variant_inputs(p0, seed, variant)
+    truth_p, plugs, edit, (noise, biases) = variant_inputs(p0, seed, variant)
     extra = (("truth", te.Sum(plugs)),) if plugs else ()
-    s = run_scenario(truth_p, scenario, seed, out, duration_s=duration_s, extra_physics=extra, sensor_noise=noise)
+    s = run_scenario(truth_p, scenario, seed, out, duration_s=duration_s, extra_physics=extra, sensor_noise=noise,
+                     sensor_biases=biases)
     if s.error or not edit:
         return out, s.error
     out2 = out.parent / (out.name + "_edited")
@@ -110,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, required=True, help="benchmark seed whose null is flown")
     ap.add_argument("--scenario", default="lift_test", help=f"one of {', '.join(SCENARIOS)} (default lift_test)")
     ap.add_argument("--candidate", default="constant_wind", help="library candidate to report (default constant_wind)")
-    ap.add_argument("--variants", default="all,none," + ",".join(SINGLE) + f",all{SUFFIX},com{SUFFIX}")
+    ap.add_argument("--variants", default="all,none," + ",".join(SINGLE) + ",all-ideal-sensors,com-ideal-sensors")
     a = ap.parse_args(argv)
     from .library import LIBRARY
 
