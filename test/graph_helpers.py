@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 TEST_DIR = Path(__file__).resolve().parent
@@ -25,6 +26,20 @@ def launch(out, *args, **popen):
     """Start ``thor-launch flight`` (as a module of this interpreter)."""
     cmd = [sys.executable, "-m", "thor_msgs_py.launch", "flight", "--out", str(out), *map(str, args)]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env(), **popen)
+
+
+@contextmanager
+def launched(out, *args):
+    """``launch(out, *args)`` for a ``with`` block: on leaving it the launcher is killed if it
+    still runs and the DDS shared-memory files it left are removed."""
+    before = shm_files()
+    proc = launch(out, *args)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        cleanup_shm(before)
 
 
 def summary_line(stdout, prefix):

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from graph_helpers import cleanup_shm, env as child_env, kill, launch, shm_files, summary_line, wait_for_text
+from graph_helpers import cleanup_shm, env as child_env, kill, launch, launched, shm_files, summary_line, wait_for_text
 import thor_msgs_py.env  # noqa: F401  (before rclpy)
 from rclpy.serialization import deserialize_message
 
@@ -372,9 +372,7 @@ def test_a_recorder_stopped_for_4_s_in_a_lockstep_flight_slows_it_and_loses_noth
     # samples, ~2.7 s of wall at 6x) wraps while the recorder cannot acknowledge: the same
     # stop lost 640 of 10000 IMU samples (the recorder's `lost` counted all 640).
     out = tmp_path / "bag"
-    before = shm_files()
-    proc = launch(out, "--duration", 20.0, "--timeout", 120)
-    try:
+    with launched(out, "--duration", 20.0, "--timeout", 120) as proc:
         pids = _pids(out)
         wait_for_text(Path(str(out) + ".logs") / "sim.log", "lockstep run of")
         time.sleep(0.3)
@@ -382,10 +380,6 @@ def test_a_recorder_stopped_for_4_s_in_a_lockstep_flight_slows_it_and_loses_noth
         time.sleep(4.0)
         kill(pids[topics_ext.NODE_RECORDER], signal.SIGCONT)
         stdout, stderr = proc.communicate(timeout=180)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        cleanup_shm(before)
     assert proc.returncode == 0, stderr
     summary = summary_line(stdout, "thor-launch")
     sim = summary["nodes"][topics_ext.NODE_SIM]

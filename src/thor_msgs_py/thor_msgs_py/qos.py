@@ -26,9 +26,11 @@ The rule (docs/nodes.md, "QoS"):
 """
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from typing import Any, Final
 
+from rclpy.duration import Duration
 from rclpy.qos import (
     QoSDurabilityPolicy,
     QoSHistoryPolicy,
@@ -152,10 +154,6 @@ class AckGate:
     def wait(self, published: Mapping[str, int]) -> None:
         """For each topic that is :meth:`due`, wait until every reliable reader acknowledged
         all of it (at most ``timeout_s`` in all). The other topics are not near their depth."""
-        import time
-
-        from rclpy.duration import Duration
-
         t0 = time.monotonic()
         deadline = t0 + self._timeout_ns * 1e-9
         for topic, pub in self._pubs.items():
