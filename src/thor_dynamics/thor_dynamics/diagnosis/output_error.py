@@ -69,6 +69,29 @@ class ModelView:
         self.opts, self.names, self.values, self.extra, self.command, self.bias = opts, names, values, extra, command, bias
 
 
+def calibration_values(setup: Setup, fit: Any) -> np.ndarray:
+    """The calibration parameters' values of a fit (the vehicle's plus the fitted changes)."""
+    return np.array([setup.theta0[j] + fit.params[j] for j in range(len(setup.calib_names))])
+
+
+def applied_terms(setup: Setup, terms: Any, opts: Any) -> tuple[Any, tuple[np.ndarray, np.ndarray]]:
+    """The model options and the 1 ms command a model with ``terms`` (selection terms) flies:
+    a switch term's option changes, an actuator term's transformed command. Wrench terms are
+    not here (they are an extra wrench, which needs the fit's values)."""
+    from dataclasses import replace
+
+    tf, uf = setup.fine_command()
+    dt = float(tf[1] - tf[0])
+    for t in terms:
+        c = t.cand
+        if c.kind == "switch":
+            sw = next(x for x in setup.pred.switches() if x.name == c.switch)
+            opts = replace(opts, **dict(sw.changes))
+        elif c.kind == "actuator" and c.command_transform is not None:
+            uf = c.command_transform(uf, float(t.nl or 0.0), dt, setup)
+    return opts, (tf, uf)
+
+
 def short_horizon(setup: Setup, model: ModelView, mask: np.ndarray, horizon_s: float = 1.0) -> dict[str, Any]:
     """RMSE per channel of ``horizon_s`` predictions from measured states within ``mask``."""
     from ..compiled import compiled_model

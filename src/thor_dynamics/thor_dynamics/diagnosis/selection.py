@@ -35,7 +35,7 @@ For one segment (:class:`.setup.Setup`):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -728,21 +728,13 @@ class Selector:
         if st.vehicle.thor is None or st.flight.quaternion is None:
             return None
         from .output_error import CHANNELS as OE_CHANNELS
-        from .output_error import ModelView, bias_of, short_horizon
+        from .output_error import ModelView, applied_terms, bias_of, calibration_values, short_horizon
 
         recal = self.recal
         names_ = tuple(st.calib_names)
-        values = np.array([st.theta0[j] + recal.params[j] for j in range(len(names_))])
-        tf, uf = st.fine_command()
+        values = calibration_values(st, recal)
+        opts, (tf, uf) = applied_terms(st, terms, st.pred.opts)
         dt = float(tf[1] - tf[0])
-        opts = st.pred.opts
-        for t in terms:
-            c = t.cand
-            if c.kind == "switch":
-                sw = next(x for x in st.pred.switches() if x.name == c.switch)
-                opts = replace(opts, **dict(sw.changes))
-            elif c.kind == "actuator" and c.command_transform is not None:
-                uf = c.command_transform(uf, float(t.nl or 0.0), dt, st)
         bias = bias_of(recal.names, recal.params)
 
         def per_segment(u: np.ndarray) -> dict[str, np.ndarray] | None:

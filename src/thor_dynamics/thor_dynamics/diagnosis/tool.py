@@ -253,36 +253,24 @@ def verdict(f: dict) -> str:
 
 def _rollouts(sel: Selector, opts: ModelOptions) -> dict:
     """Held-out 1 s rollouts: the recalibrated model against the final one."""
-    from dataclasses import replace
-
-    from .output_error import ModelView, bias_of, short_horizon
+    from .output_error import ModelView, applied_terms, bias_of, calibration_values, short_horizon
 
     st = sel.setup
     mask = st.mask & (sel.block % 2 == 1)
     recal, final = sel.recal, sel.final
     names = tuple(st.calib_names)
-
-    def values(fit: Any) -> np.ndarray:
-        return np.array([st.theta0[j] + fit.params[j] for j in range(len(names))])
-
-    fine = st.fine_command()
-    before = ModelView(opts, names, values(recal), None, fine, bias_of(recal.names, recal.params))
+    before = ModelView(opts, names, calibration_values(st, recal), None, st.fine_command(),
+                       bias_of(recal.names, recal.params))
+    o2, command = applied_terms(st, sel.terms, opts)
     extra = np.zeros((st.n, 6))
-    o2 = opts
-    command = fine
     for t in sel.terms:
         c = t.cand
-        if c.kind == "switch":
-            sw = next(s for s in st.pred.switches() if s.name == c.switch)
-            o2 = replace(o2, **dict(sw.changes))
-        elif c.kind == "actuator" and c.command_transform is not None:
-            tf, uf = command
-            command = (tf, c.command_transform(uf, float(t.nl or 0.0), float(tf[1] - tf[0]), st))
-        elif c.columns is not None:
+        applied = c.kind == "switch" or (c.kind == "actuator" and c.command_transform is not None)
+        if not applied and c.columns is not None:  # a wrench term: the final fit's values
             _off, cols = c.columns(st, 0.0)
             idx = [final.names.index(n) for n in t.names]
             extra += np.einsum("nik,k->ni", cols, final.params[idx])
-    after = ModelView(o2, names, values(final), extra if np.any(extra) else None, command,
+    after = ModelView(o2, names, calibration_values(st, final), extra if np.any(extra) else None, command,
                       bias_of(final.names, final.params))
     try:
         b = short_horizon(st, before, mask)
