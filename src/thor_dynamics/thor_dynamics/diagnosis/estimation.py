@@ -62,13 +62,18 @@ def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
 
 
-def _detrend(x: np.ndarray) -> np.ndarray:
-    """``x`` minus its least-squares line."""
+def _detrend(x: np.ndarray, structure: np.ndarray | None = None) -> np.ndarray:
+    """``x`` minus its least-squares line (and its least-squares fit on the columns of
+    ``structure``, (n, m), when given)."""
     if x.size < 3:
         return x - x.mean()
     s = np.arange(x.size, dtype=float)
     s -= s.mean()
-    return x - x.mean() - s * float(s @ x) / float(s @ s)
+    if structure is None or structure.shape[1] == 0 or x.size <= 3 * (structure.shape[1] + 2):
+        return x - x.mean() - s * float(s @ x) / float(s @ s)
+    g = np.column_stack([np.ones(x.size), s, structure])
+    coef, *_ = np.linalg.lstsq(g, x, rcond=None)
+    return x - g @ coef
 
 
 @dataclass(frozen=True)
@@ -83,17 +88,24 @@ class ArNoise:
         return int(self.a.size)
 
     @classmethod
-    def fit(cls, residual: np.ndarray, mask: np.ndarray, pmax: int = 60) -> "ArNoise":
+    def fit(cls, residual: np.ndarray, mask: np.ndarray, pmax: int = 60,
+            structure: np.ndarray | None = None) -> "ArNoise":
         """AR(p) of ``residual`` (N,) on its valid runs, p <= ``pmax`` by AIC.
 
         Each run's mean and linear trend are removed first: a drift is not noise. A lag window
         of 60 samples cannot resolve frequencies below ~1/(60 dt) anyway, and a trend left in
         adds a near-constant to every lag of the autocovariance, which the AR fit turns into
         a low-frequency level: a thrust fade of 0.2 % over a lift test raised the spin
-        channel's level 10x and its own standard error with it (tuning seed 101)."""
-        rr = [_detrend(residual[a:b]) for a, b in runs(mask) if b - a > 3 * pmax]
+        channel's level 10x and its own standard error with it (tuning seed 101).
+
+        ``structure`` (N, m): further deterministic functions removed from each run with the
+        mean and the trend (a spinning craft's once- and twice-per-revolution sinusoids: an AR
+        model fitted with a steady sinusoid in the data models it as a resonance at its
+        frequency and whitens away every term that has it)."""
+        st = None if structure is None else np.asarray(structure, dtype=float).reshape(residual.shape[0], -1)
+        rr = [_detrend(residual[a:b], None if st is None else st[a:b]) for a, b in runs(mask) if b - a > 3 * pmax]
         if not rr:
-            rr = [_detrend(residual[mask])]
+            rr = [_detrend(residual[mask], None if st is None else st[mask])]
         n = sum(r.size for r in rr)
         pmax = max(1, min(pmax, n // 10))
         acf = np.zeros(pmax + 1)

@@ -195,6 +195,22 @@ class Selector:
             fixed += t.fixed
         return pr, np.array(fixed, dtype=bool)
 
+    def fit_noise(self, res: np.ndarray, pr: Problem) -> dict[int, ArNoise]:
+        """Each channel's AR noise model fitted to ``res`` (N, 6), its structure left out.
+
+        In a spinning hover the once- and twice-per-revolution sinusoids of the heading are
+        removed with each run's mean and trend: a body-fixed in-plane force (a thrust asymmetry's)
+        is a steady once-per-revolution force in the world, and an AR model fitted with it in
+        the data puts a resonance there (6473x the median level against 103x on the null twin,
+        tuning seed 101) and whitens it away, so a term's evidence stopped growing with its size
+        and its rivals without the force drew level with it."""
+        st = self.setup
+        harm = None
+        if st.regime == "HOVER" and st.flight.has_attitude:
+            psi = heading(st.flight)
+            harm = np.column_stack([np.cos(psi), np.sin(psi), np.cos(2 * psi), np.sin(2 * psi)])
+        return {c: ArNoise.fit(res[:, c], pr.mask, self.s.ar_order_max, structure=harm) for c in pr.channels}
+
     # ------------------------------------------------------------------ steps
     def recalibrate(self) -> None:
         """Step 1 and 2: identifiable calibration parameters, then the noise model."""
@@ -217,7 +233,7 @@ class Selector:
         for _ in range(2):
             fit = solve(w, pr.names, fixed=self._base_fixed, prior=pr.prior)
             res = pr.target - np.einsum("nck,k->nc", pr.columns, fit.params)
-            self.noise = {c: ArNoise.fit(res[:, c], pr.mask, self.s.ar_order_max) for c in pr.channels}
+            self.noise = self.fit_noise(res, pr)
             w = whiten_problem(pr, self.noise)
             # which calibration parameters the flight identifies, judged under the noise model
             self._base_fixed = identifiable(w, pr.names, bounds, fixed0, order, pr.prior)
@@ -657,7 +673,7 @@ class Selector:
         f = final
         for _ in range(max(iterations, 1)):
             res = pr.target - np.einsum("nck,k->nc", pr.columns, f.params)
-            noise = {c: ArNoise.fit(res[:, c], pr.mask, self.s.ar_order_max) for c in pr.channels}
+            noise = self.fit_noise(res, pr)
             w = whiten_problem(pr, noise)
             f = solve(w, pr.names, fixed=fixed, prior=pr.prior)
         f = self.jackknife(f, w, pr, fixed, noise)
