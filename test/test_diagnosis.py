@@ -105,6 +105,30 @@ def test_a_trend_in_the_residual_is_not_taken_for_low_frequency_noise():
         assert abs(1.0 / abs(1.0 - float(np.sum(m.a))) - 1.0) < 0.3, m.a
 
 
+def test_a_steady_sinusoid_given_as_structure_is_not_taken_for_a_resonance():
+    """AR(1) noise (a = 0.6, sigma 1) plus a sinusoid 30x its level at 5 Hz (120 Hz samples,
+    the spin of a hover): fitted with the sinusoid in, the noise model puts a resonance at
+    5 Hz and whitens the sinusoid to a fraction of itself; given its sines and cosines as
+    structure, it recovers the AR(1) and leaves the sinusoid's whitened energy whole."""
+    rng = np.random.default_rng(11)
+    n, dt = 4800, 1.0 / 120.0
+    e = lfilter([1.0], [1.0, -0.6], rng.normal(0.0, 1.0, n))
+    t = np.arange(n) * dt
+    psi = 2 * np.pi * 5.0 * t
+    sine = 30.0 * np.cos(psi + 0.3)
+    mask = np.ones(n, dtype=bool)
+    harm = np.column_stack([np.cos(psi), np.sin(psi), np.cos(2 * psi), np.sin(2 * psi)])
+    taken_in, given = ArNoise.fit(e + sine, mask), ArNoise.fit(e + sine, mask, structure=harm)
+    assert abs(given.sigma - 1.0) < 0.05 and abs(given.a[0] - 0.6) < 0.05, (given.sigma, given.a[:3])
+    assert float(np.sum(np.abs(given.a[1:]))) < 0.3, given.a
+
+    def energy(m: ArNoise) -> float:
+        rows, _ = m.whiten(sine[:, None], mask)
+        return float(np.sum(rows ** 2))
+
+    assert energy(given) > 50.0 * energy(taken_in), (energy(given), energy(taken_in))
+
+
 def test_a_candidate_tested_on_the_basis_equals_a_refit():
     """Frisch-Waugh-Lovell: the projection gives the likelihood ratio and the estimate of
     refitting the whole model with the candidate's column."""
@@ -240,6 +264,22 @@ def test_a_thrust_asymmetry_is_told_apart_from_a_body_fixed_torque(tmp_path, spa
     eps = _value(res, "thrust_asymmetry.eps [-]")
     assert abs(eps["value"] - 0.01) < 3 * eps["sigma"] + 1e-3, eps
     assert "told apart: `thrust_asymmetry` over `com_offset`" in (tmp_path / "rep" / "report.md").read_text()
+
+
+def test_a_thrust_asymmetry_s_evidence_grows_with_its_size(tmp_path, spartan):
+    """The asymmetry's in-plane force is a steady once-per-revolution force in the world. With
+    it in the data the noise model used to put a resonance at the spin frequency and whiten it
+    away: at 4 % the evidence was no larger than at 1 %, and a CoM offset drew level with it
+    (tuning seed 101, 3.9 %: "ambiguous between thrust_asymmetry, com_offset, gyro_bias"). Fitted
+    with the revolution's sinusoids taken out, the evidence grows with the square of the size."""
+    lr = {}
+    for eps in (0.01, 0.04):
+        rec = _fly(tmp_path / f"e{eps}", spartan, "hover_box", 13, [te.MotorMismatch(spartan, eps)], duration=20.0)
+        seg = _seg(diagnose(rec, spartan, "full", rollouts=False))
+        assert [(e["candidate"], e.get("ambiguous_with", [])) for e in seg["named"]] == [("thrust_asymmetry", [])], \
+            (eps, seg["named"])
+        lr[eps] = seg["named"][0]["lr"]
+    assert lr[0.04] > 8.0 * lr[0.01], lr
 
 
 def test_a_concealed_wind_is_named_with_its_force_only(tmp_path, spartan):

@@ -593,6 +593,8 @@ class Selector:
                                 used.add(r.family)
                     else:  # the two methods disagree and output error does not decide: not told apart
                         oe_amb.append(win)
+            if best.candidate != "gyro_bias" and not oe_apart and not oe_amb:
+                best = self._encompassing_leader(terms, best, passing)
             entry = self._entry(best)
             rivals = [e for e in passing if e is not best and e.family != best.family
                       and e.lr >= best.lr - self.s.ambiguity_lr and e.candidate not in oe_apart]
@@ -796,6 +798,44 @@ class Selector:
                               f"{best_of[e.candidate][0] / w_seg[OE_CHANNELS[0]].size:.3f}" for e in order)
                           + "; " + ", ".join(f"{r.candidate} LR {v:.1f}" for r, v in out))
         return win, out
+
+    def _encompassing_leader(self, terms: list[Term], best: Evidence, passing: list[Evidence]) -> Evidence:
+        """The round's leader by encompassing, not by its LR alone: a rival within the ambiguity
+        margin that still passes once the leader is in, while the leader no longer passes once
+        the rival is in instead, explains what the leader does and more, and leads instead.
+
+        The LR ranks candidates under the noise model, but the evidence used is the smaller of the
+        LR and the block-jackknife Wald statistic, and the jackknife takes more from some
+        signatures than from others: a thrust asymmetry's once-per-revolution world force varies
+        from block to block more than the noise model says (its Wald 0.6-0.8 of its LR on four of
+        five 1 % cases), a body-fixed torque's DC not (Wald = LR). On a 1 % asymmetry (seed 13) a
+        product of inertia led at LR 58.4 against the asymmetry's 53.1 (LR 87.9 before the
+        jackknife), although the asymmetry adds 29.5 on top of it and it adds 13.0 on top of the
+        asymmetry; taken as the leader, the asymmetry was never named and a gyro bias beyond its
+        spec was named beside the product of inertia."""
+        seen = {best.candidate}
+        while True:
+            rs_b = self.round_state(terms + [best._term])  # type: ignore[attr-defined]
+            swap = None
+            for r in passing:
+                if (r.candidate in seen or r.family == best.family or not hasattr(r, "_term")
+                        or r.lr < best.lr - self.s.ambiguity_lr):
+                    continue
+                on_best = self.evaluate(rs_b, next(c for c in self.candidates() if c.name == r.candidate))
+                if on_best is None or not on_best.passes:
+                    continue
+                rs_r = self.round_state(terms + [r._term])  # type: ignore[attr-defined]
+                back = self.evaluate(rs_r, next(c for c in self.candidates() if c.name == best.candidate))
+                if back is None or not back.passes:
+                    self.notes.append(f"encompassing: {r.candidate} leads instead of {best.candidate} (LR {r.lr:.1f} "
+                                      f"against {best.lr:.1f}): it adds LR {on_best.lr:.1f} on top of {best.candidate}, "
+                                      f"which adds {0.0 if back is None else back.lr:.1f} on top of it")
+                    swap = r
+                    break
+            if swap is None:
+                return best
+            seen.add(swap.candidate)
+            best = swap
 
     def _ambiguous(self, terms: list[Term], best: Evidence, rivals: list[Evidence],
                    spec_prior: list | None = None) -> list[Evidence]:
