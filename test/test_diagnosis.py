@@ -249,10 +249,11 @@ def test_a_com_offset_is_never_named_a_gyro_bias_alone(tmp_path, spartan):
 
 def test_a_thrust_asymmetry_is_told_apart_from_a_body_fixed_torque(tmp_path, spartan):
     """A 1 % thrust asymmetry in a constant-spin hover: a CoM offset and a product of inertia
-    come within the ambiguity margin of it (LR ~33-34 vs 37), since most of its signature is a
-    body-fixed roll/pitch torque. But it also has the motors' differential drag torque, which
-    they lack: once either is in, the asymmetry still adds evidence held out (LR ~16), while
-    they add nothing on top of it. The encompassing test names it alone and says why."""
+    come within the ambiguity margin of it (LR 58 against its jackknife-limited 53), since much
+    of its signature is a body-fixed roll/pitch torque. But it also has its once-per-revolution
+    world force and the motors' differential drag torque, which they lack: once either is in,
+    the asymmetry still adds evidence held out (LR ~30), while they add nothing on top of it.
+    The encompassing test makes it the leader, names it alone and says why."""
     rec = _fly(tmp_path, spartan, "hover_box", 13, [te.MotorMismatch(spartan, 0.01)], duration=20.0)
     res = diagnose(rec, spartan, "full", rollouts=False, out=tmp_path / "rep")
     seg = _seg(res)

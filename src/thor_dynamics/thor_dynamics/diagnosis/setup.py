@@ -65,12 +65,13 @@ class Setup:
         self.u = self.grid_average(self.fine_command()[1])
         # the model's Jacobians (the columns) at the states with the velocity smoothed further
         # (their noise would otherwise correlate with the residual's: errors in the variables);
-        # its wrench there too in the hover, where the velocity is of the size of its own noise,
-        # and at the measured velocity in transition and cruise, where it is the airspeed and
-        # the smoothing would distort its transients (see model_inputs)
+        # its wrench at the smoothed climb velocity in the hover, where that is of the size of
+        # its own noise, and at the measured velocity otherwise (the horizontal velocity in the
+        # hover, the airspeed in transition and cruise, where the smoothing would distort its
+        # transients; see model_inputs)
         self.x = predictor.states(model_inputs(flight), self.u)
-        self.x_measured = self.x if regime == "HOVER" else predictor.states(
-            model_inputs(flight, smooth_velocity=False), self.u)
+        self.x_measured = predictor.states(
+            model_inputs(flight, smooth_velocity="vertical" if regime == "HOVER" else False), self.u)
         self.rot = body_to_world(flight)
         self.rates = np.nan_to_num(flight.rates)
         self.rates_dot = np.nan_to_num(flight.rates_dot)
@@ -266,7 +267,7 @@ class Setup:
         return np.concatenate(rows, axis=0), np.concatenate(samples)
 
 
-def model_inputs(flight: Flight, smooth_velocity: bool = True) -> Flight:
+def model_inputs(flight: Flight, smooth_velocity: bool | str = True) -> Flight:
     """The flight with the states the model is evaluated at denoised where that does no harm.
 
     Errors in the variables: the model's wrench at a *measured* state carries that state's
@@ -287,7 +288,14 @@ def model_inputs(flight: Flight, smooth_velocity: bool = True) -> Flight:
     acceleration's own position noise, passes through the disc drag (-k_dd v_z |v_z|) and the
     climb inflow into the wrench; on null lift tests of a perfect Spartan it made a vertical
     force of -0.02 to -0.05 N (LR 2-16 against a bar of 15; seeds 102, 105, 109, 201), which
-    halves with the smoothed velocity (seeds 102, 105: LR 7.8 -> 2.1, 16.0 -> 5.8)."""
+    halves with the smoothed velocity (seeds 102, 105: LR 7.8 -> 2.1, 16.0 -> 5.8). Only the
+    climb velocity, though (``smooth_velocity="vertical"``): the horizontal drag is linear in
+    the velocity, so its noise is noise, not a bias, while the smoothing (flat to ~1.5 Hz) takes
+    out the once-per-revolution velocity of a spinning craft's small circle, whose drag the
+    craft feels; the model then lacked a once-per-revolution world force proportional to the
+    velocity, which a wind's linear drag fitted (a lift test with a 0.5 mm CoM offset, seed 31:
+    "steady horizontal force" named beside the offset at LR 23.7, 18.5 with the measured
+    horizontal velocity)."""
     import dataclasses
 
     from scipy.signal import savgol_coeffs
@@ -295,6 +303,8 @@ def model_inputs(flight: Flight, smooth_velocity: bool = True) -> Flight:
     pos = smooth(flight.position, flight.smoother.force)
     k = max(int(round(0.5 / flight.dt)) | 1, 7)
     vel = smooth(flight.velocity, savgol_coeffs(k, 3, use="conv")) if smooth_velocity else flight.velocity
+    if smooth_velocity == "vertical":
+        vel = np.column_stack([flight.velocity[:, 0:2], vel[:, 2]])
     q = flight.quaternion
     if q is not None and flight.imu_gyro.size and np.isfinite(flight.imu_gyro).all():
         q = gyro_aided_attitude(flight, window=2 * flight.smoother.half_width + 1)
