@@ -66,11 +66,13 @@ TUNING_SEEDS = tuple(range(101, 113))
 #: one before the cruise wind's own-wind columns, the recalibration note and the CoM-offset
 #: family's ForceAtOffset truth; 9401-9412 the one before the cruise thrust asymmetry (its
 #: cruise nulls named the lift-curve scale for their own thrust asymmetry); 9501-9512 the one
-#: before output error decided between actuator candidates. A changed estimator needs a fresh
-#: set.
-HELDOUT_SEEDS = tuple(range(9601, 9613))
+#: before output error decided between actuator candidates; 9601-9612 the one before the
+#: hover's noise model left the revolution's sinusoids out (with the encompassing leader and
+#: the measured horizontal velocity). A changed estimator needs a fresh set.
+HELDOUT_SEEDS = tuple(range(9701, 9713))
 SPENT_HELDOUT_SEEDS = (tuple(range(9001, 9013)) + tuple(range(9101, 9113)) + tuple(range(9201, 9213))
-                       + tuple(range(9301, 9313)) + tuple(range(9401, 9413)) + tuple(range(9501, 9513)))
+                       + tuple(range(9301, 9313)) + tuple(range(9401, 9413)) + tuple(range(9501, 9513))
+                       + tuple(range(9601, 9613)))
 DURATION_S = 20.0
 #: Magnitudes in detection-limit units, log-uniform over this range.
 MAGNITUDE_RANGE = (1.0, 10.0)
