@@ -264,7 +264,10 @@ def test_a_thrust_asymmetry_is_told_apart_from_a_body_fixed_torque(tmp_path, spa
     assert all(a["winner_lr_on_top_of_rival"] > 10.8 for a in apart.values())
     eps = _value(res, "thrust_asymmetry.eps [-]")
     assert abs(eps["value"] - 0.01) < 3 * eps["sigma"] + 1e-3, eps
-    assert "told apart: `thrust_asymmetry` over `com_offset`" in (tmp_path / "rep" / "report.md").read_text()
+    report = (tmp_path / "rep" / "report.md").read_text()
+    assert "told apart: `thrust_asymmetry` over `com_offset`" in report
+    # it did not lead on its jackknife-limited LR: the encompassing test made it the leader
+    assert "encompassing: thrust_asymmetry leads instead of" in report, report
 
 
 def test_a_thrust_asymmetry_s_evidence_grows_with_its_size(tmp_path, spartan):
