@@ -289,8 +289,8 @@ def model_inputs(flight: Flight, smooth_velocity: bool | str = True) -> Flight:
     climb inflow into the wrench; on null lift tests of a perfect Spartan it made a vertical
     force of -0.02 to -0.05 N (LR 2-16 against a bar of 15; seeds 102, 105, 109, 201), which
     halves with the smoothed velocity (seeds 102, 105: LR 7.8 -> 2.1, 16.0 -> 5.8). Only the
-    climb velocity, though (``smooth_velocity="vertical"``): the horizontal drag is linear in
-    the velocity, so its noise is noise, not a bias, while the smoothing (flat to ~1.5 Hz) takes
+    climb velocity, though (``smooth_velocity="vertical"``): the horizontal drag is all but linear
+    in the velocity (the sections' omega r dwarfs it), so its noise is noise, not a bias, while the smoothing (flat to ~1.5 Hz) takes
     out the once-per-revolution velocity of a spinning craft's small circle, whose drag the
     craft feels; the model then lacked a once-per-revolution world force proportional to the
     velocity, which a wind's linear drag fitted (a lift test with a 0.5 mm CoM offset, seed 31:
