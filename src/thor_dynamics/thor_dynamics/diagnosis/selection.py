@@ -815,12 +815,14 @@ class Selector:
         spec was named beside the product of inertia."""
         seen = {best.candidate}
         while True:
-            rs_b = self.round_state(terms + [best._term])  # type: ignore[attr-defined]
+            rs_b = None  # the model with the leader, built only if a rival is near enough
             swap = None
             for r in passing:
                 if (r.candidate in seen or r.family == best.family or not hasattr(r, "_term")
                         or r.lr < best.lr - self.s.ambiguity_lr):
                     continue
+                if rs_b is None:
+                    rs_b = self.round_state(terms + [best._term])  # type: ignore[attr-defined]
                 on_best = self.evaluate(rs_b, next(c for c in self.candidates() if c.name == r.candidate))
                 if on_best is None or not on_best.passes:
                     continue
