@@ -301,9 +301,11 @@ def test_realtime_mode_publishes_at_the_sensor_rates(ctx, tmp_path):
 def test_sim_lag_meter_counts_a_stall_once_and_each_step_it_makes_late():
     m = LagMeter(0.004)
     lags = [0.0, 0.001, 0.0092, 0.0084, 0.005, 0.0041, 0.004, 0.0, 0.006, 0.0]
-    late = [m.observe(x) for x in lags]
+    late = [m.observe(x, 0.001 * i) for i, x in enumerate(lags)]
     assert late == [False, False, True, True, True, True, False, False, True, False]  # 4 ms itself is on time
     assert (m.late_steps, m.late_episodes) == (5, 2) and m.max_lag_s == 0.0092
+    # each stall: the sim time its first late step was due, its largest lag
+    assert m.stalls == [{"at_s": 0.002, "max_lag_ms": 9.2}, {"at_s": 0.008, "max_lag_ms": 6.0}]
 
 
 class _FakeClock:

@@ -311,22 +311,35 @@ class LagMeter:
     that starts more than ``limit_s`` (one control tick) after its deadline is late. One
     stall makes a run of late steps (the steps caught up back to back after it, each still
     behind): ``late_steps`` counts the steps, ``late_episodes`` the runs, the stalls.
+    ``stalls`` keeps the first :attr:`KEEP` of them: the sim time its first late step was due
+    (``at_s``, when given) and its largest lag, so that a stall can be put beside what the
+    flight was doing then (a phase change, a recorder's chunk).
     """
+
+    KEEP = 20
 
     def __init__(self, limit_s: float) -> None:
         self.limit_s = limit_s
         self.late_steps = 0
         self.late_episodes = 0
         self.max_lag_s = 0.0
+        self.stalls: list[dict[str, float | None]] = []
         self._late = False
 
-    def observe(self, lag_s: float) -> bool:
-        """Record that a step starts ``lag_s`` after its deadline (>= 0); whether it is late."""
+    def observe(self, lag_s: float, at_s: float | None = None) -> bool:
+        """Record that a step (due at sim time ``at_s``) starts ``lag_s`` after its deadline
+        (>= 0); whether it is late."""
         self.max_lag_s = max(self.max_lag_s, lag_s)
         late = lag_s > self.limit_s
         if late:
             self.late_steps += 1
-            self.late_episodes += not self._late
+            if not self._late:
+                self.late_episodes += 1
+                if len(self.stalls) < self.KEEP:
+                    self.stalls.append({"at_s": None if at_s is None else round(at_s, 4), "max_lag_ms": 0.0})
+            if self.stalls and self.late_episodes <= self.KEEP:
+                st = self.stalls[-1]
+                st["max_lag_ms"] = round(max(float(st["max_lag_ms"] or 0.0), lag_s * 1e3), 3)
         self._late = late
         return late
 
@@ -577,6 +590,7 @@ class SimNode(Node):
                 "rejected_commands": dict(self.rejected),
                 "stale_commands": self.stale_commands, "bad_commands": self.bad_commands, "late_steps": self.lag.late_steps,
                 "late_episodes": self.lag.late_episodes, "max_lag_ms": self.lag.max_lag_s * 1e3,
+                "stalls": list(self.lag.stalls),
                 "wakeup_slice_ms": None if self.wakeup_slice_s is None else self.wakeup_slice_s * 1e3, "command_report": self.core.sim.guard.report(),
                 "flight_id": self.cfg.flight_id,
                 "controller_lost_at_s": None if self.lost_at_ns is None else self.lost_at_ns * 1e-9,
@@ -735,7 +749,7 @@ def run_realtime(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
         if now < target:
             executor.spin_once(timeout_sec=target - now)
             continue
-        node.lag.observe(now - target)
+        node.lag.observe(now - target, core.stamp_ns * 1e-9)
         executor.spin_once(timeout_sec=0.0)
         node.advance(node.latest_command(), 1)
     if core.done or node.failsafe_over:
