@@ -140,7 +140,7 @@ class AckGate:
         self._pubs = dict(pubs)
         self._every = {t: max(1, publisher_qos(t).depth // 2) for t in self._pubs}
         self._mark = dict.fromkeys(self._pubs, 0)
-        self._timeout_ns = int(timeout_s * 1e9)
+        self._timeout_s = float(timeout_s)
         self.waits = 0
         self.wait_s = 0.0
         self.max_wait_s = 0.0
@@ -155,7 +155,7 @@ class AckGate:
         """For each topic that is :meth:`due`, wait until every reliable reader acknowledged
         all of it (at most ``timeout_s`` in all). The other topics are not near their depth."""
         t0 = time.monotonic()
-        deadline = t0 + self._timeout_ns * 1e-9
+        deadline = t0 + self._timeout_s
         for topic, pub in self._pubs.items():
             n = published.get(topic, 0)
             if n - self._mark[topic] < self._every[topic]:

@@ -154,6 +154,10 @@ class Selector:
         self.told_apart: list[dict] = []
         self._cols: dict[Any, tuple[np.ndarray | None, np.ndarray]] = {}
         self.notes: list[str] = []
+        self._harm: np.ndarray | None = None
+        if setup.regime == "HOVER" and setup.flight.has_attitude:
+            psi = heading(setup.flight)
+            self._harm = np.column_stack([np.cos(psi), np.sin(psi), np.cos(2 * psi), np.sin(2 * psi)])
 
     # ------------------------------------------------------------------ building problems
     def candidate_columns(self, cand: Candidate, nl: float | None) -> tuple[np.ndarray | None, np.ndarray]:
@@ -204,12 +208,18 @@ class Selector:
         the data puts a resonance there (6473x the median level against 103x on the null twin,
         tuning seed 101) and whitens it away, so a term's evidence stopped growing with its size
         and its rivals without the force drew level with it."""
-        st = self.setup
-        harm = None
-        if st.regime == "HOVER" and st.flight.has_attitude:
-            psi = heading(st.flight)
-            harm = np.column_stack([np.cos(psi), np.sin(psi), np.cos(2 * psi), np.sin(2 * psi)])
+        harm = self.revolution_harmonics()
         return {c: ArNoise.fit(res[:, c], pr.mask, self.s.ar_order_max, structure=harm) for c in pr.channels}
+
+    def revolution_harmonics(self) -> np.ndarray | None:
+        """(N, 4) cos/sin of the heading and of twice it, in a hover with attitude (a spinning
+        craft: in cruise the heading turns with the course, and an orbit's own period is not a
+        revolution of the rotor); None otherwise."""
+        return self._harm
+
+    def candidate(self, name: str) -> Candidate:
+        """The candidate called ``name`` (the library's or a model switch's)."""
+        return next(c for c in self.candidates() if c.name == name)
 
     # ------------------------------------------------------------------ steps
     def recalibrate(self) -> None:
@@ -823,11 +833,11 @@ class Selector:
                     continue
                 if rs_b is None:
                     rs_b = self.round_state(terms + [best._term])  # type: ignore[attr-defined]
-                on_best = self.evaluate(rs_b, next(c for c in self.candidates() if c.name == r.candidate))
+                on_best = self.evaluate(rs_b, self.candidate(r.candidate))
                 if on_best is None or not on_best.passes:
                     continue
                 rs_r = self.round_state(terms + [r._term])  # type: ignore[attr-defined]
-                back = self.evaluate(rs_r, next(c for c in self.candidates() if c.name == best.candidate))
+                back = self.evaluate(rs_r, self.candidate(best.candidate))
                 if back is None or not back.passes:
                     self.notes.append(f"encompassing: {r.candidate} leads instead of {best.candidate} (LR {r.lr:.1f} "
                                       f"against {best.lr:.1f}): it adds LR {on_best.lr:.1f} on top of {best.candidate}, "
@@ -860,7 +870,7 @@ class Selector:
             if r.candidate == "gyro_bias":
                 ev2 = self.evaluate_gyro_bias(rs2)
             else:
-                ev2 = self.evaluate(rs2, next(c for c in self.candidates() if c.name == r.candidate))
+                ev2 = self.evaluate(rs2, self.candidate(r.candidate))
             if ev2 is not None and ev2.passes:
                 continue  # both pass together: not rivals but two effects (the next round's)
             lr_on_rival = self._dominates(terms, best, r, spec_prior)
@@ -888,7 +898,7 @@ class Selector:
                 self.base.prior, self.bias_beyond_spec = saved, flag
         else:
             rs_r = self.round_state(terms + [rival._term])  # type: ignore[attr-defined]
-            ev = self.evaluate(rs_r, next(c for c in self.candidates() if c.name == best.candidate))
+            ev = self.evaluate(rs_r, self.candidate(best.candidate))
         if ev is None:
             return None
         bar = float(chi2_dist.isf(self.s.alpha_suspect, ev.k))
@@ -1086,11 +1096,9 @@ class Selector:
         span = float(tm.max() - tm.min()) if tm.size else 0.0
         kdct = max(1, int(span / self.s.unexplained_period_s))
         basis = [np.cos(np.pi * (j + 1) * (t - tm.min()) / max(span, 1e-6)) for j in range(kdct)]
-        psi = heading(st.flight)
-        # once- and twice-per-revolution structure: of a spinning craft (in cruise the heading
-        # turns with the course, and an orbit's own period is not a revolution of the rotor)
-        harm = [np.cos(psi), np.sin(psi), np.cos(2 * psi), np.sin(2 * psi)] if (
-            st.flight.has_attitude and st.regime == "HOVER") else []
+        # once- and twice-per-revolution structure of a spinning craft
+        h = self.revolution_harmonics()
+        harm = [] if h is None else list(h.T)
         # a static nonlinearity of a flap (a flap whose lift saturates with deflection): the odd
         # powers of each flap's deflection, at the dynamic pressure of its spin (omega_z^2), tested
         # beyond the same deflections taken linearly (a changed effectiveness, and the closed
