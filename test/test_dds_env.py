@@ -271,3 +271,40 @@ def test_the_wakeup_slice_changes_the_slice_only_not_the_policy_nor_the_nice():
     else:
         assert got == pytest.approx(0.0005)
         assert slice_ns in ([], [500_000])  # /proc/<pid>/sched lists the slice where the kernel has it
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Linux scheduler")
+def test_the_realtime_priority_is_fifo_for_the_calling_thread_only_or_refused_with_nothing_changed():
+    code = ("import json, os, threading; from thor_msgs_py.env import request_realtime_priority, "
+            "leave_realtime_priority, sched_policy_name; "
+            "none = request_realtime_priority(0); got = request_realtime_priority(3); mine = sched_policy_name(); "
+            "prio = os.sched_getparam(0).sched_priority; seen = []; "
+            "t = threading.Thread(target=lambda: seen.append(sched_policy_name())); t.start(); t.join(); "
+            "leave_realtime_priority(); "
+            "print(json.dumps([none, got, mine, prio, seen[0], sched_policy_name()]))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    none, got, mine, prio, thread, after = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert none is None  # priority 0: never asked
+    if got is None:
+        # no CAP_SYS_NICE nor RLIMIT_RTPRIO: refused, and the thread is as it was
+        assert mine == "other" and prio == 0
+    else:
+        assert (got, mine, prio) == (3, "fifo", 3)
+    # a thread started later runs fair-scheduled again (SCHED_RESET_ON_FORK); leaving restores the policy
+    assert thread == "other" and after == "other"
+
+
+def test_the_platform_probe_counts_its_late_steps_and_leaves_the_thread_as_it_was():
+    from thor_msgs_py.env import sched_policy_name
+    from thor_msgs_py.jitter import platform_stalls
+
+    before = sched_policy_name()
+    # a limit of 0: every step that starts after its deadline at all is late (nearly all of them)
+    fig = platform_stalls(0.05, limit_s=0.0)
+    assert fig["late_steps"] >= 25 and fig["stalls"] >= 1 and fig["max_lag_ms"] > 0.0, fig
+    st = fig["first_stalls"][0]
+    assert st["gap_ms"] > 0 and set(st) >= {"at_s", "max_lag_ms", "ran_ms", "waited_ms"}
+    assert sched_policy_name() == before
+    # a limit of a second: nothing is late
+    assert platform_stalls(0.02, limit_s=1.0)["late_steps"] == 0

@@ -332,8 +332,10 @@ def test_sim_realtime_steps_against_absolute_deadlines_so_a_stall_does_not_drift
     try:
         clock = _FakeClock(sim)
         monkeypatch.setattr(sim_node_module, "time", clock)
-        asked = []
+        asked, asked_priority = [], []
         monkeypatch.setattr(sim_node_module, "request_wakeup_slice", lambda s: asked.append(s) or s)
+        # a process that may not set SCHED_FIFO: the fair scheduler with the short slice
+        monkeypatch.setattr(sim_node_module, "request_realtime_priority", lambda p: asked_priority.append(p) and None)
         t0 = clock.now
         run_realtime(sim, clock, lambda: False)
     finally:
@@ -348,6 +350,36 @@ def test_sim_realtime_steps_against_absolute_deadlines_so_a_stall_does_not_drift
     # schedule (relative sleeps would end 10 ms later)
     assert clock.now - t0 == pytest.approx(0.1992, abs=1e-9)
     assert s["wakeup_slice_ms"] == pytest.approx(1e3 * sim_node_module.REALTIME_SLICE_S)
+    assert asked_priority == [sim_node_module.REALTIME_PRIORITY] and s["realtime_priority"] is None
+
+
+@pytest.mark.parametrize("stall_s, left", [(0.010, False), (0.700, True)])
+def test_sim_realtime_steps_in_sched_fifo_and_leaves_it_when_it_falls_far_behind(ctx, monkeypatch, stall_s, left):
+    sim = SimNode(SimNodeConfig(duration_s=0.2, mode="realtime", min_subscribers=0, realtime_priority=7),
+                  context=ctx)
+    try:
+        clock = _FakeClock(sim)
+        clock.stall_s = stall_s
+        monkeypatch.setattr(sim_node_module, "time", clock)
+        calls = []
+        monkeypatch.setattr(sim_node_module, "request_realtime_priority", lambda p: calls.append(("fifo", p)) or p)
+        monkeypatch.setattr(sim_node_module, "leave_realtime_priority", lambda: calls.append(("leave", clock.now)))
+        monkeypatch.setattr(sim_node_module, "request_wakeup_slice", lambda sl: calls.append(("slice", sl)) or sl)
+        t0 = clock.now
+        run_realtime(sim, clock, lambda: False)
+    finally:
+        sim.destroy_node()
+    s = sim.summary()
+    assert s["sim_time_s"] == pytest.approx(0.2) and s["realtime_priority"] == 7
+    assert [c[0] for c in calls] == (["fifo", "leave", "slice"] if left else ["fifo", "leave"]), calls
+    if left:
+        # 0.7 s behind after the stall at step 50: it leaves SCHED_FIFO at once, mid-flight, and only once
+        assert s["realtime_left_at_s"] == pytest.approx(0.05, abs=0.002)
+        assert s["wakeup_slice_ms"] == pytest.approx(1e3 * sim_node_module.REALTIME_SLICE_S)
+    else:
+        # a 10 ms stall is not a runaway: the policy is left when the flight ends, no slice asked
+        assert s["realtime_left_at_s"] is None and s["wakeup_slice_ms"] is None
+        assert calls[-1][1] - t0 >= 0.199
 
 # -- the controller loop (pure) ------------------------------------------------------------
 

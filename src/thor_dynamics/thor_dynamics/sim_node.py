@@ -46,7 +46,9 @@ import numpy as np
 import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
 from thor_msgs_py import convert, names, qos, topics_ext
 from thor_msgs_py.convert import SimTick
-from thor_msgs_py.env import REALTIME_SLICE_S, request_wakeup_slice
+from thor_msgs_py.jitter import LagMeter
+from thor_msgs_py.env import REALTIME_PRIORITY, REALTIME_SLICE_S, leave_realtime_priority, \
+    request_realtime_priority, request_wakeup_slice
 from thor_msgs_py.node_main import ProcessUsage, freeze_startup_objects, schedule_or_say_why
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
 from thor_msgs_py.samples import ActuatorSample, ClockSample, Sample
@@ -92,6 +94,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               "controller is lost (fail-safe), s", 0.01, 60.0),
     ParamSpec("failsafe_s", 1.0, "sim time flown with the motors cut after the controller is lost, then the "
               "flight ends (exit 5), s", 0.0, 60.0),
+    ParamSpec("realtime_priority", REALTIME_PRIORITY, "realtime: SCHED_FIFO priority of the stepping thread "
+              "where the process may set one (0: never; else the fair scheduler with a short slice)", 0, 99),
     ParamSpec("ack_timeout_s", 5.0, "lockstep: wall time to wait for slow reliable readers (the recorder) to "
               "acknowledge before the simulator runs on (qos.AckGate; 0: do not wait), s", 0.0, 600.0),
 )
@@ -125,6 +129,7 @@ class SimNodeConfig:
     controller_lost_s: float = 0.25
     failsafe_s: float = 1.0
     ack_timeout_s: float = 5.0
+    realtime_priority: int = REALTIME_PRIORITY
 
     def __post_init__(self) -> None:
         for spec in PARAMS:
@@ -303,47 +308,6 @@ def config_from_values(values: dict[str, Any]) -> SimNodeConfig:
     return SimNodeConfig(**values)
 
 
-class LagMeter:
-    """How far the realtime steps start behind their wall-clock deadlines.
-
-    The deadline of step ``i`` is ``t0 + i * dt`` (absolute: a late step does not move the
-    ones after it, so lateness never accumulates into drift; the loop catches up). A step
-    that starts more than ``limit_s`` (one control tick) after its deadline is late. One
-    stall makes a run of late steps (the steps caught up back to back after it, each still
-    behind): ``late_steps`` counts the steps, ``late_episodes`` the runs, the stalls.
-    ``stalls`` keeps the first :attr:`KEEP` of them: the sim time its first late step was due
-    (``at_s``, when given) and its largest lag, so that a stall can be put beside what the
-    flight was doing then (a phase change, a recorder's chunk).
-    """
-
-    KEEP = 20
-
-    def __init__(self, limit_s: float) -> None:
-        self.limit_s = limit_s
-        self.late_steps = 0
-        self.late_episodes = 0
-        self.max_lag_s = 0.0
-        self.stalls: list[dict[str, float | None]] = []
-        self._late = False
-
-    def observe(self, lag_s: float, at_s: float | None = None) -> bool:
-        """Record that a step (due at sim time ``at_s``) starts ``lag_s`` after its deadline
-        (>= 0); whether it is late."""
-        self.max_lag_s = max(self.max_lag_s, lag_s)
-        late = lag_s > self.limit_s
-        if late:
-            self.late_steps += 1
-            if not self._late:
-                self.late_episodes += 1
-                if len(self.stalls) < self.KEEP:
-                    self.stalls.append({"at_s": None if at_s is None else round(at_s, 4), "max_lag_ms": 0.0})
-            if self.stalls and self.late_episodes <= self.KEEP:
-                st = self.stalls[-1]
-                st["max_lag_ms"] = round(max(float(st["max_lag_ms"] or 0.0), lag_s * 1e3), 3)
-        self._late = late
-        return late
-
-
 # =======================================================================================
 # The ROS side
 
@@ -377,6 +341,8 @@ class SimNode(Node):
         #: Realtime: the steps' lateness against their deadlines (one control tick allowed).
         self.lag = LagMeter(self.core.tick_s)
         self.wakeup_slice_s: float | None = None  # realtime: the main thread's slice (request_wakeup_slice)
+        self.realtime_priority: int | None = None  # realtime: its SCHED_FIFO priority (request_realtime_priority)
+        self.realtime_left_at_s: float | None = None  # sim time it left SCHED_FIFO (fell RUNAWAY_LAG_S behind)
         #: Commands rejected, by reason: "foreign" (another flight's id), "ahead" (stamped
         #: after the newest tick published). Never flown.
         self.rejected: Counter[str] = Counter()
@@ -591,7 +557,9 @@ class SimNode(Node):
                 "stale_commands": self.stale_commands, "bad_commands": self.bad_commands, "late_steps": self.lag.late_steps,
                 "late_episodes": self.lag.late_episodes, "max_lag_ms": self.lag.max_lag_s * 1e3,
                 "stalls": list(self.lag.stalls),
-                "wakeup_slice_ms": None if self.wakeup_slice_s is None else self.wakeup_slice_s * 1e3, "command_report": self.core.sim.guard.report(),
+                "wakeup_slice_ms": None if self.wakeup_slice_s is None else self.wakeup_slice_s * 1e3,
+                "realtime_priority": self.realtime_priority, "realtime_left_at_s": self.realtime_left_at_s,
+                "command_report": self.core.sim.guard.report(),
                 "flight_id": self.cfg.flight_id,
                 "controller_lost_at_s": None if self.lost_at_ns is None else self.lost_at_ns * 1e-9,
                 "controller_lost_reason": self.lost_reason, "failsafe_ticks": self.failsafe_ticks,
@@ -722,14 +690,36 @@ def run_realtime(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
     starts more than one control tick after its deadline ``t0 + i * dt`` is late
     (:class:`LagMeter`: ``late_steps``, ``late_episodes``, ``max_lag_ms``). At each tick the
     controller is lost if the newest accepted command is more than ``controller_lost_s`` of
-    sim time old: the fail-safe command for ``failsafe_s``, then the flight ends. The thread
-    asks for a short scheduler slice first (:func:`thor_msgs_py.env.request_wakeup_slice`).
+    sim time old: the fail-safe command for ``failsafe_s``, then the flight ends.
+
+    The thread first asks for the real-time policy (``SCHED_FIFO`` at ``realtime_priority``,
+    :func:`thor_msgs_py.env.request_realtime_priority`), where the process may have it, else
+    for a short scheduler slice (:func:`thor_msgs_py.env.request_wakeup_slice`). A loop that
+    falls :data:`RUNAWAY_LAG_S` behind (the machine cannot step this model in real time)
+    leaves the real-time policy, so that catching up does not hold a core from everything
+    else; ``realtime_left_at_s`` in the summary says when.
     """
     core = node.core
     dt = core.dt_s
-    # Woken for a step with both cores busy, this thread would wait for the next scheduler tick
-    # (4 ms: a late step); a short slice lets it preempt at once (docs/nodes.md, "Realtime").
-    node.wakeup_slice_s = request_wakeup_slice(REALTIME_SLICE_S)
+    # Woken for a step with both cores busy, a fair-scheduled thread waits for the running
+    # thread's slice to end (4 ms: a late step) (docs/nodes.md, "Realtime").
+    node.realtime_priority = request_realtime_priority(node.cfg.realtime_priority)
+    if node.realtime_priority is None:
+        node.wakeup_slice_s = request_wakeup_slice(REALTIME_SLICE_S)
+    try:
+        _realtime_loop(node, executor, should_stop, dt)
+    finally:
+        if node.realtime_priority is not None and node.realtime_left_at_s is None:
+            leave_realtime_priority()
+
+
+#: Realtime: how far (s) the stepping loop may fall behind its deadlines before its thread
+#: leaves the real-time policy (it then catches up, or not, as an ordinary thread).
+RUNAWAY_LAG_S = 0.5
+
+
+def _realtime_loop(node: SimNode, executor: Any, should_stop: StopFlag, dt: float) -> None:
+    core = node.core
     t0 = time.monotonic()
     lost_after_ns = round(node.cfg.controller_lost_s * 1e9)
     ticked = core.sim.step_index if node.last_tick_ns == core.stamp_ns else -1
@@ -750,6 +740,12 @@ def run_realtime(node: SimNode, executor: Any, should_stop: StopFlag) -> None:
             executor.spin_once(timeout_sec=target - now)
             continue
         node.lag.observe(now - target, core.stamp_ns * 1e-9)
+        if now - target > RUNAWAY_LAG_S and node.realtime_priority is not None and node.realtime_left_at_s is None:
+            leave_realtime_priority()
+            node.realtime_left_at_s = core.stamp_ns * 1e-9
+            node.get_logger().warning(f"{1e3 * (now - target):.0f} ms behind real time at t = "
+                                      f"{node.realtime_left_at_s:.3f} s: the stepping thread leaves SCHED_FIFO")
+            node.wakeup_slice_s = request_wakeup_slice(REALTIME_SLICE_S)
         executor.spin_once(timeout_sec=0.0)
         node.advance(node.latest_command(), 1)
     if core.done or node.failsafe_over:

@@ -18,3 +18,14 @@ def non_negative(text: str) -> float:
     if not v >= 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
     return v
+
+
+def rt_priority(text: str) -> int:
+    """A real-time priority: an integer 0..99 (0: none)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer 0..99, got {text}") from None
+    if not 0 <= v <= 99:
+        raise argparse.ArgumentTypeError(f"must be 0..99, got {text}")
+    return v

@@ -61,7 +61,7 @@ def sched_policy_name() -> str:
     getter = getattr(os, "sched_getscheduler", None)
     if getter is None:
         return "unknown"
-    policy = getter(0)
+    policy = getter(0) & ~getattr(os, "SCHED_RESET_ON_FORK", 0)
     names = {getattr(os, f"SCHED_{n.upper()}", None): n for n in ("batch", "other", "idle", "fifo", "rr")}
     return names.get(policy, str(policy))
 
@@ -91,6 +91,44 @@ def apply_scheduling(environ: MutableMapping[str, str] | None = None) -> str:
     if setter is not None and policy is not None:
         setter(0, policy, os.sched_param(0))
     return sched_policy_name()
+
+
+#: SCHED_FIFO priority the realtime simulator's stepping thread asks for
+#: (:func:`request_realtime_priority`): low among real-time threads (the kernel's own
+#: interrupt threads run at 50), above every fair-scheduled thread.
+REALTIME_PRIORITY = 10
+
+
+def request_realtime_priority(priority: int) -> int | None:
+    """Put the calling thread in ``SCHED_FIFO`` at ``priority`` (1-99) where this process may
+    (root with CAP_SYS_NICE, or an ``RLIMIT_RTPRIO`` of at least ``priority``: ``ulimit -r``);
+    return the priority in force, or None where it may not (the thread stays as it was).
+
+    A real-time thread that wakes runs at once on a core whose current thread is
+    fair-scheduled, whatever the other work on the machine; no nice or slice setting gives
+    that, and a fair-scheduled thread waits its turn behind other jobs. The flag
+    ``SCHED_RESET_ON_FORK`` is set too, so that threads and processes it starts later run in
+    the ordinary policy again. The kernel's real-time throttling (95 % of each second by
+    default) bounds what a runaway real-time thread can take; :func:`leave_realtime_priority`
+    returns it to the ordinary policy.
+    """
+    if priority <= 0 or not hasattr(os, "SCHED_FIFO") or not hasattr(os, "sched_setscheduler"):
+        return None
+    policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+    try:
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
+    except (PermissionError, OSError, ValueError):
+        return None
+    return os.sched_getparam(0).sched_priority
+
+
+def leave_realtime_priority() -> None:
+    """Put the calling thread back in the ordinary fair policy (``SCHED_OTHER``)."""
+    if hasattr(os, "sched_setscheduler"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
 
 
 #: The time slice the realtime simulator's thread asks for (:func:`request_wakeup_slice`), s:

@@ -15,7 +15,11 @@ Prints, one figure a line:
 
 ``--full-flight-s S`` also flies the Mini's full_flight (hover, FT-a, FT-b, cruise) for S s of sim
 time beside each lockstep hover flight, alternated, and prints both factors and their medians,
-then one realtime full flight (messages lost, late steps).
+then one realtime full flight (messages lost, late steps), and the late steps of a lone 1 kHz
+thread over as long (:mod:`thor_msgs_py.jitter`: the machine's own stalls, no node running).
+
+``--realtime-ab`` alternates realtime flights with the simulator's stepping thread fair-scheduled
+and in ``SCHED_FIFO`` (``--realtime-priority``), ``--repeat`` of each, and prints their late steps.
 
 ``--repeat N`` flies N lockstep flights and prints their factors and median; ``--sched
 both`` alternates the nodes' scheduling policies (``other``, ``batch``: docs/nodes.md,
@@ -40,7 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from thor_msgs_py import cdr, names, topics_ext
-from thor_msgs_py.env import apply_ros_env
+from thor_msgs_py.env import REALTIME_PRIORITY, apply_ros_env
 from thor_msgs_py.samples import ImuSample
 
 
@@ -87,6 +91,24 @@ def _lost(summary: dict[str, Any]) -> tuple[int, int, dict[str, int]]:
     recorded = (summary["nodes"].get(topics_ext.NODE_RECORDER) or {}).get("recorded", {})
     lost = {t: n - recorded.get(t, 0) for t, n in published.items() if n != recorded.get(t, 0)}
     return sum(published.values()), sum(recorded.values()), lost
+
+
+def realtime_line(summary: dict[str, Any]) -> str:
+    """A realtime flight's messages lost, the simulator's late steps and stalls, its stepping
+    thread's scheduling and the controller's commands, one line."""
+    sim = summary["nodes"][topics_ext.NODE_SIM]
+    ctl = summary["nodes"][topics_ext.NODE_CONTROLLER]
+    pub, got, lost = _lost(summary)
+    prio, slice_ms = sim.get("realtime_priority"), sim.get("wakeup_slice_ms")
+    how = (f"SCHED_FIFO {prio}" if prio is not None else
+           "fair scheduler" + ("" if slice_ms is None else f", {slice_ms:g} ms slice"))
+    if sim.get("realtime_left_at_s") is not None:
+        how += f", left SCHED_FIFO at {sim['realtime_left_at_s']:.2f} s"
+    return (f"{sim['sim_time_s']:.1f} s (wall {sim['flight_wall_s']:.2f} s): {pub} messages published, "
+            f"{got} recorded, lost {pub - got} {lost or ''}; late steps {sim['late_steps']} "
+            f"in {sim.get('late_episodes', '?')} stalls (max lag {sim.get('max_lag_ms', float('nan')):.1f} ms); "
+            f"stepping thread: {how}; commands {ctl['computed']} for {sim['ticks']} ticks "
+            f"(skipped {ctl['skipped_ticks']})")
 
 
 def cpu_line(summary: dict[str, Any]) -> str:
@@ -247,6 +269,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="also fly the Mini's full_flight (hover, FT, cruise) for this sim time, s, beside each "
                         "lockstep hover flight (alternated, --repeat of each), print both factors and medians, "
                         "and one realtime full flight (0: not)")
+    p.add_argument("--realtime-ab", action="store_true",
+                   help="also fly --repeat pairs of realtime flights (the full flight with --full-flight-s, else "
+                        "the hover of --realtime-s), alternating the simulator's fair scheduling "
+                        "(--realtime-priority 0) and SCHED_FIFO, and print each one's late steps")
     p.add_argument("--repeat", type=int, default=1,
                    help="lockstep flights to fly (their factors and the median are printed; the other "
                         "lockstep lines are of the last)")
@@ -321,28 +347,32 @@ def main(argv: list[str] | None = None) -> int:
         print("lockstep " + per_tick_line(ls))
         print(f"lockstep nodes' scheduling policy (last flight): " + ", ".join(
             f"{name} {node.get('sched_policy', '?')}" for name, node in ls["nodes"].items() if node))
-        rt = _flight(Path(tmp) / "realtime", "realtime", args.realtime_s, args.domain_id,
-                     "auto" if args.sched == "both" else args.sched)
-        sim = rt["nodes"][topics_ext.NODE_SIM]
-        ctl = rt["nodes"][topics_ext.NODE_CONTROLLER]
-        pub, got, lost = _lost(rt)
-        print(f"realtime {sim['sim_time_s']:.1f} s (wall {sim['flight_wall_s']:.2f} s): {pub} messages published, "
-              f"{got} recorded, lost {pub - got} {lost or ''}; late steps {sim['late_steps']} "
-              f"in {sim.get('late_episodes', '?')} stalls (max lag {sim.get('max_lag_ms', float('nan')):.1f} ms); "
-              f"commands {ctl['computed']} for {sim['ticks']} ticks (skipped {ctl['skipped_ticks']})")
+        rt_sched = "auto" if args.sched == "both" else args.sched
+        rt = _flight(Path(tmp) / "realtime", "realtime", args.realtime_s, args.domain_id, rt_sched)
+        print("realtime " + realtime_line(rt))
         print("realtime " + cpu_line(rt))
         print("realtime " + gc_line(rt))
         if args.full_flight_s > 0:
-            rt = _flight(Path(tmp) / "realtime_full", "realtime", args.full_flight_s, args.domain_id,
-                         "auto" if args.sched == "both" else args.sched, vehicle_scenario=FULL_FLIGHT)
-            sim = rt["nodes"][topics_ext.NODE_SIM]
-            ctl = rt["nodes"][topics_ext.NODE_CONTROLLER]
-            pub, got, lost = _lost(rt)
-            print(f"realtime full flight {sim['sim_time_s']:.1f} s (wall {sim['flight_wall_s']:.2f} s): {pub} messages "
-                  f"published, {got} recorded, lost {pub - got} {lost or ''}; late steps {sim['late_steps']} "
-                  f"in {sim.get('late_episodes', '?')} stalls (max lag {sim.get('max_lag_ms', float('nan')):.1f} ms); "
-                  f"commands {ctl['computed']} for {sim['ticks']} ticks (skipped {ctl['skipped_ticks']})")
+            rt = _flight(Path(tmp) / "realtime_full", "realtime", args.full_flight_s, args.domain_id, rt_sched,
+                         vehicle_scenario=FULL_FLIGHT)
+            print("realtime full flight " + realtime_line(rt))
             print("realtime full flight " + gc_line(rt))
+        if args.full_flight_s > 0 or args.realtime_ab:
+            from thor_msgs_py.jitter import platform_stalls, stalls_line
+
+            print("the machine itself, a lone 1 kHz thread (python -m thor_msgs_py.jitter): "
+                  + stalls_line(platform_stalls(args.full_flight_s or args.realtime_s)))
+        if args.realtime_ab:
+            late: dict[str, list[int]] = {"fair": [], "SCHED_FIFO": []}
+            for k in range(args.repeat):
+                for what, prio in (("fair", "0"), ("SCHED_FIFO", str(REALTIME_PRIORITY))):
+                    rt = _flight(Path(tmp) / f"realtime_ab{k}_{what}", "realtime", args.full_flight_s or args.realtime_s,
+                                 args.domain_id, rt_sched, ("--realtime-priority", prio),
+                                 vehicle_scenario=FULL_FLIGHT if args.full_flight_s > 0 else None)
+                    late[what].append(rt["nodes"][topics_ext.NODE_SIM]["late_steps"])
+                    print(f"realtime A/B {k + 1}, --realtime-priority {prio}: " + realtime_line(rt))
+            print("realtime late steps per flight, alternated: " + "; ".join(
+                f"{what} {', '.join(map(str, n))} (total {sum(n)})" for what, n in late.items()))
     rate, mb = sink_throughput()
     print(f"recorder core alone: {rate:.0f} raw messages/s ({mb:.1f} MB/s of IMU payloads)")
     for n, size, us in checkpoint_costs():

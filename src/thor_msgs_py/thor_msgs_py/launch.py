@@ -56,9 +56,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from thor_msgs_py.cli_args import non_negative, positive
+from thor_msgs_py.cli_args import non_negative, positive, rt_priority
 from thor_msgs_py.domain import DomainBusy, claim_domain
-from thor_msgs_py.env import NETWORK_ENV, PARENT_ENV, SCHED_ENV, apply_ros_env
+from thor_msgs_py.env import NETWORK_ENV, PARENT_ENV, REALTIME_PRIORITY, SCHED_ENV, apply_ros_env
 from thor_msgs_py.flight import check_flight_id, new_flight_id
 from thor_msgs_py.topics_ext import NODE_CONTROLLER, NODE_RECORDER, NODE_SEQUENCER, NODE_SIM
 
@@ -143,7 +143,7 @@ def build_children(args: argparse.Namespace) -> list[Child]:
     sim_params = {**common_model, "seed": args.seed, "mode": args.mode, "duration_s": float(args.duration),
                   "extra_physics": args.extra_physics or [], "command_timeout_s": args.command_timeout,
                   "sensor_noise": not args.no_noise, "min_subscribers": 0 if args.no_record else 1,
-                  "failsafe_s": float(args.failsafe), **flight,
+                  "failsafe_s": float(args.failsafe), "realtime_priority": args.realtime_priority, **flight,
                   "summary_file": str(logs / "sim_summary.json")}
     ctl_params = {**common_model, "controller": args.controller,
                   "sensor_qos": "reliable" if args.mode == "lockstep" else "best_effort",
@@ -456,6 +456,9 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--sched", choices=("auto", "batch", "other"), default="auto",
                    help="the nodes' scheduling policy (THOR_SCHED_POLICY); auto: batch in lockstep, "
                         "other in realtime (docs/nodes.md, Scheduling)")
+    f.add_argument("--realtime-priority", type=rt_priority, default=REALTIME_PRIORITY, metavar="0..99",
+                   help="realtime: the simulator's stepping thread in SCHED_FIFO at this priority where the "
+                        f"process may set one (default {REALTIME_PRIORITY}; 0: never; docs/nodes.md, Realtime)")
     f.add_argument("--profile", action="store_true",
                    help="run each node under cProfile, writing <out>.logs/<node>.prof (for pstats / snakeviz)")
     f.add_argument("--ft-table", default="", help="--sequencer: FT-b table .npz ('' = the vehicle's shipped one)")
