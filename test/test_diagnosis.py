@@ -844,7 +844,23 @@ def test_the_null_ablation_refuses_bad_input(capsys):
     assert null_ablation.main(["--seed", "1", "--scenario", "hover_box", "--variants", "cd0"]) == 2
     err = capsys.readouterr().err
     assert "bogus" in err and "--scenario" in err and "--candidate" in err and "section imperfections" in err
-    assert "Traceback" not in err
+    assert null_ablation.main(["--seed", "1", "--launch-velocities", "0.1,x"]) == 2
+    assert null_ablation.main(["--seed", "1", "--scenario", "hover_box", "--launch-velocities", "0.1"]) == 2
+    err2 = capsys.readouterr().err
+    assert err2.count("--launch-velocities") == 2 and "Traceback" not in err + err2
+
+
+def test_a_hand_launch_can_throw_the_craft_sideways(tmp_path, spartan):
+    """The lift test released at 0.2 m/s along x has moved ~0.2 m after 1 s; released still, ~0."""
+    from thor_dynamics.scenarios import run_scenario
+
+    moved = []
+    for vx in (0.0, 0.2):
+        s = run_scenario(spartan, "lift_test", 3, tmp_path / f"l{vx}", duration_s=1.0, sensor_noise=False,
+                         launch_velocity_m_s=(vx, 0.0, 0.0))
+        assert s.error is None
+        moved.append(float(s.final_state[0]))
+    assert abs(moved[0]) < 0.02 and 0.12 < moved[1] < 0.21, moved
 
 
 def test_the_null_ablation_takes_the_cruise_section_apart():

@@ -293,8 +293,12 @@ def run_scenario(p: VehicleParams, scenario: str | Scenario, seed: int, out: str
                  duration_s: float | None = None, options: ModelOptions = ModelOptions(),
                  sim_config: SimConfig = SimConfig(), extra_physics: tuple = (), control_rate_hz: float = 250.0,
                  sensor_noise: bool = True, ground_truth_rate_hz: float = 250.0,
-                 controller: Controller | None = None, sensor_biases: bool | None = None) -> RunSummary:
+                 controller: Controller | None = None, sensor_biases: bool | None = None,
+                 launch_velocity_m_s: Any = (0.0, 0.0, 0.0)) -> RunSummary:
     """Run ``scenario`` and record it to ``out``; returns a summary (``error`` set if it stopped early).
+
+    ``launch_velocity_m_s``: a hand-launched scenario's velocity at release (world, m/s; a
+    throw that is not straight up); other scenarios start as their state says.
 
     ``controller`` overrides the scenario's own. The controller sees only the latest sensor
     samples (:class:`SensorSnapshot`), never the true state; the actuators topic records
@@ -317,7 +321,8 @@ def run_scenario(p: VehicleParams, scenario: str | Scenario, seed: int, out: str
     preload = 0.0
     if sc.hand_launch_height_m is not None:
         w0 = sc.schedule(0.0, p).omega_z_rad_s or p.control.omega_z_target_rad_s
-        x0 = initial_state(p, position=(0.0, 0.0, sc.hand_launch_height_m), omega_z_rad_s=w0)
+        x0 = initial_state(p, position=(0.0, 0.0, sc.hand_launch_height_m), omega_z_rad_s=w0,
+                           velocity=tuple(float(v) for v in launch_velocity_m_s))
         preload = trim_throttle(p, w0, sc.hand_launch_height_m, options)
     if controller is None:
         controller = (sc.controller(p, options, x0) if sc.controller is not None

@@ -5,6 +5,7 @@ estimate (whatever its level).
 
     python -m thor_dynamics.diagnosis.null_ablation --seed 9302 [--scenario lift_test] [--candidate constant_wind]
         [--variants all,none,com,asym,rotor,k_wl,k_wd,align,all-ideal-sensors,com-ideal-sensors]
+        [--launch-velocities 0,0.07]
     python -m thor_dynamics.diagnosis.null_ablation --seed 9410 --scenario cruise_orbit --candidate cruise_lift_curve
         --variants all,none,section,cd0,cl_delta,cm_delta,all-ideal-sensors
 
@@ -18,6 +19,8 @@ variant with noise- and bias-free sensors, ``-no-sensor-noise`` with the sensors
 biases only, ``-no-sensor-biases`` with their noise only (the same draw). The flights use the seed's own generator, so ``all`` is
 the benchmark's null flight bit for bit. A finding that appears only when the craft drifts,
 only with noise, or only with one imperfection says which of those it is made of.
+``--launch-velocities`` flies every variant of the (hand-launched) lift test once per release
+speed along world x, e.g. the perfect airframe made to drift without any imperfection.
 """
 from __future__ import annotations
 
@@ -79,12 +82,13 @@ def variant_inputs(p0: VehicleParams, seed: int, variant: str
             edit if base == "align" else {}, sensors)
 
 
-def fly(seed: int, scenario: str, variant: str, out: Path, duration_s: float) -> tuple[Path, str | None]:
+def fly(seed: int, scenario: str, variant: str, out: Path, duration_s: float,
+        launch_velocity_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> tuple[Path, str | None]:
     p0 = load_vehicle(bb.VEHICLE_OF[scenario])
     truth_p, plugs, edit, (noise, biases) = variant_inputs(p0, seed, variant)
     extra = (("truth", te.Sum(plugs)),) if plugs else ()
     s = run_scenario(truth_p, scenario, seed, out, duration_s=duration_s, extra_physics=extra, sensor_noise=noise,
-                     sensor_biases=biases)
+                     sensor_biases=biases, launch_velocity_m_s=launch_velocity_m_s)
     if s.error or not edit:
         return out, s.error
     out2 = out.parent / (out.name + "_edited")
@@ -93,12 +97,16 @@ def fly(seed: int, scenario: str, variant: str, out: Path, duration_s: float) ->
     return out2, None
 
 
-def run(seed: int, scenario: str, variants: list[str], candidate: str, duration_s: float = bb.DURATION_S) -> list[dict]:
+def run(seed: int, scenario: str, variants: list[str], candidate: str, duration_s: float = bb.DURATION_S,
+        launch_velocities: tuple[float, ...] = (0.0,)) -> list[dict]:
+    """Each variant flown and diagnosed, once per hand-launch speed of ``launch_velocities``
+    (m/s, world x: a perfect airframe made to drift as far as an imperfect one does)."""
     p0 = load_vehicle(bb.VEHICLE_OF[scenario])
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for v in variants:
-            rec, err = fly(seed, scenario, v, Path(tmp) / v, duration_s)
+        for v, vx in ((v, vx) for vx in launch_velocities for v in variants):
+            rec, err = fly(seed, scenario, v, Path(tmp) / f"{v}_{vx:g}", duration_s, (vx, 0.0, 0.0))
+            v = v if vx == 0.0 else f"{v} @ {vx:g} m/s"
             row: dict = {"variant": v, "error": err}
             if err is None:
                 row["drift_m"] = bb.imprint_metrics(rec, p0)["box"]
@@ -120,6 +128,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", default="lift_test", help=f"one of {', '.join(SCENARIOS)} (default lift_test)")
     ap.add_argument("--candidate", default="constant_wind", help="library candidate to report (default constant_wind)")
     ap.add_argument("--variants", default="all,none," + ",".join(SINGLE) + ",all-ideal-sensors,com-ideal-sensors")
+    ap.add_argument("--launch-velocities", default="0",
+                    help="hand-launch speeds, m/s along world x, comma-separated: each variant is flown at each "
+                         "(default 0; lift_test only: a perfect airframe made to drift)")
     a = ap.parse_args(argv)
     from .library import LIBRARY
 
@@ -131,21 +142,28 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--candidate {a.candidate!r}: not in the library ({', '.join(c.name for c in LIBRARY)})")
         if not variants:
             raise ValueError("--variants: empty")
+        try:
+            speeds = tuple(float(x) for x in a.launch_velocities.split(",") if x.strip())
+        except ValueError:
+            raise ValueError(f"--launch-velocities {a.launch_velocities!r}: not comma-separated numbers") from None
+        if not speeds or not all(np.isfinite(speeds)) or (a.scenario != "lift_test" and any(speeds)):
+            raise ValueError(f"--launch-velocities {a.launch_velocities!r}: finite numbers, non-zero only with "
+                             "--scenario lift_test (the hand-launched one)")
         for v in variants:
             variant_inputs(load_vehicle(bb.VEHICLE_OF[a.scenario]), 0, v)
     except ValueError as exc:
         print(f"null_ablation: {exc}", file=sys.stderr)
         return 2
     print(f"seed {a.seed}, {a.scenario}, candidate {a.candidate}")
-    for r in run(a.seed, a.scenario, variants, a.candidate):
+    for r in run(a.seed, a.scenario, variants, a.candidate, launch_velocities=speeds):
         if r["error"]:
-            print(f"  {r['variant']:24s} flight stopped: {r['error']}")
+            print(f"  {r['variant']:30s} flight stopped: {r['error']}")
             continue
         ev = ""
         if "lr" in r:
             vals = ", ".join(f"{k.split('.', 1)[1]} {r['values'][k]:+.4g} +- {r['se'][k]:.2g}" for k in r["values"])
             ev = f" | LR {r['lr']:.1f} (bar {r['bar']:.1f}): {vals}"
-        print(f"  {r['variant']:24s} drift {r['drift_m']:.3f} m | {r['verdict']}{ev}")
+        print(f"  {r['variant']:30s} drift {r['drift_m']:.3f} m | {r['verdict']}{ev}")
     return 0
 
 
