@@ -46,9 +46,9 @@ import numpy as np
 import thor_msgs_py.env  # noqa: F401  (DDS stays on this machine; before rclpy)
 from thor_msgs_py import convert, names, qos, topics_ext
 from thor_msgs_py.convert import SimTick
-from thor_msgs_py.jitter import LagMeter
 from thor_msgs_py.env import REALTIME_PRIORITY, REALTIME_SLICE_S, leave_realtime_priority, \
     request_realtime_priority, request_wakeup_slice
+from thor_msgs_py.jitter import LagMeter
 from thor_msgs_py.node_main import ProcessUsage, freeze_startup_objects, schedule_or_say_why
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
 from thor_msgs_py.samples import ActuatorSample, ClockSample, Sample
