@@ -351,6 +351,20 @@ def test_sim_realtime_steps_against_absolute_deadlines_so_a_stall_does_not_drift
     assert clock.now - t0 == pytest.approx(0.1992, abs=1e-9)
     assert s["wakeup_slice_ms"] == pytest.approx(1e3 * sim_node_module.REALTIME_SLICE_S)
     assert asked_priority == [sim_node_module.REALTIME_PRIORITY] and s["realtime_priority"] is None
+    # where the stall went: the fake clock spends it (and the step's 0.2 ms) in spin_once(0) of step 50
+    top = s["slowest_parts"][0]
+    assert top["part"] == "spin_once(0)" and top["ms"] == pytest.approx(10.2, abs=0.01), s["slowest_parts"]
+    assert top["at_s"] == pytest.approx(0.051, abs=1e-6) and len(s["slowest_parts"]) == 1
+
+
+def test_the_slowest_parts_keep_the_longest_only():
+    from thor_msgs_py.jitter import SlowParts
+
+    sp = SlowParts(floor_s=0.001, keep=3)
+    for i, (part, sec) in enumerate([("a", 0.0005), ("b", 0.004), ("c", 0.002), ("d", 0.009), ("e", 0.003),
+                                     ("f", 0.0011)]):
+        sp.add(part, sec, 0.1 * i)
+    assert [(p["part"], p["ms"]) for p in sp.top()] == [("d", 9.0), ("b", 4.0), ("e", 3.0)]
 
 
 @pytest.mark.parametrize("stall_s, left", [(0.010, False), (0.700, True)])

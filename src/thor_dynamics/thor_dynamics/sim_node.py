@@ -48,7 +48,7 @@ from thor_msgs_py import convert, names, qos, topics_ext
 from thor_msgs_py.convert import SimTick
 from thor_msgs_py.env import REALTIME_PRIORITY, REALTIME_SLICE_S, leave_realtime_priority, \
     request_realtime_priority, request_wakeup_slice
-from thor_msgs_py.jitter import LagMeter
+from thor_msgs_py.jitter import LagMeter, SlowParts
 from thor_msgs_py.node_main import ProcessUsage, freeze_startup_objects, schedule_or_say_why
 from thor_msgs_py.ros_params import ParameterError, ParamSpec
 from thor_msgs_py.samples import ActuatorSample, ClockSample, Sample
@@ -340,6 +340,9 @@ class SimNode(Node):
         self.stale_commands = 0
         #: Realtime: the steps' lateness against their deadlines (one control tick allowed).
         self.lag = LagMeter(self.core.tick_s)
+        #: Realtime: where the loop's longest moments went (over 1 ms): its wait past the
+        #: deadline, spin_once(0) (the command handed over), advance (physics, publishing), the tick.
+        self.slow_parts = SlowParts()
         self.wakeup_slice_s: float | None = None  # realtime: the main thread's slice (request_wakeup_slice)
         self.realtime_priority: int | None = None  # realtime: its SCHED_FIFO priority (request_realtime_priority)
         self.realtime_left_at_s: float | None = None  # sim time it left SCHED_FIFO (fell RUNAWAY_LAG_S behind)
@@ -556,7 +559,7 @@ class SimNode(Node):
                 "rejected_commands": dict(self.rejected),
                 "stale_commands": self.stale_commands, "bad_commands": self.bad_commands, "late_steps": self.lag.late_steps,
                 "late_episodes": self.lag.late_episodes, "max_lag_ms": self.lag.max_lag_s * 1e3,
-                "stalls": list(self.lag.stalls),
+                "stalls": list(self.lag.stalls), "slowest_parts": self.slow_parts.top(),
                 "wakeup_slice_ms": None if self.wakeup_slice_s is None else self.wakeup_slice_s * 1e3,
                 "realtime_priority": self.realtime_priority, "realtime_left_at_s": self.realtime_left_at_s,
                 "command_report": self.core.sim.guard.report(),
@@ -719,7 +722,7 @@ RUNAWAY_LAG_S = 0.5
 
 
 def _realtime_loop(node: SimNode, executor: Any, should_stop: StopFlag, dt: float) -> None:
-    core = node.core
+    core, slow = node.core, node.slow_parts
     t0 = time.monotonic()
     lost_after_ns = round(node.cfg.controller_lost_s * 1e9)
     ticked = core.sim.step_index if node.last_tick_ns == core.stamp_ns else -1
@@ -730,7 +733,9 @@ def _realtime_loop(node: SimNode, executor: Any, should_stop: StopFlag, dt: floa
                 node.controller_lost(f"no command for {node.cfg.controller_lost_s:g} s of sim time")
             if node.failsafe_over:
                 break
+            a = time.monotonic()
             node.publish_tick()
+            slow.add("publish_tick", time.monotonic() - a, core.stamp_ns * 1e-9)
             ticked = i
             if node.lost_at_ns is not None:
                 node.failsafe_ticks += 1
@@ -738,6 +743,7 @@ def _realtime_loop(node: SimNode, executor: Any, should_stop: StopFlag, dt: floa
         now = time.monotonic()
         if now < target:
             executor.spin_once(timeout_sec=target - now)
+            slow.add("wait past its deadline", time.monotonic() - target, core.stamp_ns * 1e-9)
             continue
         node.lag.observe(now - target, core.stamp_ns * 1e-9)
         if now - target > RUNAWAY_LAG_S and node.realtime_priority is not None and node.realtime_left_at_s is None:
@@ -746,8 +752,13 @@ def _realtime_loop(node: SimNode, executor: Any, should_stop: StopFlag, dt: floa
             node.get_logger().warning(f"{1e3 * (now - target):.0f} ms behind real time at t = "
                                       f"{node.realtime_left_at_s:.3f} s: the stepping thread leaves SCHED_FIFO")
             node.wakeup_slice_s = request_wakeup_slice(REALTIME_SLICE_S)
+        a = time.monotonic()
         executor.spin_once(timeout_sec=0.0)
+        b = time.monotonic()
         node.advance(node.latest_command(), 1)
+        at = core.stamp_ns * 1e-9
+        slow.add("spin_once(0)", b - a, at)
+        slow.add("advance", time.monotonic() - b, at)
     if core.done or node.failsafe_over:
         node.publish(names.TOPIC_CLOCK, ClockSample(core.stamp_ns))
 

@@ -104,11 +104,12 @@ def realtime_line(summary: dict[str, Any]) -> str:
            "fair scheduler" + ("" if slice_ms is None else f", {slice_ms:g} ms slice"))
     if sim.get("realtime_left_at_s") is not None:
         how += f", left SCHED_FIFO at {sim['realtime_left_at_s']:.2f} s"
+    slow = ", ".join(f"{p['part']} {p['ms']:.1f} ms at {p['at_s']:.2f} s" for p in sim.get("slowest_parts", [])[:3])
     return (f"{sim['sim_time_s']:.1f} s (wall {sim['flight_wall_s']:.2f} s): {pub} messages published, "
             f"{got} recorded, lost {pub - got} {lost or ''}; late steps {sim['late_steps']} "
             f"in {sim.get('late_episodes', '?')} stalls (max lag {sim.get('max_lag_ms', float('nan')):.1f} ms); "
             f"stepping thread: {how}; commands {ctl['computed']} for {sim['ticks']} ticks "
-            f"(skipped {ctl['skipped_ticks']})")
+            f"(skipped {ctl['skipped_ticks']}); longest parts of a step: {slow or 'none over 1 ms'}")
 
 
 def cpu_line(summary: dict[str, Any]) -> str:

@@ -1,7 +1,7 @@
 """How late a realtime loop runs, and how late this machine lets any thread run.
 
-:class:`LagMeter` counts a realtime loop's late steps and its stalls (the simulator's
-realtime mode uses it). :func:`platform_stalls` measures the machine itself: one thread,
+:class:`LagMeter` counts a realtime loop's late steps and its stalls, :class:`SlowParts`
+keeps the longest runs of its parts (the simulator's realtime mode uses both). :func:`platform_stalls` measures the machine itself: one thread,
 nothing else of the project running, that sleeps to a deadline every millisecond and does
 a simulator step's worth of work, in ``SCHED_FIFO`` where the process may (else fair
 scheduled), with what the kernel says the thread did during each stall. A stall of a lone
@@ -14,6 +14,7 @@ Run: ``python -m thor_msgs_py.jitter --seconds 40`` (one line of figures, then t
 from __future__ import annotations
 
 import argparse
+import heapq
 import sys
 import time
 from typing import Any
@@ -67,6 +68,33 @@ def _busy(seconds: float) -> None:
     end = time.perf_counter() + seconds
     while time.perf_counter() < end:
         pass
+
+
+class SlowParts:
+    """The longest runs of the named parts of a loop (a realtime step's wait, its hand-over of
+    messages, its physics and publishing), to say where a stall was spent.
+
+    ``add`` keeps a part only when it took more than ``floor_s``, and only the ``keep`` longest
+    (a heap: a few comparisons a call, nothing stored for the ordinary steps)."""
+
+    def __init__(self, floor_s: float = 0.001, keep: int = 40) -> None:
+        self.floor_s, self.keep = floor_s, keep
+        self._heap: list[tuple[float, float, str]] = []
+
+    def add(self, part: str, seconds: float, at_s: float) -> None:
+        """``part`` took ``seconds`` at sim time ``at_s``."""
+        if seconds <= self.floor_s:
+            return
+        item = (seconds, at_s, part)
+        if len(self._heap) < self.keep:
+            heapq.heappush(self._heap, item)
+        elif item > self._heap[0]:
+            heapq.heapreplace(self._heap, item)
+
+    def top(self, n: int = 10) -> list[dict[str, float | str]]:
+        """The ``n`` longest, longest first: ``{"part", "ms", "at_s"}``."""
+        return [{"part": part, "ms": round(1e3 * sec, 3), "at_s": round(at, 4)}
+                for sec, at, part in sorted(self._heap, reverse=True)[:n]]
 
 
 def thread_schedstat() -> tuple[int, int] | None:
