@@ -354,7 +354,7 @@ def test_sim_realtime_steps_against_absolute_deadlines_so_a_stall_does_not_drift
     # where the stall went: the fake clock spends it (and the step's 0.2 ms) in spin_once(0) of step 50
     top = s["slowest_parts"][0]
     assert top["part"] == "spin_once(0)" and top["ms"] == pytest.approx(10.2, abs=0.01), s["slowest_parts"]
-    assert top["at_s"] == pytest.approx(0.051, abs=1e-6) and len(s["slowest_parts"]) == 1
+    assert top["at_s"] == pytest.approx(0.050, abs=1e-6) and len(s["slowest_parts"]) == 1
 
 
 def test_the_slowest_parts_keep_the_longest_only():

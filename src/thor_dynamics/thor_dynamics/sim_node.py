@@ -745,10 +745,11 @@ def _realtime_loop(node: SimNode, executor: Any, should_stop: StopFlag, dt: floa
             executor.spin_once(timeout_sec=target - now)
             slow.add("wait past its deadline", time.monotonic() - target, core.stamp_ns * 1e-9)
             continue
-        node.lag.observe(now - target, core.stamp_ns * 1e-9)
+        at = core.stamp_ns * 1e-9  # the sim time this step is due at
+        node.lag.observe(now - target, at)
         if now - target > RUNAWAY_LAG_S and node.realtime_priority is not None and node.realtime_left_at_s is None:
             leave_realtime_priority()
-            node.realtime_left_at_s = core.stamp_ns * 1e-9
+            node.realtime_left_at_s = at
             node.get_logger().warning(f"{1e3 * (now - target):.0f} ms behind real time at t = "
                                       f"{node.realtime_left_at_s:.3f} s: the stepping thread leaves SCHED_FIFO")
             node.wakeup_slice_s = request_wakeup_slice(REALTIME_SLICE_S)
@@ -756,7 +757,6 @@ def _realtime_loop(node: SimNode, executor: Any, should_stop: StopFlag, dt: floa
         executor.spin_once(timeout_sec=0.0)
         b = time.monotonic()
         node.advance(node.latest_command(), 1)
-        at = core.stamp_ns * 1e-9
         slow.add("spin_once(0)", b - a, at)
         slow.add("advance", time.monotonic() - b, at)
     if core.done or node.failsafe_over:

@@ -19,7 +19,7 @@ import sys
 import time
 from typing import Any
 
-from thor_msgs_py.cli_args import rt_priority
+from thor_msgs_py.cli_args import positive, rt_priority
 from thor_msgs_py.env import REALTIME_PRIORITY, leave_realtime_priority, request_realtime_priority
 
 
@@ -136,15 +136,14 @@ def platform_stalls(seconds: float, step_s: float = 0.001, work_s: float = 0.000
                 time.sleep(target - now)
                 now = time.monotonic()
             cur = thread_schedstat()
+            ran_ns, waited_ns = (None, None) if cur is None or prev is None else (cur[0] - prev[0], cur[1] - prev[1])
             episodes = meter.late_episodes
             meter.observe(max(now - target, 0.0), i * step_s)
-            if cur is not None and prev is not None:
-                waited_total += (cur[1] - prev[1]) * 1e-9
+            waited_total += (waited_ns or 0) * 1e-9
             if meter.late_episodes != episodes and len(details) < LagMeter.KEEP:
-                ok = cur is not None and prev is not None
                 details.append({"gap_ms": round(1e3 * (now - prev_t), 2),
-                                "ran_ms": round((cur[0] - prev[0]) * 1e-6, 2) if ok else None,  # type: ignore[index]
-                                "waited_ms": round((cur[1] - prev[1]) * 1e-6, 2) if ok else None})  # type: ignore[index]
+                                "ran_ms": None if ran_ns is None else round(ran_ns * 1e-6, 2),
+                                "waited_ms": None if waited_ns is None else round(waited_ns * 1e-6, 2)})
             prev_t, prev = now, cur
             _busy(work_s)
     finally:
@@ -164,13 +163,10 @@ def stalls_line(fig: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m thor_msgs_py.jitter", description=__doc__.split("\n")[0])
-    p.add_argument("--seconds", type=float, default=40.0, help="how long the thread runs, s")
+    p.add_argument("--seconds", type=positive, default=40.0, help="how long the thread runs, s")
     p.add_argument("--realtime-priority", type=rt_priority, default=REALTIME_PRIORITY, metavar="0..99",
                    help="SCHED_FIFO priority where the process may set one (0: fair scheduled)")
     args = p.parse_args(argv)
-    if not args.seconds > 0:
-        print("jitter: --seconds must be > 0", file=sys.stderr)
-        return 2
     fig = platform_stalls(args.seconds, realtime_priority=args.realtime_priority)
     print("lone 1 kHz thread (0.3 ms of work a step, late over 4 ms): " + stalls_line(fig))
     for st in fig["first_stalls"]:
